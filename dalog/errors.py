@@ -1,0 +1,49 @@
+"""The one error root of dalog.
+
+Every error that a user can cause (a bad file, a bad parameter, an unknown word) is a
+:class:`DalogError`. Its message is a single line that says what went wrong and where
+(file, topic, offset, parameter, line number). The CLI prints that line, exits non-zero
+and never shows a traceback for it; anything else escaping is a bug in dalog.
+"""
+
+from __future__ import annotations
+
+
+class DalogError(Exception):
+    """Root of every error dalog raises on bad input."""
+
+    exit_code: int = 2
+
+    def __str__(self) -> str:
+        # Always one line, whatever the message contained.
+        return " ".join(super().__str__().split())
+
+
+class FileFormatError(DalogError):
+    """A file is not a readable dalog MCAP recording (names file, topic, offset)."""
+
+
+class ParameterError(DalogError):
+    """A learner, teacher or command parameter is unknown or out of range."""
+
+
+class WorldError(DalogError):
+    """A world or lexicon file is malformed, or an event names something it lacks."""
+
+
+class ParseError(DalogError):
+    """An utterance or a line could not be parsed."""
+
+
+class ProtocolError(DalogError):
+    """An event arrived out of order (e.g. a reward before any decision)."""
+
+
+class OutputExistsError(DalogError):
+    """Refusing to overwrite an existing file (or the input itself)."""
+
+
+class VerificationError(DalogError):
+    """A recording's derived events differ from a re-reduction."""
+
+    exit_code = 1

@@ -1,0 +1,254 @@
+"""Every event dalog records, defined once.
+
+This module is the single source of truth for what a recording holds. Each event is a
+frozen, tagged :mod:`msgspec` Struct; ``schemas/`` is generated from these classes
+(``dalog schemas --write``) and a test fails when the two drift apart.
+
+Inputs (the source of truth, never re-derived):
+    :class:`SessionStart`, :class:`Perception`, :class:`Utterance`, :class:`Reward`,
+    :class:`Correction`, :class:`SessionEnd`.
+Derived by a learner (re-derivable at any time from the inputs):
+    :class:`Decision`, :class:`QSnapshot`, :class:`StateSplit`, :class:`PolicyChange`.
+
+Conventions (decided here, relied upon everywhere):
+
+* ``seq`` is the event's position in its file's stream (0, 1, 2, ...), strictly
+  increasing in write order. A replay renumbers; inputs are compared without ``seq``.
+* ``turn`` counts from 1; a turn is perception -> utterance -> decision -> reward. The
+  session start has turn 0; the session end carries the last turn begun.
+* Names of objects, words, particles, blocks and actions are lowercase identifiers
+  (``[a-z][a-z0-9]*``). State keys join names with ``_``: ``ka``, ``ka_yes``, ``ka_no``
+  (particle, belief) and ``apple_banana`` (object, word) for the memory block. Maps are
+  keyed by these names, so a generic viewer can plot ``blocks.motion.probabilities.nod``
+  or ``states.ka.nod.p`` by path.
+* Time lives in the MCAP log time of each message, not in the events. Derived events take
+  the log time of the input that caused them, so re-reduction never reads a clock.
+* Floats are finite; probabilities and Q values are float64.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Final, Literal
+
+import msgspec
+
+SCHEMA_VERSION: Final = 1
+
+Name = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9]*$")]
+StateKey = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9]*(_[a-z][a-z0-9]*)*$")]
+Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+Count = Annotated[int, msgspec.Meta(ge=0)]
+ParamValue = bool | int | float | str
+Label = Literal["yes", "no"]
+
+
+class Pair(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """An (object, content word) pair."""
+
+    object: Name
+    word: Name
+
+
+class World(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """What the robot can see and hear, and which object-word pairs are true.
+
+    ``true_pairs`` decides the ground-truth Yes/No label of an utterance; the learner
+    never looks at it.
+    """
+
+    name: str
+    objects: tuple[Name, ...]
+    words: tuple[Name, ...]
+    particles: tuple[Name, ...]
+    true_pairs: tuple[Pair, ...]
+
+
+class Event(msgspec.Struct, frozen=True, kw_only=True, tag_field="kind",
+            forbid_unknown_fields=True):
+    """Base of every event: its place in the stream and the turn it belongs to."""
+
+    seq: Count
+    turn: Count
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+class SessionStart(Event, tag="session_start"):
+    """Opens a recording: who, which learner with which parameters, and the world."""
+
+    learner: Name
+    params: dict[str, ParamValue]
+    seed: Annotated[int, msgspec.Meta(ge=0, lt=2**63)]
+    world: World
+    participant: str
+    dalog_version: str
+    experiment: str = ""
+    operator: str = ""
+    lexicon: str = ""
+    metadata: dict[str, Any] = {}
+    schema_version: int = SCHEMA_VERSION
+
+
+class Perception(Event, tag="perception"):
+    """The object the robot sees; it begins a turn."""
+
+    object: Name
+    source: Literal["camera", "operator", "simulated"]
+    confidence: Probability | None = None
+
+
+class Utterance(Event, tag="utterance"):
+    """What the person said, its parse, and its ground-truth label under the world."""
+
+    text: str
+    word: Name
+    particle: Name
+    label: Label
+
+
+class Reward(Event, tag="reward"):
+    """The person's + or - for the decision of ``judged_turn``."""
+
+    value: Literal[1, -1]
+    judged_turn: Count
+    latency_s: Annotated[float, msgspec.Meta(ge=0.0)] | None = None
+
+
+class Correction(Event, tag="correction"):
+    """An operator replaces this turn's perception or utterance before the reward.
+
+    For ``target == "perception"`` only ``object`` is set; for ``"utterance"``, ``text``,
+    ``word`` and ``particle``. ``label`` is the utterance's label after the correction
+    (a corrected object can change it). The learner decides again on the corrected input;
+    both decisions stay in the file and the reward judges the last one.
+    """
+
+    target: Literal["perception", "utterance"]
+    object: Name | None = None
+    text: str | None = None
+    word: Name | None = None
+    particle: Name | None = None
+    label: Label | None = None
+    reason: str = ""
+
+
+class SessionEnd(Event, tag="session_end"):
+    """Closes a recording."""
+
+    reason: Literal["completed", "operator_quit", "interrupted"]
+    turns: Count
+
+
+# --------------------------------------------------------------------------- derived
+
+
+class BlockChoice(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One block's choice on one turn: the state used, the action, how likely it was."""
+
+    state: StateKey
+    action: Name
+    probabilities: dict[Name, Probability]
+    draw: Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)]
+
+
+class Decision(Event, tag="decision"):
+    """The robot's response to an utterance, with every internal choice behind it.
+
+    ``blocks`` holds each sampled block (switching: ``process`` and ``speech``; stepwise:
+    ``memory`` (the consistency check), ``motion`` and ``speech``). ``motion`` and
+    ``speech`` are what the person sees and hears. ``belief`` is the stepwise consistency
+    belief; ``recall_probability``/``verified`` the switching recall check. ``attempt``
+    counts re-decisions after corrections within the turn (0 first).
+    """
+
+    object: Name
+    word: Name
+    particle: Name
+    blocks: dict[Name, BlockChoice]
+    motion: Name
+    speech: Name
+    belief: Label | None = None
+    recall_probability: Probability | None = None
+    verified: bool | None = None
+    attempt: Count = 0
+
+
+class ActionValue(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Q value and selection probability of one action in one state."""
+
+    q: float
+    p: Probability
+
+
+class QSnapshot(Event, tag="q_snapshot"):
+    """A whole block's table after the update of a reward: ``states[s][a] = (q, p)``."""
+
+    block: Name
+    states: dict[StateKey, dict[Name, ActionValue]]
+
+
+class StateSplit(Event, tag="state_split"):
+    """Scaffolding detected: ``parent`` of ``block`` became (particle, yes)/(particle, no)."""
+
+    block: Name
+    parent: StateKey
+    children: tuple[StateKey, ...]
+    action: Name
+    probability: Probability
+
+
+class PolicyChange(Event, tag="policy_change"):
+    """A one-way change of how the learner works (e.g. the memorization policy)."""
+
+    policy: Name
+    old: str
+    new: str
+    reason: str = ""
+
+
+InputEvent = SessionStart | Perception | Utterance | Reward | Correction | SessionEnd
+DerivedEvent = Decision | QSnapshot | StateSplit | PolicyChange
+AnyEvent = (SessionStart | Perception | Utterance | Reward | Correction | SessionEnd
+            | Decision | QSnapshot | StateSplit | PolicyChange)
+
+INPUT_TYPES: Final[tuple[type[Event], ...]] = (
+    SessionStart, Perception, Utterance, Reward, Correction, SessionEnd)
+DERIVED_TYPES: Final[tuple[type[Event], ...]] = (Decision, QSnapshot, StateSplit, PolicyChange)
+EVENT_TYPES: Final[tuple[type[Event], ...]] = INPUT_TYPES + DERIVED_TYPES
+
+#: The MCAP topic of each event type (session start and end share ``/session``).
+TOPICS: Final[dict[type[Event], str]] = {
+    SessionStart: "/session",
+    SessionEnd: "/session",
+    Perception: "/perception",
+    Utterance: "/utterance",
+    Decision: "/decision",
+    Reward: "/reward",
+    QSnapshot: "/learner/q",
+    StateSplit: "/learner/split",
+    PolicyChange: "/learner/policy",
+    Correction: "/correction",
+}
+
+
+def kind_of(cls: type[Event]) -> str:
+    """The tag of an event type (``"decision"``, ...)."""
+    tag = cls.__struct_config__.tag
+    assert isinstance(tag, str)
+    return tag
+
+
+def schema_name(cls: type[Event]) -> str:
+    """The versioned schema name of an event type, e.g. ``dalog.Decision``."""
+    return f"dalog.{cls.__name__}"
+
+
+def is_input(event: Event) -> bool:
+    """True for events that are the source of truth (never re-derived)."""
+    return isinstance(event, INPUT_TYPES)
+
+
+def without_seq(event: Event) -> Event:
+    """The same event with ``seq`` zeroed, for comparing streams that were renumbered."""
+    return msgspec.structs.replace(event, seq=0)
