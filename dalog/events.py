@@ -79,7 +79,7 @@ class SessionStart(Event, tag="session_start"):
 
     learner: Name
     params: dict[str, ParamValue]
-    seed: Annotated[int, msgspec.Meta(ge=0, lt=2**63)]
+    seed: Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
     world: World
     participant: str
     dalog_version: str

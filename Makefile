@@ -1,0 +1,47 @@
+# dalog: `make demo` and `make test` work on a fresh machine with only Python.
+PYTHON ?= python3
+VENV   ?= .venv
+PY      = $(VENV)/bin/python
+DALOG   = $(VENV)/bin/dalog
+STAMP   = $(VENV)/.installed
+DEMO    = demo-out
+
+
+.PHONY: demo test lint typecheck schemas recordings analysis bench clean venv
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+
+$(STAMP): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	@mkdir -p $(DEMO)
+	$(PY) -m dalog.demo $(DEMO)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check dalog tests benchmarks analysis
+	$(VENV)/bin/mypy dalog
+	$(DALOG) schemas --check
+
+test: lint
+	$(VENV)/bin/pytest -q
+
+schemas: $(STAMP)
+	$(DALOG) schemas --write
+
+recordings: $(STAMP)
+	$(PY) recordings/make_recordings.py
+
+analysis: $(STAMP)
+	$(PY) analysis/run_all.py
+
+bench: $(STAMP)
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache
