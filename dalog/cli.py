@@ -27,7 +27,6 @@ app = typer.Typer(
 )
 
 console = Console()
-err_console = Console(stderr=True)
 
 FilesArg = Annotated[
     list[Path], typer.Argument(help="Recordings (.mcap).", show_default=False)]
@@ -124,7 +123,7 @@ def recover(
 
 def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
                       file: Any = None, line: str | None = None) -> None:
-    err_console.print(f"dalog: warning: {message}", markup=False, highlight=False)
+    sys.stderr.write(f"dalog: warning: {message}\n")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -133,5 +132,5 @@ def main(argv: list[str] | None = None) -> None:
     try:
         app(args=argv)
     except DalogError as exc:
-        err_console.print(f"dalog: error: {exc}", markup=False, highlight=False)
+        sys.stderr.write(f"dalog: error: {exc}\n")
         sys.exit(exc.exit_code)

@@ -1,0 +1,5 @@
+"""``python -m dalog`` runs the CLI."""
+
+from dalog.cli import main
+
+main()
