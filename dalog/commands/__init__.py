@@ -1,0 +1,1 @@
+"""CLI commands that live beside the core CLI, each with ``register(app)``."""
