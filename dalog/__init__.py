@@ -1,12 +1,28 @@
-"""dalog: experiment logger and analyser for robots learning dialogue acts from people."""
+"""dalog: experiment logger and analyser for robots learning dialogue acts from people.
+
+``dalog.Session`` records a live session (see :mod:`dalog.session`); it is imported
+lazily so that ``import dalog`` stays light.
+"""
 
 from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
 
 try:
     __version__ = version("dalog")
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+if TYPE_CHECKING:
+    from dalog.session import Session
+
+__all__ = ["Session", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "Session":
+        from dalog.session import Session
+
+        return Session
+    raise AttributeError(f"module 'dalog' has no attribute {name!r}")

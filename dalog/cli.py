@@ -121,6 +121,17 @@ def recover(
                   f"{report.trailing_bytes} trailing bytes dropped")
 
 
+def _register_commands() -> None:
+    """Commands that live in ``dalog.commands`` (each module has ``register(app)``)."""
+    from dalog.commands import record
+
+    for module in (record,):
+        module.register(app)
+
+
+_register_commands()
+
+
 def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
                       file: Any = None, line: str | None = None) -> None:
     sys.stderr.write(f"dalog: warning: {message}\n")

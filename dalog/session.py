@@ -1,0 +1,322 @@
+"""A live session: inputs in, the learner's decisions out, every event recorded at once.
+
+:class:`SessionCore` is the pure part: the turn protocol (which input may come when),
+sequence numbering and the learner fold. It does no I/O and reads no clock: the caller
+passes each input's log time. :class:`Session` joins it to a durable MCAP writer and a
+clock; the terminal and line-protocol drivers, and the CLI, all use :class:`Session`.
+
+The turn protocol (decided here; the line protocol and the terminal follow it):
+
+* ``perceive`` begins a turn. It is refused while the previous turn awaits its reward
+  (a decision was made but not judged). A second perception in a turn that has no
+  utterance yet is refused too: an operator replaces a perception with ``correct``.
+* ``hear`` needs a perception in the current turn and no utterance yet; the learner
+  decides at once and the decision is returned.
+* ``correct`` replaces the current turn's perception or utterance before the reward. If
+  the turn already has a decision, the learner decides again on the corrected input
+  (``attempt`` + 1) and both decisions stay in the file; the reward judges the last.
+* ``reward`` needs a decision in the current turn that has not been judged yet.
+* ``close`` writes a session end (``completed``, ``operator_quit`` or ``interrupted``);
+  a context manager closes with ``interrupted`` when its body raises.
+
+A refused input raises :class:`dalog.errors.ProtocolError` (or a parse/world error) and
+records nothing: the session goes on as if it had not been sent.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import msgspec
+
+from dalog import events as ev
+from dalog import learners as learner_registry
+from dalog.errors import DalogError, ProtocolError
+from dalog.lexicon import Lexicon, load_lexicon, parse
+from dalog.world import check_object, check_particle, check_word, default_world, label
+
+Listener = Callable[[ev.Event, int], None]
+EndReason = Literal["completed", "operator_quit", "interrupted"]
+
+
+class _Turn(msgspec.Struct):
+    """What the current turn has received so far (mutable bookkeeping of the core)."""
+
+    index: int
+    perception: ev.Perception | None = None
+    utterance_text: str | None = None
+    word: str | None = None
+    particle: str | None = None
+    decision: ev.Decision | None = None
+    decision_time_ns: int | None = None
+    rewarded: bool = False
+
+
+class SessionCore:
+    """The pure turn protocol over a learner; returns the events to record, in order."""
+
+    def __init__(self, start: ev.SessionStart, *, lexicon: Lexicon | None = None) -> None:
+        self.start = start
+        self.world = start.world
+        self.lexicon = lexicon
+        self.learner = learner_registry.get(start.learner)
+        self._state: Any = self.learner.init(start)
+        self._next_seq = start.seq + 1
+        self._turn = _Turn(index=0, rewarded=True)
+        self.closed = False
+
+    # -- helpers ---------------------------------------------------------------
+    @property
+    def turn(self) -> int:
+        """The index of the current (or last) turn; 0 before the first perception."""
+        return self._turn.index
+
+    @property
+    def awaiting_reward(self) -> bool:
+        return self._turn.decision is not None and not self._turn.rewarded
+
+    @property
+    def last_decision(self) -> ev.Decision | None:
+        return self._turn.decision
+
+    def _feed(self, make: Callable[[int, int], ev.Event]) -> list[ev.Event]:
+        if self.closed:
+            raise ProtocolError("the session is closed")
+        event = make(self._next_seq, self._turn.index)
+        self._state, derived = self.learner.step(self._state, event)
+        out = [event, *derived]
+        self._next_seq = out[-1].seq + 1
+        return out
+
+    # -- inputs ----------------------------------------------------------------
+    def perceive(self, obj: str, source: Literal["camera", "operator", "simulated"],
+                 confidence: float | None = None) -> list[ev.Event]:
+        t = self._turn
+        if t.decision is not None and not t.rewarded:
+            raise ProtocolError(f"turn {t.index} awaits its reward (+ or -) before a new "
+                                "perception")
+        if t.perception is not None and t.utterance_text is None:
+            raise ProtocolError(f"turn {t.index} already has a perception; send a correction "
+                                "to replace it")
+        check_object(self.world, obj)
+        self._turn = _Turn(index=t.index + 1)
+        out = self._feed(lambda s, n: ev.Perception(seq=s, turn=n, object=obj, source=source,
+                                                    confidence=confidence))
+        self._turn.perception = out[0]  # type: ignore[assignment]
+        return out
+
+    def parse_text(self, text: str) -> tuple[str, str]:
+        """(word, particle) of an utterance text, or a ParseError saying why not."""
+        p = parse(text, self.lexicon)
+        return p.word, p.particle
+
+    def hear(self, text: str, word: str | None = None,
+             particle: str | None = None) -> list[ev.Event]:
+        """Record an utterance (parsed from ``text`` unless word and particle are given)."""
+        t = self._turn
+        if t.perception is None or t.rewarded:
+            raise ProtocolError(f"an utterance needs a perception first (turn {t.index + 1} "
+                                "has none)")
+        if t.utterance_text is not None:
+            raise ProtocolError(f"turn {t.index} already has an utterance; send a correction "
+                                "to replace it")
+        if word is None or particle is None:
+            word, particle = self.parse_text(text)
+        else:
+            check_word(self.world, word)
+            check_particle(self.world, particle)
+        lab = label(self.world, t.perception.object, word)
+        w, p = word, particle
+        out = self._feed(lambda s, n: ev.Utterance(seq=s, turn=n, text=text, word=w,
+                                                   particle=p, label=lab))
+        t.utterance_text, t.word, t.particle = text, word, particle
+        self._note_decision(out)
+        return out
+
+    def correct(self, *, obj: str | None = None, text: str | None = None,
+                word: str | None = None, particle: str | None = None,
+                reason: str = "") -> list[ev.Event]:
+        """Replace this turn's perception (``obj``) or utterance (``text``) before the reward."""
+        t = self._turn
+        if t.perception is None or t.rewarded:
+            raise ProtocolError("nothing to correct: no turn is open")
+        if (obj is None) == (text is None):
+            raise ProtocolError("a correction replaces either the object or the utterance")
+        if obj is not None:
+            check_object(self.world, obj)
+            lab = label(self.world, obj, t.word) if t.word is not None else None
+            out = self._feed(lambda s, n: ev.Correction(
+                seq=s, turn=n, target="perception", object=obj, label=lab, reason=reason))
+            t.perception = msgspec.structs.replace(t.perception, object=obj)
+        else:
+            assert text is not None
+            if t.utterance_text is None:
+                raise ProtocolError(f"turn {t.index} has no utterance to correct yet")
+            if word is None or particle is None:
+                word, particle = self.parse_text(text)
+            w, p = word, particle
+            lab = label(self.world, t.perception.object, w)
+            out = self._feed(lambda s, n: ev.Correction(
+                seq=s, turn=n, target="utterance", text=text, word=w, particle=p, label=lab,
+                reason=reason))
+            t.utterance_text, t.word, t.particle = text, w, p
+        self._note_decision(out)
+        return out
+
+    def reward(self, value: int, latency_s: float | None = None) -> list[ev.Event]:
+        t = self._turn
+        if t.decision is None or t.rewarded:
+            raise ProtocolError("a reward needs a decision to judge"
+                                + (f" (turn {t.index} is already judged)" if t.rewarded
+                                   and t.index else ""))
+        if value not in (1, -1):
+            raise ProtocolError(f"a reward is +1 or -1, not {value}")
+        v: Literal[1, -1] = 1 if value == 1 else -1
+        out = self._feed(lambda s, n: ev.Reward(seq=s, turn=n, value=v, judged_turn=n,
+                                                latency_s=latency_s))
+        t.rewarded = True
+        return out
+
+    def end(self, reason: EndReason) -> list[ev.Event]:
+        answered = self._turn.index if self._turn.rewarded else self._turn.index - 1
+        out = self._feed(lambda s, n: ev.SessionEnd(seq=s, turn=n, reason=reason,
+                                                    turns=max(answered, 0)))
+        self.closed = True
+        return out
+
+    def _note_decision(self, out: Sequence[ev.Event]) -> None:
+        for e in out:
+            if isinstance(e, ev.Decision):
+                self._turn.decision = e
+
+
+def make_session_start(
+    *, learner: str, participant: str, params: Mapping[str, Any] | None = None,
+    seed: int = 0, experiment: str = "", operator: str = "",
+    metadata: Mapping[str, Any] | None = None, world: ev.World | None = None,
+    lexicon: str = "",
+) -> ev.SessionStart:
+    """A validated session start (parameters checked and completed with defaults)."""
+    return learner_registry.make_start(
+        learner, params or {}, seed=seed, world=world or default_world(),
+        participant=participant, experiment=experiment, operator=operator,
+        metadata=dict(metadata or {}), lexicon=lexicon)
+
+
+class Session:
+    """A recorded live session (``with dalog.Session(...) as s: s.perceive(...)``).
+
+    Every event is written to a durable MCAP file the moment it happens (flushed per
+    message), so a crash loses at most the message being written. ``listeners`` are
+    called with each event and its log time after it is written (e.g. a live view).
+    """
+
+    def __init__(
+        self, path: str | Path, *, participant: str, learner: str = "stepwise",
+        params: Mapping[str, Any] | None = None, seed: int = 0, experiment: str = "",
+        operator: str = "", metadata: Mapping[str, Any] | None = None,
+        world: ev.World | None = None, lexicon: Lexicon | None = None,
+        lexicon_name: str = "", overwrite: bool = False, fsync: bool = False,
+        clock: Callable[[], int] = time.time_ns, listeners: Sequence[Listener] = (),
+    ) -> None:
+        from dalog.mcap_io import RecordingWriter
+
+        start = make_session_start(
+            learner=learner, participant=participant, params=params, seed=seed,
+            experiment=experiment, operator=operator, metadata=metadata, world=world,
+            lexicon=lexicon_name)
+        self.path = Path(path)
+        self._clock = clock
+        self._listeners = list(listeners)
+        self.core = SessionCore(start, lexicon=lexicon or load_lexicon())
+        self._writer = RecordingWriter(self.path, mode="durable", fsync=fsync,
+                                       overwrite=overwrite)
+        self._decision_time: int | None = None
+        self._emit([start])
+
+    # -- plumbing ----------------------------------------------------------------
+    def _emit(self, events: Sequence[ev.Event]) -> None:
+        now = self._clock()
+        for e in events:
+            self._writer.write(e, now)
+            if isinstance(e, ev.Decision):
+                self._decision_time = now
+        for e in events:
+            for listener in self._listeners:
+                listener(e, now)
+
+    def add_listener(self, listener: Listener) -> None:
+        self._listeners.append(listener)
+
+    @property
+    def turn(self) -> int:
+        return self.core.turn
+
+    @property
+    def closed(self) -> bool:
+        return self.core.closed
+
+    # -- the API -------------------------------------------------------------------
+    def perceive(self, obj: str, *, source: Literal["camera", "operator", "simulated"]
+                 = "operator", confidence: float | None = None) -> ev.Perception:
+        """The robot sees ``obj``: begins a turn."""
+        out = self.core.perceive(obj, source, confidence)
+        self._emit(out)
+        p = out[0]
+        assert isinstance(p, ev.Perception)
+        return p
+
+    def hear(self, text: str, *, word: str | None = None,
+             particle: str | None = None) -> ev.Decision:
+        """The person says ``text``; returns the robot's decision (already recorded).
+
+        ``word`` and ``particle`` skip the parser (a robot's own speech recogniser may
+        deliver them parsed); ``text`` is then recorded as given, possibly empty.
+        """
+        out = self.core.hear(text, word=word, particle=particle)
+        self._emit(out)
+        return _decision_of(out)
+
+    def correct(self, *, obj: str | None = None, text: str | None = None,
+                reason: str = "") -> ev.Decision | None:
+        """Replace this turn's object or utterance; returns the new decision, if any."""
+        out = self.core.correct(obj=obj, text=text, reason=reason)
+        self._emit(out)
+        return next((e for e in out if isinstance(e, ev.Decision)), None)
+
+    def reward(self, value: int) -> list[ev.Event]:
+        """The person's + (1) or - (-1); returns the learner's derived events."""
+        latency = None
+        if self._decision_time is not None:
+            latency = max(self._clock() - self._decision_time, 0) / 1e9
+        out = self.core.reward(value, latency_s=latency)
+        self._emit(out)
+        return out[1:]
+
+    def close(self, reason: EndReason = "completed") -> None:
+        """End the session and finish the file (idempotent)."""
+        if not self.core.closed:
+            try:
+                self._emit(self.core.end(reason))
+            finally:
+                self._writer.close()
+        else:
+            self._writer.close()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close("completed" if exc_type is None else "interrupted")
+
+
+def _decision_of(events: Sequence[ev.Event]) -> ev.Decision:
+    for e in events:
+        if isinstance(e, ev.Decision):
+            return e
+    raise DalogError("the learner made no decision for an utterance")
