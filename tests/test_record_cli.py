@@ -59,6 +59,7 @@ def test_line_protocol_end_to_end_with_malformed_lines(tmp_path: Path) -> None:
     assert open_recording(f).finished
 
 
+@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
 def test_line_protocol_survives_sigkill_after_k_answered_turns(tmp_path: Path) -> None:
     f = tmp_path / "killed.mcap"
     proc = subprocess.Popen([*DALOG, "record", "--jsonl", "-o", str(f), "-p", "R2"],

@@ -55,6 +55,7 @@ def test_the_recorded_session_verifies_against_a_fresh_fold(tmp_path: Path) -> N
     assert list(derive(recorded)) == recorded
 
 
+@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
 @pytest.mark.parametrize("steps, error", [
     (["reward"], ProtocolError),
     (["hear"], ProtocolError),
