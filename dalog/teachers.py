@@ -29,10 +29,13 @@ strict    ``nod``, and ``nee`` after a nee particle,     ``shake`` and no speech
           no speech otherwise
 ========= ============================================= ==============================
 
-``lenient`` is the first stage of participant S1 ("any response that fits is fine"),
-``motion`` the short duration group's (Sec. III-D-1: + for a nod, - for no motion or a
-shake; speech counts only without motion), ``strict`` the full criterion of Sec. II-A
-(nod for yo; nod and nee for ne; nod or shake by the facts for ka).
+``lenient`` is the first stage of participant S1 (Sec. III-C: no motion with ``nee`` to
+a Yes-question rewarded +, later -). ``motion`` is how Experiment 2's participants are
+described (Sec. III-D-1: + for a nod, - for no motion or a shake; speech counts only
+without motion); the Experiment 2 personas use it as their final criterion. ``strict``
+is the full criterion of Sec. II-A (nod for yo; nod and nee for ne; nod or shake by the
+facts for ka; no nee otherwise), which Experiment 1's speech results (Table II: no speech
+learned for yo and ka) imply; the Experiment 1 persona (``staged``) uses it.
 """
 
 from __future__ import annotations

@@ -119,7 +119,9 @@ def test_tightening_changes_the_reward_for_the_same_situation() -> None:
 def test_patient_never_tightens() -> None:
     t = make_teacher("patient", 4, overrides={"turns": 300})
     rules = {t.persona.stage(turn).reward for turn in range(1, 301)}
-    assert rules == {"strict"}
+    assert len(rules) == 1
+    # ... and its one criterion is the one 'tightening' ends with.
+    assert rules == {load_persona("tightening").stages[-1].reward}
 
 
 def test_reward_noise_flips_some_rewards() -> None:
