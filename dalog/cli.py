@@ -123,9 +123,9 @@ def recover(
 
 def _register_commands() -> None:
     """Commands that live in ``dalog.commands`` (each module has ``register(app)``)."""
-    from dalog.commands import record
+    from dalog.commands import record, replay
 
-    for module in (record,):
+    for module in (record, replay):
         module.register(app)
 
 

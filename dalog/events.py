@@ -74,7 +74,7 @@ class Event(msgspec.Struct, frozen=True, kw_only=True, tag_field="kind",
 # --------------------------------------------------------------------------- inputs
 
 
-class SessionStart(Event, tag="session_start"):
+class SessionStart(Event, tag="session_start", frozen=True):
     """Opens a recording: who, which learner with which parameters, and the world."""
 
     learner: Name
@@ -90,7 +90,7 @@ class SessionStart(Event, tag="session_start"):
     schema_version: int = SCHEMA_VERSION
 
 
-class Perception(Event, tag="perception"):
+class Perception(Event, tag="perception", frozen=True):
     """The object the robot sees; it begins a turn."""
 
     object: Name
@@ -98,7 +98,7 @@ class Perception(Event, tag="perception"):
     confidence: Probability | None = None
 
 
-class Utterance(Event, tag="utterance"):
+class Utterance(Event, tag="utterance", frozen=True):
     """What the person said, its parse, and its ground-truth label under the world."""
 
     text: str
@@ -107,7 +107,7 @@ class Utterance(Event, tag="utterance"):
     label: Label
 
 
-class Reward(Event, tag="reward"):
+class Reward(Event, tag="reward", frozen=True):
     """The person's + or - for the decision of ``judged_turn``."""
 
     value: Literal[1, -1]
@@ -115,7 +115,7 @@ class Reward(Event, tag="reward"):
     latency_s: Annotated[float, msgspec.Meta(ge=0.0)] | None = None
 
 
-class Correction(Event, tag="correction"):
+class Correction(Event, tag="correction", frozen=True):
     """An operator replaces this turn's perception or utterance before the reward.
 
     For ``target == "perception"`` only ``object`` is set; for ``"utterance"``, ``text``,
@@ -133,7 +133,7 @@ class Correction(Event, tag="correction"):
     reason: str = ""
 
 
-class SessionEnd(Event, tag="session_end"):
+class SessionEnd(Event, tag="session_end", frozen=True):
     """Closes a recording."""
 
     reason: Literal["completed", "operator_quit", "interrupted"]
@@ -152,7 +152,7 @@ class BlockChoice(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     draw: Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)]
 
 
-class Decision(Event, tag="decision"):
+class Decision(Event, tag="decision", frozen=True):
     """The robot's response to an utterance, with every internal choice behind it.
 
     ``blocks`` holds each sampled block (switching: ``process`` and ``speech``; stepwise:
@@ -181,14 +181,14 @@ class ActionValue(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     p: Probability
 
 
-class QSnapshot(Event, tag="q_snapshot"):
+class QSnapshot(Event, tag="q_snapshot", frozen=True):
     """A whole block's table after the update of a reward: ``states[s][a] = (q, p)``."""
 
     block: Name
     states: dict[StateKey, dict[Name, ActionValue]]
 
 
-class StateSplit(Event, tag="state_split"):
+class StateSplit(Event, tag="state_split", frozen=True):
     """Scaffolding detected: ``parent`` of ``block`` became (particle, yes)/(particle, no)."""
 
     block: Name
@@ -198,7 +198,7 @@ class StateSplit(Event, tag="state_split"):
     probability: Probability
 
 
-class PolicyChange(Event, tag="policy_change"):
+class PolicyChange(Event, tag="policy_change", frozen=True):
     """A one-way change of how the learner works (e.g. the memorization policy)."""
 
     policy: Name

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
-from typing import cast
 
 import msgspec
 
@@ -34,5 +33,5 @@ def export_files(
         rec = open_recording(f)
         per_file.append(ex.tables(((m.event, m.log_time_ns) for m in rec.messages()),
                                   file=Path(f).name))
-    return ex.write_tables(ex.concat_tables(per_file), out_dir, cast(ex.Format, fmt),
+    return ex.write_tables(ex.concat_tables(per_file), out_dir, fmt,
                            overwrite=overwrite)

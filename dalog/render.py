@@ -9,6 +9,7 @@ from rich.table import Table
 from rich.text import Text
 
 from dalog.info import RecordingInfo
+from dalog.replay import DiffResult, ReplaySummary, VerifyResult
 
 
 def _fmt_p(p: float) -> str:
@@ -73,3 +74,96 @@ def print_info(infos: list[RecordingInfo], console: Console) -> None:
         if i:
             console.rule()
         console.print(info_renderable(info))
+
+
+# ---------------------------------------------------------------- re-reduction
+
+
+def _p(p: float | None) -> str:
+    return "-" if p is None else f"{p:.3f}"
+
+
+def _splits_text(splits: tuple[tuple[int, str, str], ...]) -> str:
+    return ", ".join(f"{block}/{parent}@{turn}" for turn, block, parent in splits) or "none"
+
+
+def print_replay_summary(s: ReplaySummary, out: str, console: Console) -> None:
+    console.print(f"{out}: replay of {s.source} with learner {s.learner}, {s.turns} turns")
+    changed = ", ".join(f"{k} {v['old']} -> {v['new']}" for k, v in s.changed.items())
+    console.print(f"changed: {changed or 'nothing'}")
+    first = "-" if s.first_divergence is None else f"turn {s.first_divergence}"
+    blocks = ", ".join(f"{b} {n}" for b, n in s.divergent_blocks.items())
+    console.print(f"divergences: {s.divergences} (first: {first})"
+                  + (f"; by block: {blocks}" if blocks else ""))
+    console.print(f"splits: old {_splits_text(s.splits_old)}; new {_splits_text(s.splits_new)}")
+    t = Table(title="final selection probabilities", title_justify="left")
+    for col in ("block", "state", "action", "old", "new"):
+        t.add_column(col, justify="right" if col in ("old", "new") else "left")
+    for block, state, action, a, b in s.final:
+        t.add_row(block, state, action, _p(a), _p(b))
+    console.print(t)
+
+
+def print_verify(results: list[VerifyResult], console: Console) -> None:
+    for r in results:
+        status = "finished" if r.finished else "unfinished"
+        if r.ok:
+            console.print(f"{r.file}: OK ({r.events} events, {status})")
+        else:
+            assert r.mismatch is not None
+            console.print(f"{r.file}: MISMATCH at {r.mismatch.line()}")
+
+
+def diff_rows(d: DiffResult) -> list[dict[str, object]]:
+    """A diff as one tidy table: summary items, splits, then final probabilities."""
+    rows: list[dict[str, object]] = []
+
+    def add(item: str, a: object, b: object, block: str = "", state: str = "",
+            action: str = "") -> None:
+        rows.append({"item": item, "block": block, "state": state, "action": action,
+                     "a": a, "b": b})
+
+    add("turns", d.turns, d.turns)
+    add("first_choice_difference", d.first_choice_difference, d.first_choice_difference)
+    add("first_divergence", d.first_divergence_a, d.first_divergence_b)
+    add("divergences", d.divergences_a, d.divergences_b)
+    sa = {(blk, par): t for t, blk, par in d.splits_a}
+    sb = {(blk, par): t for t, blk, par in d.splits_b}
+    for blk, par in list(sa) + [k for k in sb if k not in sa]:
+        add("split_turn", sa.get((blk, par)), sb.get((blk, par)), blk, par)
+    for block, state, action, a, b in d.final:
+        add("final_p", None if a is None else round(a, 6), None if b is None else round(b, 6),
+            block, state, action)
+    return rows
+
+
+def print_diff(d: DiffResult, fmt: str, console: Console) -> None:
+    rows = diff_rows(d)
+    cols = ["item", "block", "state", "action", "a", "b"]
+    if fmt == "csv":
+        import csv
+        import io
+
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+        console.file.write(buf.getvalue())
+        return
+    if fmt == "markdown":
+        lines = [f"A: {d.a}  ", f"B: {d.b}", "", "| " + " | ".join(cols) + " |",
+                 "|" + "---|" * len(cols)]
+        lines += ["| " + " | ".join("-" if r[c] is None else str(r[c]) for c in cols) + " |"
+                  for r in rows]
+        console.file.write("\n".join(lines) + "\n")
+        return
+    t = Table(title=f"A = {d.a}   B = {d.b}", title_justify="left")
+    for c in cols:
+        t.add_column(c, justify="right" if c in ("a", "b") else "left")
+    for r in rows:
+        a, b = r["a"], r["b"]
+        style = "bold yellow" if r["item"] != "turns" and a != b else None
+        t.add_row(*("-" if r[c] is None else (f"{r[c]:.3f}" if isinstance(r[c], float)
+                                               else str(r[c])) for c in cols), style=style)
+    console.print(t)

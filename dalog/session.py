@@ -76,6 +76,11 @@ class SessionCore:
         return self._turn.index
 
     @property
+    def answered(self) -> int:
+        """How many turns have been rewarded."""
+        return self._turn.index if self._turn.rewarded else self._turn.index - 1
+
+    @property
     def awaiting_reward(self) -> bool:
         return self._turn.decision is not None and not self._turn.rewarded
 
@@ -182,9 +187,9 @@ class SessionCore:
         return out
 
     def end(self, reason: EndReason) -> list[ev.Event]:
-        answered = self._turn.index if self._turn.rewarded else self._turn.index - 1
+        answered = max(self.answered, 0)
         out = self._feed(lambda s, n: ev.SessionEnd(seq=s, turn=n, reason=reason,
-                                                    turns=max(answered, 0)))
+                                                    turns=answered))
         self.closed = True
         return out
 

@@ -81,8 +81,7 @@ def record(
                      f"{out}\n")
             reason = TerminalDriver(session, io).run()
             session.close(reason)  # type: ignore[arg-type]
-            io.write(f"{out}: {session.turn if not session.core.awaiting_reward else session.turn - 1}"
-                     f" turns recorded ({reason})\n")
+            io.write(f"{out}: {max(session.core.answered, 0)} turns recorded ({reason})\n")
     except KeyboardInterrupt:
         session.close("interrupted")
     finally:

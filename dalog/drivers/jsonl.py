@@ -57,7 +57,7 @@ def _field(msg: dict[str, Any], name: str, kind: type | tuple[type, ...]) -> Any
     if name not in msg:
         raise LineError(f"'{msg.get('type')}' needs a field '{name}'")
     value = msg[name]
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
         raise LineError(f"field '{name}' has the wrong type")
     return value
 
@@ -133,8 +133,8 @@ def run(session: Session, lines: Iterable[str], out: IO[str]) -> str:
 
 
 def end_message(session: Session, reason: str) -> dict[str, Any]:
-    return {"type": "end", "turns": session.turn if not session.core.awaiting_reward
-            else session.turn - 1, "reason": reason, "file": str(session.path)}
+    return {"type": "end", "turns": max(session.core.answered, 0), "reason": reason,
+            "file": str(session.path)}
 
 
 def send_end(session: Session, reason: str, out: IO[str]) -> None:

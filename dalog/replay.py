@@ -1,0 +1,370 @@
+"""Re-reduction of recordings: replay with other parameters, verify, diff.
+
+The pure part (:func:`replay_stream`, :func:`first_mismatch`, :func:`compare`) works on
+event lists; the ``*_file`` functions read and write MCAP through :mod:`dalog.mcap_io`.
+
+Decisions (where the issue is silent):
+
+* ``replay`` is teacher-forced (MODEL.md, last section): every choice the recording shows
+  was made is kept, because the person's reward answered it; probabilities, Q values,
+  verification, splits and policy changes are re-derived. Inputs keep their log times;
+  derived events take the log time of their input, so the output has no wall clock and
+  the same input and arguments give a byte-identical file.
+* Replaying with another learner than the recorded one needs ``cross_learner=True``
+  (``--cross-learner``): its choices cannot be kept block by block, so only the observable
+  response (motion, speech) is kept and the new learner's hidden choices are its own.
+* The provenance goes into the session start's ``metadata["replay"]``: source file name
+  and SHA-256, learner/seed/parameters changed with their old values, dalog version. A
+  replay of a replay keeps the older provenance under ``metadata["replay"]["previous"]``.
+* ``verify`` re-reduces with the recorded learner, parameters and seed. An original
+  recording (live or simulated) is re-reduced *unforced*: every derived event, chosen
+  actions included, must come out identical, so a changed action is caught where it
+  stands. A replay (its start has ``metadata["replay"]``) kept its source's choices, so it
+  is re-reduced teacher-forced, as it was made. For an unfinished file, the recording
+  must be a prefix of the re-reduction (its last turn may be cut).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+import dalog
+from dalog import events as ev
+from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
+from dalog.learners import get as get_learner
+from dalog.learners.params import params_of
+from dalog.reduce import DivergenceReport, derive_with_report
+
+Timed = tuple[ev.Event, int]
+
+
+class ReplaySummary(msgspec.Struct, frozen=True):
+    source: str
+    learner: str
+    turns: int
+    changed: dict[str, dict[str, Any]]
+    divergences: int
+    first_divergence: int | None
+    divergent_blocks: dict[str, int]
+    splits_old: tuple[tuple[int, str, str], ...]
+    splits_new: tuple[tuple[int, str, str], ...]
+    #: (block, state, action) -> (old p, new p); None where a state exists in one only
+    final: tuple[tuple[str, str, str, float | None, float | None], ...]
+
+
+class Mismatch(msgspec.Struct, frozen=True):
+    index: int
+    turn: int
+    topic: str
+    field: str
+    recorded: str
+    recomputed: str
+
+    def line(self) -> str:
+        return (f"turn {self.turn}, {self.topic}, field '{self.field}': recorded "
+                f"{self.recorded}, recomputed {self.recomputed}")
+
+
+# ---------------------------------------------------------------------------- pure
+
+
+def sha256_of(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _start_of(events: Sequence[ev.Event], where: str) -> ev.SessionStart:
+    if not events or not isinstance(events[0], ev.SessionStart):
+        raise FileFormatError(f"{where}: no session start at the beginning of the recording")
+    return events[0]
+
+
+def changed_parameters(old: ev.SessionStart, new: ev.SessionStart) -> dict[str, dict[str, Any]]:
+    """What a replay changed: ``{name: {"old": ..., "new": ...}}`` (learner and seed too)."""
+    out: dict[str, dict[str, Any]] = {}
+    if old.learner != new.learner:
+        out["learner"] = {"old": old.learner, "new": new.learner}
+    if old.seed != new.seed:
+        out["seed"] = {"old": old.seed, "new": new.seed}
+    for k in sorted(set(old.params) | set(new.params)):
+        if old.params.get(k) != new.params.get(k):
+            out[k] = {"old": old.params.get(k), "new": new.params.get(k)}
+    return out
+
+
+def validate_overrides(learner: str, overrides: Mapping[str, str]) -> None:
+    """Unknown names (listing the valid ones) and out-of-range values fail here."""
+    params_of(get_learner(learner).params_type, dict(overrides))
+
+
+def replay_stream(
+    timed: Sequence[Timed], *, source: str, source_sha256: str,
+    overrides: Mapping[str, str] | None = None, learner: str | None = None,
+    seed: int | None = None, cross_learner: bool = False,
+) -> tuple[list[Timed], ReplaySummary]:
+    """The replayed stream (with log times) and its summary."""
+    events = [e for e, _ in timed]
+    old_start = _start_of(events, source)
+    if learner is not None and learner != old_start.learner and not cross_learner:
+        raise ParameterError(
+            f"{source} was recorded with learner '{old_start.learner}'; replaying it with "
+            f"'{learner}' keeps only the observable response: add --cross-learner to confirm")
+    new_learner = learner or old_start.learner
+    if overrides:
+        base = dict(old_start.params) if new_learner == old_start.learner else {}
+        validate_overrides(new_learner, {**{k: str(v) for k, v in base.items()}, **overrides})
+    same_learner = new_learner == old_start.learner
+    # Teacher-forced in both cases: the new learner takes from each recorded decision
+    # what it has (another learner's hidden choices are absent, so it draws its own).
+    stream, report = derive_with_report(
+        events, learner=learner, params=dict(overrides or {}) or None,
+        seed=seed, forced=True)
+    new_start = stream[0]
+    assert isinstance(new_start, ev.SessionStart)
+    changed = changed_parameters(old_start, new_start)
+    provenance: dict[str, Any] = {
+        "source": Path(source).name, "source_sha256": source_sha256, "changed": changed,
+        "dalog_version": dalog.__version__,
+        "kept": "every recorded choice" if same_learner else "the observable response",
+    }
+    if "replay" in old_start.metadata:
+        provenance["previous"] = old_start.metadata["replay"]
+    new_start = msgspec.structs.replace(
+        new_start, metadata={**old_start.metadata, "replay": provenance})
+    stream[0] = new_start
+    out = _with_times(timed, stream)
+    return out, summarize_replay(source, events, stream, changed, report)
+
+
+def _with_times(timed: Sequence[Timed], stream: Sequence[ev.Event]) -> list[Timed]:
+    """Inputs keep their recorded log times; derived events take their input's."""
+    input_times = [t for e, t in timed if ev.is_input(e)]
+    out: list[Timed] = []
+    i = -1
+    now = timed[0][1] if timed else 0
+    for e in stream:
+        if ev.is_input(e):
+            i += 1
+            now = input_times[i]
+        out.append((e, now))
+    return out
+
+
+def _splits(events: Iterable[ev.Event]) -> tuple[tuple[int, str, str], ...]:
+    return tuple((e.turn, e.block, e.parent) for e in events if isinstance(e, ev.StateSplit))
+
+
+def final_probabilities(events: Iterable[ev.Event]) -> dict[tuple[str, str, str], float]:
+    last: dict[str, ev.QSnapshot] = {}
+    for e in events:
+        if isinstance(e, ev.QSnapshot):
+            last[e.block] = e
+    return {(b, s, a): av.p for b, snap in last.items() for s, acts in snap.states.items()
+            for a, av in acts.items()}
+
+
+def compare_final(a: Iterable[ev.Event], b: Iterable[ev.Event]
+                  ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
+    fa, fb = final_probabilities(a), final_probabilities(b)
+    keys = list(fa) + [k for k in fb if k not in fa]
+    return tuple((*k, fa.get(k), fb.get(k)) for k in keys)
+
+
+def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Event],
+                     changed: dict[str, dict[str, Any]],
+                     report: DivergenceReport) -> ReplaySummary:
+    start = new[0]
+    assert isinstance(start, ev.SessionStart)
+    return ReplaySummary(
+        source=source, learner=start.learner,
+        turns=sum(isinstance(e, ev.Reward) for e in new), changed=changed,
+        divergences=report.count, first_divergence=report.first_turn,
+        divergent_blocks=report.by_block(), splits_old=_splits(old), splits_new=_splits(new),
+        final=compare_final(old, new))
+
+
+def _first_field(a: Any, b: Any, path: str) -> tuple[str, Any, Any] | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if k not in a or k not in b:
+                return (f"{path}.{k}".lstrip("."), a.get(k, "<absent>"), b.get(k, "<absent>"))
+            found = _first_field(a[k], b[k], f"{path}.{k}")
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            found = _first_field(x, y, f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else (path.lstrip(".") or "<event>", a, b)
+
+
+def event_mismatch(index: int, recorded: ev.Event | None,
+                   recomputed: ev.Event | None) -> Mismatch | None:
+    """Where two events differ (None when equal); either may be missing."""
+    if recorded == recomputed:
+        return None
+    some = recorded if recorded is not None else recomputed
+    assert some is not None
+    topic = ev.TOPICS[type(some)]
+    if recorded is None or recomputed is None or type(recorded) is not type(recomputed):
+        return Mismatch(index=index, turn=some.turn, topic=topic, field="<event>",
+                        recorded=_kind(recorded), recomputed=_kind(recomputed))
+    found = _first_field(msgspec.to_builtins(recorded), msgspec.to_builtins(recomputed), "")
+    assert found is not None
+    field, a, b = found
+    return Mismatch(index=index, turn=recorded.turn, topic=topic, field=field,
+                    recorded=repr(a), recomputed=repr(b))
+
+
+def _kind(e: ev.Event | None) -> str:
+    return "nothing" if e is None else f"a {ev.kind_of(type(e))} event"
+
+
+def first_mismatch(recorded: Sequence[ev.Event], recomputed: Sequence[ev.Event], *,
+                   finished: bool) -> Mismatch | None:
+    """The first difference between a recording and its re-reduction (None: identical).
+
+    An unfinished recording must be a prefix of the re-reduction.
+    """
+    n = max(len(recorded), len(recomputed))
+    for i in range(n):
+        a = recorded[i] if i < len(recorded) else None
+        b = recomputed[i] if i < len(recomputed) else None
+        if a is None and not finished:
+            return None
+        m = event_mismatch(i, a, b)
+        if m is not None:
+            return m
+    return None
+
+
+# ---------------------------------------------------------------------------- files
+
+
+def _read_timed(path: str | Path) -> tuple[list[Timed], bool]:
+    from dalog.mcap_io import open_recording
+
+    rec = open_recording(path)
+    timed = [(m.event, m.log_time_ns) for m in rec.messages()]
+    return timed, rec.finished
+
+
+def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str] | None = None,
+                learner: str | None = None, seed: int | None = None,
+                cross_learner: bool = False, overwrite: bool = False) -> ReplaySummary:
+    """Replay ``src`` into ``dst`` (bulk mode); nothing is written on any error."""
+    from dalog.mcap_io import write_recording
+
+    src_p, dst_p = Path(src), Path(dst)
+    if dst_p.resolve() == src_p.resolve() or (dst_p.exists() and dst_p.samefile(src_p)):
+        raise OutputExistsError(f"{dst}: is the input itself; choose another output")
+    if dst_p.exists() and not overwrite:
+        raise OutputExistsError(f"{dst}: already exists (use --force to overwrite)")
+    timed, _ = _read_timed(src_p)
+    out, summary = replay_stream(timed, source=str(src_p), source_sha256=sha256_of(src_p),
+                                 overrides=overrides, learner=learner, seed=seed,
+                                 cross_learner=cross_learner)
+    write_recording(dst_p, out, mode="bulk", overwrite=overwrite)
+    return summary
+
+
+class VerifyResult(msgspec.Struct, frozen=True):
+    file: str
+    ok: bool
+    events: int
+    finished: bool
+    mismatch: Mismatch | None
+
+
+def verify_file(path: str | Path) -> VerifyResult:
+    """Re-reduce ``path`` with its own learner, parameters and seed and compare."""
+    from dalog.reduce import derive
+
+    timed, finished = _read_timed(path)
+    recorded = [e for e, _ in timed]
+    _start_of(recorded, str(path))
+    start = recorded[0]
+    assert isinstance(start, ev.SessionStart)
+    try:
+        recomputed = list(derive(recorded, forced="replay" in start.metadata))
+    except DalogError as exc:
+        raise DalogError(f"{path}: cannot re-reduce: {exc}") from None
+    m = first_mismatch(recorded, recomputed, finished=finished)
+    return VerifyResult(file=str(path), ok=m is None, events=len(recorded), finished=finished,
+                        mismatch=m)
+
+
+class DiffResult(msgspec.Struct, frozen=True):
+    a: str
+    b: str
+    turns: int
+    #: first turn where the two recordings' decisions chose differently (closed loop)
+    first_choice_difference: int | None
+    #: first turn where a learner's own draw would have chosen otherwise than recorded
+    first_divergence_a: int | None
+    first_divergence_b: int | None
+    divergences_a: int
+    divergences_b: int
+    splits_a: tuple[tuple[int, str, str], ...]
+    splits_b: tuple[tuple[int, str, str], ...]
+    final: tuple[tuple[str, str, str, float | None, float | None], ...]
+
+
+def _inputs(events: Iterable[ev.Event]) -> list[ev.Event]:
+    return [ev.without_seq(e) for e in events if ev.is_input(e)
+            and not isinstance(e, ev.SessionStart)]
+
+
+def _divergent_turns(events: Sequence[ev.Event]) -> list[int]:
+    start = events[0]
+    assert isinstance(start, ev.SessionStart)
+    learner = get_learner(start.learner)
+    params = params_of(learner.params_type, dict(start.params))
+    return [d.turn for d in events if isinstance(d, ev.Decision)
+            and learner.divergences(d, params)]
+
+
+def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = "A",
+                 name_b: str = "B") -> DiffResult:
+    """Compare two recordings of the same inputs (e.g. a file and its replay)."""
+    _start_of(a, name_a)
+    _start_of(b, name_b)
+    ia, ib = _inputs(a), _inputs(b)
+    for x, y in zip(ia, ib, strict=False):
+        if x != y:
+            raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: they differ "
+                             f"at turn {x.turn} ({ev.kind_of(type(x))} vs "
+                             f"{ev.kind_of(type(y))})")
+    if len(ia) != len(ib):
+        raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: {len(ia)} vs "
+                         f"{len(ib)} input events")
+    da = [d for d in a if isinstance(d, ev.Decision)]
+    db = [d for d in b if isinstance(d, ev.Decision)]
+    first_choice = next((x.turn for x, y in zip(da, db, strict=False)
+                         if {k: c.action for k, c in x.blocks.items()}
+                         != {k: c.action for k, c in y.blocks.items()}
+                         or (x.motion, x.speech) != (y.motion, y.speech)), None)
+    va, vb = _divergent_turns(a), _divergent_turns(b)
+    return DiffResult(
+        a=name_a, b=name_b, turns=sum(isinstance(e, ev.Reward) for e in a),
+        first_choice_difference=first_choice,
+        first_divergence_a=va[0] if va else None, first_divergence_b=vb[0] if vb else None,
+        divergences_a=len(va), divergences_b=len(vb),
+        splits_a=_splits(a), splits_b=_splits(b), final=compare_final(a, b))
+
+
+def diff_files(a: str | Path, b: str | Path) -> DiffResult:
+    ta, _ = _read_timed(a)
+    tb, _ = _read_timed(b)
+    return diff_streams([e for e, _ in ta], [e for e, _ in tb], name_a=str(a), name_b=str(b))
