@@ -101,8 +101,8 @@ class Lexicon(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     #: ``english_templates[kind][particle]``: sentences with ``{w}`` for the phrase.
     english_templates: dict[EnglishKind, dict[Name, tuple[str, ...]]]
 
-    def __hash__(self) -> int:  # dict fields make the generated hash fail; identity will do
-        return id(self)
+    def __hash__(self) -> int:  # dict fields make the generated hash fail
+        return hash(msgspec.json.encode(self))
 
 
 class Parse(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

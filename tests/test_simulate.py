@@ -158,7 +158,12 @@ def _ka_learned_turn(stream: Sequence[TimedEvent]) -> int | None:
 
 
 def test_tightening_learns_ka_sooner_than_patient() -> None:
-    """Sec. III-D-3 (S1 vs S9), over 20 seeds, 300 turns each (median turn to criterion)."""
+    """Sec. III-D-3 (S1 vs S9), over 20 seeds, 300 turns each (median turn to criterion).
+
+    Holds in every block of 20 seeds tried (0-199), but see the personas: the advantage
+    comes with S1's profile of few No-utterances early, not from the reward change as
+    such (the same No-ratios without tightening learn as fast).
+    """
     never = 10**6
     reach: dict[str, list[int]] = {}
     for name in ("tightening", "patient"):
