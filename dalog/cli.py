@@ -123,9 +123,9 @@ def recover(
 
 def _register_commands() -> None:
     """Commands that live in ``dalog.commands`` (each module has ``register(app)``)."""
-    from dalog.commands import record, replay
+    from dalog.commands import record, replay, simulate
 
-    for module in (record, replay):
+    for module in (record, simulate, replay):
         module.register(app)
 
 

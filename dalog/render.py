@@ -16,6 +16,15 @@ def _fmt_p(p: float) -> str:
     return f"{p:.3f}"
 
 
+def _brief(value: object) -> str:
+    """A metadata value in a line: scalars as JSON, nested maps and lists elided."""
+    if isinstance(value, dict):
+        return "{...}" if value else "{}"
+    if isinstance(value, list):
+        return "[...]" if value else "[]"
+    return json.dumps(value)
+
+
 def info_renderable(info: RecordingInfo) -> Group:
     """``dalog info`` of one recording."""
     head = Table.grid(padding=(0, 2))
@@ -38,7 +47,8 @@ def info_renderable(info: RecordingInfo) -> Group:
                      f"words {', '.join(s.world.words)}; "
                      f"particles {', '.join(s.world.particles)}")
         if s.metadata:
-            head.add_row("metadata", json.dumps(s.metadata, sort_keys=True))
+            head.add_row("metadata", ", ".join(
+                f"{k}={_brief(v)}" for k, v in sorted(s.metadata.items())))
         head.add_row("dalog", f"{s.dalog_version} (schema v{s.schema_version})")
     head.add_row("turns", str(info.turns))
     head.add_row("ended", info.end_reason or "-")
