@@ -1,0 +1,99 @@
+"""The paper's learners as pure reducers, and their registry.
+
+>>> from dalog.learners import get, make_start
+>>> learner = get("stepwise")
+>>> state = learner.init(make_start("stepwise", None, seed=1, world=None, participant="p1"))
+
+``get(name)`` returns the learner, ``names()`` the registered names. ``make_start`` builds
+the SessionStart event of a session (seq 0, turn 0, every parameter spelled out).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Final
+
+import dalog
+from dalog.errors import ParameterError
+from dalog.events import SessionStart, World
+from dalog.learners.base import Learner
+from dalog.learners.params import (
+    CommonParams,
+    StepwiseParams,
+    SwitchingParams,
+    params_from_mapping,
+    params_of,
+    parse_set,
+    to_dict,
+)
+from dalog.learners.stepwise import STEPWISE, Stepwise, StepwiseState
+from dalog.learners.switching import SWITCHING, Switching, SwitchingState
+from dalog.world import default_world
+
+_REGISTRY: Final[dict[str, Learner[Any]]] = {
+    SWITCHING.name: SWITCHING,
+    STEPWISE.name: STEPWISE,
+}
+
+
+def names() -> tuple[str, ...]:
+    """Names of the registered learners."""
+    return tuple(_REGISTRY)
+
+
+def get(name: str) -> Learner[Any]:
+    """The learner registered as ``name``; ParameterError listing the valid names."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ParameterError(
+            f"unknown learner '{name}': valid learners are {', '.join(_REGISTRY)}"
+        ) from None
+
+
+def make_start(learner: str, params: CommonParams | Mapping[str, object] | None, seed: int,
+               world: World | None, participant: str, **kw: Any) -> SessionStart:
+    """The SessionStart of a session: seq 0, turn 0, every parameter of ``learner``.
+
+    ``params``: a params Struct of that learner, a mapping of overrides (str values are
+    converted), or None for the defaults. ``world``: None for the default world. ``kw``:
+    the other SessionStart fields (experiment, operator, lexicon, metadata).
+    """
+    ptype = get(learner).params_type
+    if params is None:
+        p: CommonParams = ptype()
+    elif isinstance(params, CommonParams):
+        if type(params) is not ptype:
+            raise ParameterError(
+                f"parameters {type(params).__name__} are not those of learner '{learner}' "
+                f"({ptype.__name__})")
+        p = params
+    else:
+        p = params_of(ptype, params)
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63:
+        raise ParameterError(f"seed = {seed!r} is out of range: allowed integers in [0, 2**63)")
+    return SessionStart(
+        seq=0, turn=0, learner=learner, params=p.to_dict(), seed=seed,
+        world=default_world() if world is None else world, participant=participant,
+        dalog_version=dalog.__version__, **kw)
+
+
+__all__ = [
+    "STEPWISE",
+    "SWITCHING",
+    "CommonParams",
+    "Learner",
+    "Stepwise",
+    "StepwiseParams",
+    "StepwiseState",
+    "Switching",
+    "SwitchingParams",
+    "SwitchingState",
+    "get",
+    "make_start",
+    "names",
+    "params_from_mapping",
+    "params_of",
+    "parse_set",
+    "to_dict",
+]
