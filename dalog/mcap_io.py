@@ -1,0 +1,1089 @@
+"""The MCAP adapter: the only module of dalog that reads or writes the MCAP format.
+
+A recording is a typed MCAP file, one event per message:
+
+* one channel per event type, on the topic of :data:`dalog.events.TOPICS`. SessionStart and
+  SessionEnd share ``/session`` on two channels, one schema each: an MCAP channel has exactly
+  one schema, and a message is validated by the schema name of its channel, so a shared
+  channel would need a union schema that :mod:`dalog.codec` does not have;
+* schema encoding ``jsonschema`` (:func:`dalog.codec.schema_bytes`) named ``dalog.<Type>``;
+  message encoding ``json`` (:func:`dalog.codec.encode`); channels and schemas are
+  registered on the first event of each type;
+* log time = publish time = the ``log_time_ns`` given to :meth:`RecordingWriter.write`;
+  the MCAP ``sequence`` field holds ``seq`` modulo 2**32 (the event's ``seq`` is the truth);
+* header profile ``dalog`` (a custom profile: "the channels follow dalog's conventions";
+  readers of other tools ignore it), library ``dalog <version> (mcap-python/<version>)``;
+* the SessionStart is repeated as a metadata record :data:`SESSION_METADATA` so that generic
+  tools (``mcap info``, viewers) show who, which learner, which parameters.
+
+Two writing modes:
+
+* ``durable`` (live sessions): *unchunked*, flushed to the OS after every message
+  (``os.fsync`` too with ``fsync=True``). A process killed by SIGKILL loses at most the
+  message being written. Unchunked because a flushed chunk per message is 4.5x slower
+  (measured with mcap 1.6: 257k vs 56k messages/s raw, 22k/s with zstd) and 1.65x bigger
+  (chunk record, message index and chunk index per message), and it gains nothing: a live
+  file is small and is read linearly. :func:`recover` (or any bulk re-write) adds the index.
+* ``bulk`` (derived or simulated files): zstd chunks of :data:`BULK_CHUNK_SIZE`, every index.
+
+Ctrl-C: while a writer is open in the main thread under Python's default SIGINT handler, a
+SIGINT that lands inside :meth:`RecordingWriter.write` or :meth:`~RecordingWriter.close` is
+deferred until that message (or the summary) is complete, then raised as usual: the mcap
+writer is never left with half a record, so the ``with`` block still finishes the file.
+
+Reading does not use mcap's readers (pure Python, about 160k messages/s, and they return
+short data for a truncated record instead of failing). It is a tight parser of the MCAP
+records in memory (:func:`struct.unpack_from`, zstd/lz4 decompression, chunk CRCs checked)
+that yields only records that are complete, in file order (= write order), validating every
+message by msgspec decoding into the type named by its channel's schema. Any problem with a
+file is a :class:`~dalog.errors.FileFormatError` naming the file, topic and byte offset; an
+unfinished file (no footer, truncated tail) gives one :class:`UnfinishedRecordingWarning`
+and every complete message.
+"""
+
+from __future__ import annotations
+
+import functools
+import operator
+import os
+import re
+import secrets
+import signal
+import struct
+import threading
+import types
+import typing
+import warnings
+import zlib
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import (
+    IO,
+    Annotated,
+    Any,
+    Final,
+    Literal,
+    NamedTuple,
+    Self,
+    cast,
+    get_args,
+    get_origin,
+)
+
+import msgspec
+import zstandard
+from mcap.writer import CompressionType, IndexType, Writer
+
+from dalog import __version__, codec
+from dalog import events as ev
+from dalog.errors import (
+    DalogError,
+    FileFormatError,
+    OutputExistsError,
+    ParameterError,
+    ProtocolError,
+)
+
+try:
+    import lz4.frame as _lz4_frame  # type: ignore[import-untyped]
+except ImportError:  # pragma: no cover - lz4 is a dependency of mcap's extras only
+    _lz4_frame = None
+
+try:
+    from mcap.writer import __version__ as _mcap_version
+except ImportError:  # pragma: no cover
+    _mcap_version = "unknown"
+
+__all__ = [
+    "BULK_CHUNK_SIZE",
+    "PROFILE",
+    "SESSION_METADATA",
+    "EventValidationError",
+    "Message",
+    "Mode",
+    "Recording",
+    "RecordingWriter",
+    "RecoverReport",
+    "SeqOrderError",
+    "UnfinishedRecordingWarning",
+    "WriterClosedError",
+    "open_recording",
+    "read_events",
+    "read_messages",
+    "recover",
+    "session_start",
+    "write_recording",
+]
+
+Mode = Literal["durable", "bulk"]
+Source = str | os.PathLike[str] | IO[bytes]
+Target = str | os.PathLike[str] | IO[bytes]
+
+PROFILE: Final = "dalog"
+LIBRARY: Final = f"dalog {__version__} (mcap-python/{_mcap_version})"
+SESSION_METADATA: Final = "dalog.session"
+SCHEMA_ENCODING: Final = "jsonschema"
+MESSAGE_ENCODING: Final = "json"
+#: Uncompressed chunk size of bulk files (mcap's default).
+BULK_CHUNK_SIZE: Final = 1024 * 1024
+#: Largest uncompressed chunk the reader accepts (a corrupt size must not exhaust memory).
+MAX_CHUNK_SIZE: Final = 2**31
+
+# ------------------------------------------------------------------------------ errors
+
+
+class DalogWarning(UserWarning):
+    """Root of dalog's warnings."""
+
+
+class UnfinishedRecordingWarning(DalogWarning):
+    """A recording has no footer (a crash or a truncated copy); its complete messages are read."""
+
+
+class SeqOrderError(ProtocolError, ValueError):
+    """An event's ``seq`` does not strictly increase in write order."""
+
+
+class EventValidationError(DalogError, ValueError):
+    """An event (or its log time) cannot be written: the reader would reject it."""
+
+
+class WriterClosedError(DalogError):
+    """A write to a recording writer that is closed."""
+
+
+# ------------------------------------------------------------------------------ Ctrl-C
+
+
+class _SigintGuard:
+    """Defers SIGINT while the main thread is inside a write, then raises KeyboardInterrupt.
+
+    Installed only over Python's default SIGINT handler (a program with its own handler keeps
+    it), from the first open writer in the main thread to the last one closed.
+    """
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending = False
+        self.users = 0
+        self.installed = False
+        self.main_ident: int | None = threading.main_thread().ident
+
+    def acquire(self) -> bool:
+        """Called by a writer on open; True if this thread's writes are to be guarded."""
+        if threading.get_ident() != self.main_ident:
+            return False
+        if self.users == 0 and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            signal.signal(signal.SIGINT, self._handle)
+            self.installed = True
+        self.users += 1
+        return True
+
+    def release(self) -> None:
+        self.users -= 1
+        if self.users == 0 and self.installed:
+            if signal.getsignal(signal.SIGINT) == self._handle:
+                signal.signal(signal.SIGINT, signal.default_int_handler)
+            self.installed = False
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.depth > 0:
+            self.pending = True
+        else:
+            raise KeyboardInterrupt
+
+    def leave(self) -> None:
+        self.depth -= 1
+        if self.depth == 0 and self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
+_GUARD: Final = _SigintGuard()
+
+
+# ------------------------------------------------------------------------------ decoding
+#
+# msgspec checks a ``Meta(pattern=...)`` by calling ``re.Pattern.search`` on every string:
+# for dalog's name-keyed maps that is 70% of decoding (QSnapshot: 71k/s validated, 266k/s
+# without the patterns). A fast decoder decodes into a mirror of the event's types that has
+# every constraint but the patterns, checks the patterns with the same regexes behind a
+# cache of the names already seen (a session uses a few dozen), and builds the real Structs.
+# Whenever the fast path rejects a message, the real validating decoder decides (and gives
+# msgspec's own error message), so the fast path can only be faster, never more lenient.
+# tests/test_mcap_roundtrip.py checks that both agree on valid and on corrupted messages.
+
+Conv = Callable[[Any], Any]
+
+
+class _PatternMismatch(Exception):
+    """Internal: a string fails a pattern in the fast path (the real decoder then decides)."""
+
+
+_NAME_CACHE_LIMIT: Final = 4096
+
+
+class _Pattern:
+    """Checks strings against the patterns of one Meta, remembering the ones that match."""
+
+    def __init__(self, patterns: tuple[str, ...]) -> None:
+        self.regexes = [re.compile(p) for p in patterns]
+        self.ok: set[str] = set()
+
+    def one(self, value: str) -> str:
+        if value not in self.ok:
+            for regex in self.regexes:
+                if regex.search(value) is None:
+                    raise _PatternMismatch(value)
+            if len(self.ok) < _NAME_CACHE_LIMIT:
+                self.ok.add(value)
+        return value
+
+    def many(self, values: Iterable[str]) -> None:
+        """Check every string (a dict checks its keys)."""
+        if not self.ok.issuperset(values):
+            for value in values:
+                self.one(value)
+
+
+def _without_pattern(meta: msgspec.Meta) -> msgspec.Meta | None:
+    kwargs = {k: getattr(meta, k) for k in (
+        "gt", "ge", "lt", "le", "multiple_of", "min_length", "max_length", "tz", "title",
+        "description", "examples", "extra_json_schema", "extra") if getattr(meta, k) is not None}
+    return msgspec.Meta(**kwargs) if kwargs else None
+
+
+class _Plan(NamedTuple):
+    """How to decode one type fast: the mirror type, and how to turn its value into the real
+    one (``conv`` None: nothing to do; ``inplace``: conv only checks and returns its input;
+    ``pattern``: the type is a pattern-constrained string)."""
+
+    mirror: Any
+    conv: Conv | None = None
+    inplace: bool = True
+    pattern: _Pattern | None = None
+
+
+class _Mirror:
+    """Builds mirror types (patterns removed) and converters back to the real types."""
+
+    def __init__(self) -> None:
+        self.structs: dict[type[msgspec.Struct], _Plan] = {}
+        self.patterns: dict[tuple[str, ...], _Pattern] = {}
+
+    def relax(self, tp: Any) -> _Plan:
+        origin, args = get_origin(tp), get_args(tp)
+        if origin is Annotated:
+            return self._annotated(tp, args[0], list(args[1:]))
+        if origin is typing.Union or origin is types.UnionType:
+            return self._union(tp, args)
+        if origin is dict:
+            return self._dict(tp, self.relax(args[0]), self.relax(args[1]))
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            return self._fixed_tuple(tp, args)
+        if origin in (tuple, list, set, frozenset):
+            return self._collection(tp, origin, self.relax(args[0]))
+        if isinstance(tp, type) and issubclass(tp, msgspec.Struct):
+            return self.struct(tp)
+        return _Plan(tp)
+
+    def _annotated(self, tp: Any, base: Any, metas: list[Any]) -> _Plan:
+        patterns = tuple(m.pattern for m in metas
+                         if isinstance(m, msgspec.Meta) and m.pattern is not None)
+        inner = self.relax(base)
+        if not patterns:
+            if inner.conv is None:
+                return _Plan(tp)
+            return inner._replace(mirror=Annotated[(inner.mirror, *metas)], pattern=None)
+        if inner.conv is not None:  # pragma: no cover - msgspec allows patterns on str only
+            raise TypeError(f"pattern on a non-string type {tp!r}")
+        kept = [k for k in (_without_pattern(m) if isinstance(m, msgspec.Meta) else m
+                            for m in metas) if k is not None]
+        pattern = self.patterns.get(patterns)
+        if pattern is None:
+            pattern = self.patterns[patterns] = _Pattern(patterns)
+        mirror = Annotated[(inner.mirror, *kept)] if kept else inner.mirror
+        return _Plan(mirror, pattern.one, True, pattern)
+
+    def _union(self, tp: Any, args: tuple[Any, ...]) -> _Plan:
+        members = [self.relax(a) for a in args]
+        if all(m.conv is None for m in members):
+            return _Plan(tp)
+        table: dict[type, Conv] = {}
+        for member in members:
+            if member.conv is not None:
+                base = member.mirror
+                if get_origin(base) is Annotated:
+                    base = get_args(base)[0]
+                runtime = get_origin(base) or base
+                if not isinstance(runtime, type) or runtime in table:  # pragma: no cover
+                    raise TypeError(f"cannot dispatch the union {tp!r}")
+                table[runtime] = member.conv
+
+        def union_conv(value: Any) -> Any:
+            conv = table.get(type(value))
+            return value if conv is None else conv(value)
+
+        mirror = functools.reduce(operator.or_, (m.mirror for m in members))
+        return _Plan(mirror, union_conv, all(m.inplace for m in members))
+
+    def _dict(self, tp: Any, key: _Plan, value: _Plan) -> _Plan:
+        if key.conv is None and value.conv is None:
+            return _Plan(tp)
+        mirror = types.GenericAlias(dict, (key.mirror, value.mirror))
+        if key.conv is not None and key.pattern is None:  # pragma: no cover - not in dalog
+            raise TypeError(f"unsupported key type in {tp!r}")
+        kpat, vconv = key.pattern, value.conv
+        if vconv is None:
+            assert kpat is not None
+            many = kpat.many
+
+            def check_keys(d: dict[str, Any]) -> dict[str, Any]:
+                many(d)
+                return d
+
+            return _Plan(mirror, check_keys)
+        if value.inplace:
+            def check_items(d: dict[Any, Any]) -> dict[Any, Any]:
+                if kpat is not None:
+                    kpat.many(d)
+                for v in d.values():
+                    vconv(v)
+                return d
+
+            return _Plan(mirror, check_items)
+
+        def rebuild(d: dict[Any, Any]) -> dict[Any, Any]:
+            if kpat is not None:
+                kpat.many(d)
+            return {k: vconv(v) for k, v in d.items()}
+
+        return _Plan(mirror, rebuild, False)
+
+    def _fixed_tuple(self, tp: Any, args: tuple[Any, ...]) -> _Plan:
+        items = [self.relax(a) for a in args]
+        if all(i.conv is None for i in items):
+            return _Plan(tp)
+        convs = [i.conv for i in items]
+
+        def tuple_conv(value: tuple[Any, ...]) -> tuple[Any, ...]:
+            return tuple(v if c is None else c(v) for v, c in zip(value, convs, strict=True))
+
+        mirror = types.GenericAlias(tuple, tuple(i.mirror for i in items))
+        return _Plan(mirror, tuple_conv, False)
+
+    def _collection(self, tp: Any, origin: Any, item: _Plan) -> _Plan:
+        if item.conv is None:
+            return _Plan(tp)
+        mirror = types.GenericAlias(origin, (item.mirror, ...) if origin is tuple
+                                    else (item.mirror,))
+        if item.pattern is not None:
+            many = item.pattern.many
+
+            def check_strings(value: Any) -> Any:
+                many(value)
+                return value
+
+            return _Plan(mirror, check_strings)
+        iconv = item.conv
+        if item.inplace:
+            def check_each(value: Any) -> Any:
+                for v in value:
+                    iconv(v)
+                return value
+
+            return _Plan(mirror, check_each)
+        return _Plan(mirror, lambda value: origin(iconv(v) for v in value), False)
+
+    def struct(self, cls: type[msgspec.Struct]) -> _Plan:
+        known = self.structs.get(cls)
+        if known is not None:
+            return known
+        config = cls.__struct_config__
+        fields: list[tuple[str, Any] | tuple[str, Any, Any]] = []
+        convs: dict[str, Conv] = {}
+        rename: dict[str, str] = {}
+        for f in msgspec.structs.fields(cls):
+            plan = self.relax(f.type)
+            if f.default_factory is not msgspec.NODEFAULT:
+                factory = msgspec.field(default_factory=f.default_factory)
+                fields.append((f.name, plan.mirror, factory))
+            elif f.default is not msgspec.NODEFAULT:
+                fields.append((f.name, plan.mirror, f.default))
+            else:
+                fields.append((f.name, plan.mirror))
+            if plan.conv is not None:
+                convs[f.name] = plan.conv
+            if f.encode_name != f.name:
+                rename[f.name] = f.encode_name
+        if not convs:
+            self.structs[cls] = _Plan(cls)
+            return self.structs[cls]
+        mirror_cls = msgspec.defstruct(
+            f"Mirror{cls.__name__}", fields, kw_only=True, frozen=True, tag=config.tag,
+            tag_field=config.tag_field, forbid_unknown_fields=config.forbid_unknown_fields,
+            array_like=config.array_like, rename=rename or None, module=__name__)
+        # One generated function per Struct: ``cls(a=m.a, b=conv_b(m.b), ...)`` (the field
+        # names are the Struct's own identifiers); twice as fast as a generic loop.
+        args = ", ".join(f"{f}=_c_{f}(m.{f})" if f in convs else f"{f}=m.{f}"
+                         for f in cls.__struct_fields__)
+        namespace: dict[str, Any] = {"_cls": cls, **{f"_c_{f}": c for f, c in convs.items()}}
+        exec(f"def struct_conv(m):\n    return _cls({args})\n", namespace)
+        self.structs[cls] = _Plan(mirror_cls, namespace["struct_conv"], False)
+        return self.structs[cls]
+
+
+_MIRROR: Final = _Mirror()
+
+
+@functools.cache
+def fast_decoder(cls: type[ev.Event]) -> Callable[[bytes], ev.Event]:
+    """A decoder of one event type that accepts and returns exactly what
+    :func:`dalog.codec.decoder_for` does (same errors too), about 2.5x faster on events
+    with name-keyed maps."""
+    real = codec.decoder_for(cls).decode
+    mirror, conv, _, _ = _MIRROR.struct(cls)
+    if conv is None:
+        return real
+    fast = msgspec.json.Decoder(mirror).decode
+
+    def decode(data: bytes) -> ev.Event:
+        try:
+            event: ev.Event = conv(fast(data))
+        except (msgspec.DecodeError, _PatternMismatch):
+            event = real(data)  # raises msgspec's error (or, if the fast path erred, decides)
+        return event
+
+    return decode
+
+
+# ------------------------------------------------------------------------------ writing
+
+
+def _name_of(target: object) -> str:
+    if isinstance(target, str | os.PathLike):
+        return os.fspath(target)
+    name = getattr(target, "name", None)
+    return name if isinstance(name, str) else "<stream>"
+
+
+def _session_metadata(event: ev.SessionStart) -> dict[str, str]:
+    """The string map of the ``dalog.session`` metadata record."""
+    return {
+        "learner": event.learner,
+        "participant": event.participant,
+        "seed": str(event.seed),
+        "experiment": event.experiment,
+        "operator": event.operator,
+        "lexicon": event.lexicon,
+        "world": event.world.name,
+        "dalog_version": event.dalog_version,
+        "schema_version": str(event.schema_version),
+        "params": msgspec.json.encode(event.params, order="sorted").decode(),
+        "metadata": msgspec.json.encode(event.metadata, order="sorted").decode(),
+    }
+
+
+class RecordingWriter:
+    """Writes events to a new MCAP recording (see the module doc for the layout and modes).
+
+    ``target`` is a path (created; an existing file is an :class:`OutputExistsError` unless
+    ``overwrite``) or a binary stream (left open on close). Every event is validated against
+    its schema before it is written (``validate=False`` skips this, for trusted producers
+    only): a file that dalog cannot read back is never written.
+    """
+
+    def __init__(
+        self,
+        target: Target,
+        *,
+        mode: Mode,
+        fsync: bool = False,
+        overwrite: bool = False,
+        validate: bool = True,
+    ) -> None:
+        if mode not in ("durable", "bulk"):
+            raise ParameterError(f"unknown recording mode {mode!r} (durable or bulk)")
+        self.name = _name_of(target)
+        self.mode: Final[Mode] = mode
+        self._fsync = fsync
+        self._validate = validate
+        self._closed = False
+        self._channels: dict[type[ev.Event], int] = {}
+        self._last_seq = -1
+        self.messages_written = 0
+        if isinstance(target, str | os.PathLike):
+            try:
+                stream: IO[bytes] = open(target, "wb" if overwrite else "xb")  # noqa: SIM115
+            except FileExistsError:
+                raise OutputExistsError(
+                    f"{self.name}: file exists; refusing to overwrite it") from None
+            self._owns_stream = True
+        else:
+            stream = target
+            self._owns_stream = False
+        self._stream = stream
+        try:
+            self._fileno = stream.fileno() if fsync else -1
+            if mode == "durable":
+                self._mcap = Writer(stream, use_chunking=False,
+                                    compression=CompressionType.NONE,
+                                    index_types=IndexType.ALL)
+            else:
+                self._mcap = Writer(stream, chunk_size=BULK_CHUNK_SIZE,
+                                    compression=CompressionType.ZSTD,
+                                    index_types=IndexType.ALL)
+            self._mcap.start(profile=PROFILE, library=LIBRARY)
+            if mode == "durable":
+                self._sync()
+        except BaseException:
+            if self._owns_stream:
+                stream.close()
+            raise
+        self._guarded = _GUARD.acquire()
+
+    def _sync(self) -> None:
+        self._mcap.flush()  # type: ignore[no-untyped-call]
+        if self._fsync:
+            os.fsync(self._fileno)
+
+    def _register(self, cls: type[ev.Event]) -> int:
+        schema_id: int = self._mcap.register_schema(
+            name=ev.schema_name(cls), encoding=SCHEMA_ENCODING, data=codec.schema_bytes(cls))
+        channel_id: int = self._mcap.register_channel(
+            topic=ev.TOPICS[cls], message_encoding=MESSAGE_ENCODING, schema_id=schema_id)
+        self._channels[cls] = channel_id
+        return channel_id
+
+    def write(self, event: ev.Event, log_time_ns: int) -> None:
+        """Append one event logged at ``log_time_ns`` (ns, 0 <= t < 2**64)."""
+        if self._closed:
+            raise WriterClosedError(f"{self.name}: write after the recording was closed")
+        cls = type(event)
+        if cls not in ev.TOPICS:
+            raise EventValidationError(f"{self.name}: {cls.__name__} is not a dalog event type")
+        seq = event.seq
+        if seq <= self._last_seq:
+            raise SeqOrderError(
+                f"{self.name}: seq {seq} after seq {self._last_seq} (must strictly increase)")
+        if type(log_time_ns) is not int or not 0 <= log_time_ns < 2**64:
+            raise EventValidationError(
+                f"{self.name}: seq {seq}: log time {log_time_ns!r} is not an int in [0, 2**64)")
+        data = codec.encode(event)
+        if self._validate:
+            try:
+                fast_decoder(cls)(data)
+            except msgspec.DecodeError as exc:
+                raise EventValidationError(
+                    f"{self.name}: seq {seq}: {ev.schema_name(cls)} fails its schema: {exc}"
+                ) from None
+        guarded = self._guarded and threading.get_ident() == _GUARD.main_ident
+        if guarded:
+            _GUARD.depth += 1
+        try:
+            channel = self._channels.get(cls)
+            if channel is None:
+                channel = self._register(cls)
+            self._mcap.add_message(channel, log_time_ns, data, log_time_ns, seq & 0xFFFFFFFF)
+            if cls is ev.SessionStart:
+                assert isinstance(event, ev.SessionStart)
+                self._mcap.add_metadata(SESSION_METADATA, _session_metadata(event))
+            if self.mode == "durable":
+                self._sync()
+            self._last_seq = seq
+            self.messages_written += 1
+        finally:
+            if guarded:
+                _GUARD.leave()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self) -> None:
+        """Finish the file (summary, index, footer); closing again does nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        guarded = self._guarded and threading.get_ident() == _GUARD.main_ident
+        if guarded:
+            _GUARD.depth += 1
+        try:
+            self._mcap.finish()  # type: ignore[no-untyped-call]
+            # finish() does not flush a BufferedWriter that mcap wrapped around a raw stream
+            self._mcap.flush()  # type: ignore[no-untyped-call]
+            if self._fsync:
+                os.fsync(self._fileno)
+        finally:
+            try:
+                if self._owns_stream:
+                    self._stream.close()
+            finally:
+                if self._guarded:
+                    _GUARD.release()
+                if guarded:
+                    _GUARD.leave()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def write_recording(
+    path: Target,
+    messages: Iterable[tuple[ev.Event, int]],
+    mode: Mode = "bulk",
+    overwrite: bool = False,
+) -> int:
+    """Write ``(event, log_time_ns)`` pairs to a new recording; returns how many."""
+    with RecordingWriter(path, mode=mode, overwrite=overwrite) as writer:
+        for event, log_time_ns in messages:
+            writer.write(event, log_time_ns)
+        return writer.messages_written
+
+
+# ------------------------------------------------------------------------------ reading
+
+MAGIC: Final = b"\x89MCAP0\r\n"
+_OP_HEADER: Final = 0x01
+_OP_FOOTER: Final = 0x02
+_OP_SCHEMA: Final = 0x03
+_OP_CHANNEL: Final = 0x04
+_OP_MESSAGE: Final = 0x05
+_OP_CHUNK: Final = 0x06
+_OP_METADATA: Final = 0x0C
+_OP_DATA_END: Final = 0x0F
+_FOOTER_RECORD: Final = 9 + 20
+
+_REC: Final = struct.Struct("<BQ").unpack_from
+_MSG: Final = struct.Struct("<HIQ").unpack_from  # channel id, sequence, log time
+_CHUNK: Final = struct.Struct("<QQQII").unpack_from  # start, end, size, crc, compression len
+_U16: Final = struct.Struct("<H").unpack_from
+_U16x2: Final = struct.Struct("<HH").unpack_from
+_U32: Final = struct.Struct("<I").unpack_from
+_U64: Final = struct.Struct("<Q").unpack_from
+
+
+class Message(NamedTuple):
+    """One message of a recording: the typed event, its topic, its log time."""
+
+    event: ev.Event
+    topic: str
+    log_time_ns: int
+
+
+class _Corrupt(Exception):
+    """Internal: a malformed record; converted to FileFormatError with the file and offset."""
+
+
+def _string(buf: bytes, pos: int, end: int) -> tuple[str, int]:
+    if pos + 4 > end:
+        raise _Corrupt("string length past the end of its record")
+    (n,) = _U32(buf, pos)
+    pos += 4
+    if pos + n > end:
+        raise _Corrupt("string past the end of its record")
+    try:
+        return buf[pos:pos + n].decode(), pos + n
+    except UnicodeDecodeError:
+        raise _Corrupt("string is not UTF-8") from None
+
+
+def _string_map(buf: bytes, pos: int, end: int) -> tuple[dict[str, str], int]:
+    if pos + 4 > end:
+        raise _Corrupt("map length past the end of its record")
+    (n,) = _U32(buf, pos)
+    pos += 4
+    stop = pos + n
+    if stop > end:
+        raise _Corrupt("map past the end of its record")
+    out: dict[str, str] = {}
+    while pos < stop:
+        key, pos = _string(buf, pos, stop)
+        out[key], pos = _string(buf, pos, stop)
+    return out, stop
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if size > MAX_CHUNK_SIZE:
+        raise _Corrupt(f"chunk claims {size} uncompressed bytes")
+    if compression == "":
+        return data
+    if compression == "zstd":
+        try:
+            declared = zstandard.frame_content_size(data)
+            if declared >= 0 and declared != size:
+                raise _Corrupt(f"zstd frame holds {declared} bytes, chunk says {size}")
+            out: bytes = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+        except (zstandard.ZstdError, MemoryError) as exc:
+            raise _Corrupt(f"zstd: {exc}") from None
+        return out
+    if compression == "lz4":
+        if _lz4_frame is None:  # pragma: no cover
+            raise _Corrupt("lz4 chunk but the lz4 module is not installed")
+        try:
+            lz4_out: bytes = _lz4_frame.decompress(data)
+        except (RuntimeError, ValueError, MemoryError) as exc:
+            raise _Corrupt(f"lz4: {exc}") from None
+        return lz4_out
+    raise _Corrupt(f"unsupported chunk compression {compression!r}")
+
+
+class _Channel(NamedTuple):
+    topic: str
+    decode: Callable[[bytes], Any]
+    schema: str
+
+
+class Recording:
+    """A recording opened for reading (the whole file is read into memory).
+
+    ``finished``: the file ends with a footer. ``trailing_bytes``: bytes after the last
+    complete record of an unfinished file (unreadable, dropped), 0 for a finished one.
+    """
+
+    def __init__(self, name: str, data: bytes) -> None:
+        self.name = name
+        self._buf = data
+        self.size = len(data)
+        self.finished, self._end, complete = self._structure()
+        self.trailing_bytes = self.size - complete
+        self.profile, self.library = self._header()
+
+    def _error(self, what: str, offset: int | None = None, topic: str | None = None,
+               chunk: int | None = None) -> FileFormatError:
+        where = [self.name]
+        if topic is not None:
+            where.append(f"topic {topic}")
+        if chunk is not None:
+            where.append(f"chunk at byte {chunk}, record at byte {offset} of its data")
+        elif offset is not None:
+            where.append(f"byte {offset}")
+        return FileFormatError(f"{': '.join(where)}: {what}")
+
+    def _structure(self) -> tuple[bool, int, int]:
+        """(finished, where the records before the footer end, end of the readable bytes)."""
+        buf, n = self._buf, len(self._buf)
+        if n == 0:
+            raise self._error("empty file, not an MCAP recording")
+        if buf[:8] != MAGIC:
+            if n < 8 and MAGIC.startswith(buf):
+                raise self._error(f"only {n} bytes, not a complete MCAP recording")
+            raise self._error("not an MCAP file (bad magic)", 0)
+        if (n >= 8 + 9 + _FOOTER_RECORD + 8 and buf[-8:] == MAGIC
+                and _REC(buf, n - 8 - _FOOTER_RECORD) == (_OP_FOOTER, 20)):
+            return True, n - 8 - _FOOTER_RECORD, n
+        # Unfinished: hop over the top-level records to the last complete one.
+        pos = 8
+        while pos + 9 <= n:
+            op, length = _REC(buf, pos)
+            end = pos + 9 + length
+            if end > n:
+                break
+            if op == _OP_FOOTER:  # a footer with no (or a damaged) magic after it
+                return False, pos, end
+            pos = end
+        return False, pos, pos
+
+    def _header(self) -> tuple[str, str]:
+        buf = self._buf
+        if self._end < 8 + 9:
+            return "", ""  # an unfinished file cut within its header
+        op, length = _REC(buf, 8)
+        if op != _OP_HEADER:
+            raise self._error(f"first record has opcode {op:#04x}, not a header", 8)
+        try:
+            profile, pos = _string(buf, 17, 17 + length)
+            library, _ = _string(buf, pos, 17 + length)
+        except _Corrupt as exc:
+            raise self._error(f"bad header: {exc}", 8) from None
+        return profile, library
+
+    def _warn_unfinished(self) -> None:
+        warnings.warn(
+            UnfinishedRecordingWarning(
+                f"{self.name}: unfinished recording (no footer); {self.trailing_bytes} "
+                f"trailing bytes unreadable, every complete message is read"),
+            stacklevel=3)
+
+    def messages(self, *, warn: bool = True) -> Iterator[Message]:
+        """Every message in write order (one warning first if the file is unfinished)."""
+        if warn and not self.finished:
+            self._warn_unfinished()
+        return cast(Iterator[Message], self._messages(True))
+
+    def events(self, *, warn: bool = True) -> Iterator[ev.Event]:
+        """Every event in write order (one warning first if the file is unfinished)."""
+        if warn and not self.finished:
+            self._warn_unfinished()
+        return cast(Iterator[ev.Event], self._messages(False))
+
+    def metadata(self) -> list[tuple[str, dict[str, str]]]:
+        """The metadata records (name, values) in file order."""
+        buf, stop, pos = self._buf, self._end, 8
+        out: list[tuple[str, dict[str, str]]] = []
+        while pos + 9 <= stop:
+            op, length = _REC(buf, pos)
+            end = pos + 9 + length
+            if end > stop:
+                raise self._error("record extends past the end of the data", pos)
+            if op == _OP_METADATA:
+                try:
+                    name, p = _string(buf, pos + 9, end)
+                    values, _ = _string_map(buf, p, end)
+                except _Corrupt as exc:
+                    raise self._error(f"bad metadata record: {exc}", pos) from None
+                out.append((name, values))
+            elif op == _OP_DATA_END:
+                break
+            pos = end
+        return out
+
+    # ---- record parsing
+
+    def _schema(self, schemas: dict[int, str], buf: bytes, body: int, end: int) -> None:
+        if body + 2 > end:
+            raise _Corrupt("schema record too short")
+        (sid,) = _U16(buf, body)
+        name, pos = _string(buf, body + 2, end)
+        encoding, pos = _string(buf, pos, end)
+        if sid == 0:
+            raise _Corrupt("schema id 0")
+        if encoding != SCHEMA_ENCODING:
+            raise _Corrupt(f"schema {name!r} has encoding {encoding!r}, not {SCHEMA_ENCODING}")
+        if schemas.get(sid, name) != name:
+            raise _Corrupt(f"schema id {sid} redefined")
+        schemas[sid] = name
+
+    def _channel(self, schemas: dict[int, str], channels: dict[int, _Channel], buf: bytes,
+                 body: int, end: int, at: int, chunk: int | None) -> None:
+        if body + 4 > end:
+            raise _Corrupt("channel record too short")
+        cid, sid = _U16x2(buf, body)
+        topic, pos = _string(buf, body + 4, end)
+        encoding, pos = _string(buf, pos, end)
+        _string_map(buf, pos, end)
+        schema = schemas.get(sid)
+        if schema is None:
+            raise self._error(f"channel {cid} has no known schema (id {sid})", at, topic, chunk)
+        cls = codec.TYPES_BY_SCHEMA.get(schema)
+        if cls is None:
+            raise self._error(f"unknown schema {schema!r}", at, topic, chunk)
+        if ev.TOPICS[cls] != topic:
+            raise self._error(f"schema {schema} belongs on topic {ev.TOPICS[cls]}", at, topic,
+                              chunk)
+        if encoding != MESSAGE_ENCODING:
+            raise self._error(f"message encoding {encoding!r}, not {MESSAGE_ENCODING}", at,
+                              topic, chunk)
+        known = channels.get(cid)
+        if known is not None and (known.topic, known.schema) != (topic, schema):
+            raise self._error(f"channel id {cid} redefined", at, topic, chunk)
+        channels[cid] = _Channel(topic, fast_decoder(cls), schema)
+
+    def _chunk_data(self, buf: bytes, body: int, end: int) -> bytes:
+        if body + 32 > end:
+            raise _Corrupt("chunk record too short")
+        _start, _stop, size, crc, clen = _CHUNK(buf, body)
+        pos = body + 32
+        if pos + clen + 8 > end:
+            raise _Corrupt("chunk header past the end of its record")
+        try:
+            compression = buf[pos:pos + clen].decode()
+        except UnicodeDecodeError:
+            raise _Corrupt("chunk compression is not UTF-8") from None
+        pos += clen
+        (rlen,) = _U64(buf, pos)
+        pos += 8
+        if pos + rlen > end:
+            raise _Corrupt("chunk data past the end of its record")
+        data = _decompress(compression, buf[pos:pos + rlen], size)
+        if len(data) != size:
+            raise _Corrupt(f"chunk holds {len(data)} bytes, its header says {size}")
+        if crc != 0 and zlib.crc32(data) != crc:
+            raise _Corrupt("chunk CRC mismatch")
+        return data
+
+    def _messages(self, full: bool) -> Iterator[Message | ev.Event]:
+        """Messages (``full``) or just their events, in file order."""
+        buf, stop, pos = self._buf, self._end, 8
+        schemas: dict[int, str] = {}
+        channels: dict[int, _Channel] = {}
+        last_seq = -1
+        rec, unpack_msg = _REC, _MSG
+        while pos + 9 <= stop:
+            op, length = rec(buf, pos)
+            body = pos + 9
+            end = body + length
+            if end > stop:
+                raise self._error("record extends past the end of the data", pos)
+            if op == _OP_MESSAGE:
+                if length < 22:
+                    raise self._error("message record too short", pos)
+                cid, _, log_time = unpack_msg(buf, body)
+                ch = channels.get(cid)
+                if ch is None:
+                    raise self._error(f"message on undefined channel {cid}", pos)
+                try:
+                    event = ch.decode(buf[body + 22:end])
+                except msgspec.DecodeError as exc:
+                    raise self._error(f"message fails schema {ch.schema}: {exc}", pos,
+                                      ch.topic) from None
+                if event.seq <= last_seq:
+                    raise self._error(f"seq {event.seq} after seq {last_seq}", pos, ch.topic)
+                last_seq = event.seq
+                yield Message(event, ch.topic, log_time) if full else event
+            elif op == _OP_CHUNK:
+                try:
+                    data = self._chunk_data(buf, body, end)
+                except _Corrupt as exc:
+                    raise self._error(f"bad chunk: {exc}", pos) from None
+                ipos, istop = 0, len(data)
+                while ipos < istop:
+                    if ipos + 9 > istop:
+                        raise self._error("truncated record in chunk", ipos, chunk=pos)
+                    iop, ilength = rec(data, ipos)
+                    ibody = ipos + 9
+                    iend = ibody + ilength
+                    if iend > istop:
+                        raise self._error("record extends past its chunk", ipos, chunk=pos)
+                    if iop == _OP_MESSAGE:
+                        if ilength < 22:
+                            raise self._error("message record too short", ipos, chunk=pos)
+                        cid, _, log_time = unpack_msg(data, ibody)
+                        ch = channels.get(cid)
+                        if ch is None:
+                            raise self._error(f"message on undefined channel {cid}", ipos,
+                                              chunk=pos)
+                        try:
+                            event = ch.decode(data[ibody + 22:iend])
+                        except msgspec.DecodeError as exc:
+                            raise self._error(f"message fails schema {ch.schema}: {exc}", ipos,
+                                              ch.topic, pos) from None
+                        if event.seq <= last_seq:
+                            raise self._error(f"seq {event.seq} after seq {last_seq}", ipos,
+                                              ch.topic, pos)
+                        last_seq = event.seq
+                        yield Message(event, ch.topic, log_time) if full else event
+                    elif iop == _OP_SCHEMA:
+                        try:
+                            self._schema(schemas, data, ibody, iend)
+                        except _Corrupt as exc:
+                            raise self._error(f"bad schema: {exc}", ipos, chunk=pos) from None
+                    elif iop == _OP_CHANNEL:
+                        try:
+                            self._channel(schemas, channels, data, ibody, iend, ipos, pos)
+                        except _Corrupt as exc:
+                            raise self._error(f"bad channel: {exc}", ipos, chunk=pos) from None
+                    ipos = iend
+            elif op == _OP_SCHEMA:
+                try:
+                    self._schema(schemas, buf, body, end)
+                except _Corrupt as exc:
+                    raise self._error(f"bad schema: {exc}", pos) from None
+            elif op == _OP_CHANNEL:
+                try:
+                    self._channel(schemas, channels, buf, body, end, pos, None)
+                except _Corrupt as exc:
+                    raise self._error(f"bad channel: {exc}", pos) from None
+            elif op == _OP_DATA_END:
+                return
+            pos = end
+
+
+def _read_all(source: Source) -> bytes:
+    if isinstance(source, str | os.PathLike):
+        return Path(source).read_bytes()
+    return source.read()
+
+
+def open_recording(source: Source) -> Recording:
+    """Open a recording (a path or a binary stream) and check its structure."""
+    name = _name_of(source)
+    try:
+        data = _read_all(source)
+    except OSError as exc:
+        raise FileFormatError(f"{name}: cannot read: {exc.strerror or exc}") from None
+    return Recording(name, data)
+
+
+def read_messages(source: Source) -> Iterator[Message]:
+    """Every message of a recording in write order (warns once if it is unfinished)."""
+    return open_recording(source).messages()
+
+
+def read_events(source: Source) -> Iterator[ev.Event]:
+    """Every event of a recording in write order (warns once if it is unfinished)."""
+    return open_recording(source).events()
+
+
+def session_start(source: Source) -> ev.SessionStart:
+    """The SessionStart that opens a recording (FileFormatError if the first event is not)."""
+    recording = open_recording(source)
+    first = next(recording.messages(warn=False), None)
+    if first is None:
+        raise FileFormatError(f"{recording.name}: no events, so no session start")
+    if not isinstance(first.event, ev.SessionStart):
+        raise FileFormatError(
+            f"{recording.name}: topic {first.topic}: first event is "
+            f"{ev.kind_of(type(first.event))}, not a session start")
+    return first.event
+
+
+# ------------------------------------------------------------------------------ recovery
+
+
+@dataclass(frozen=True)
+class RecoverReport:
+    """What :func:`recover` did."""
+
+    src: Path
+    dst: Path
+    messages: int
+    trailing_bytes: int
+    was_finished: bool
+
+
+def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str], *,
+            overwrite: bool = False) -> RecoverReport:
+    """Write a finished, indexed (bulk) copy of every complete message of ``src`` to ``dst``.
+
+    Never writes over ``src`` (same path or same file); an existing ``dst`` is refused unless
+    ``overwrite``. Nothing is written to ``dst`` if ``src`` has any error: the copy goes to a
+    temporary file next to ``dst`` that is renamed when complete.
+    """
+    src_path, dst_path = Path(src), Path(dst)
+    if dst_path.exists() or dst_path.is_symlink():
+        try:
+            same = os.path.samefile(src_path, dst_path)
+        except OSError:
+            same = False
+        if same or src_path.absolute() == dst_path.absolute():
+            raise OutputExistsError(f"{dst_path}: is the input {src_path}; refusing to write "
+                                    "over it")
+        if not overwrite:
+            raise OutputExistsError(f"{dst_path}: file exists; refusing to overwrite it")
+    recording = open_recording(src_path)
+    tmp = dst_path.with_name(f".{dst_path.name}.{secrets.token_hex(6)}.part")
+    try:
+        with open(tmp, "xb") as stream:
+            with RecordingWriter(stream, mode="bulk", validate=False) as writer:
+                for message in recording.messages(warn=False):
+                    writer.write(message.event, message.log_time_ns)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, dst_path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return RecoverReport(src=src_path, dst=dst_path, messages=writer.messages_written,
+                         trailing_bytes=recording.trailing_bytes,
+                         was_finished=recording.finished)
