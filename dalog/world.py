@@ -13,8 +13,8 @@ from pathlib import Path
 
 import msgspec
 
-from dalog.events import Label, Pair, World
 from dalog.errors import WorldError
+from dalog.events import Label, Pair, World
 
 DEFAULT_WORLD_FILE = "world.json"
 
