@@ -30,18 +30,10 @@ from typing import Any, Final
 
 import msgspec
 
-from dalog.events import (
-    Correction,
-    Decision,
-    Event,
-    Perception,
-    Reward,
-    SessionEnd,
-    Utterance,
-    World,
-)
-from dalog.learners import CommonParams, get, make_start
+from dalog.events import Decision, Event, World
+from dalog.learners import CommonParams, make_start
 from dalog.lexicon import Lexicon, default_lexicon
+from dalog.session import SessionCore
 from dalog.teachers import (
     CORRECTION_DELAY_S,
     UTTERANCE_OFFSET_S,
@@ -94,62 +86,42 @@ def simulate(persona: str | Path | Persona, learner_name: str, *,
     teacher = make_teacher(persona, seed, overrides=overrides or None, world=world,
                            lexicon=lex)
     per = teacher.persona
-    learner = get(learner_name)
     start = make_start(
         learner_name, params, seed=seed, world=teacher.world,
         participant=participant if participant is not None else f"sim-{per.name}-{seed}",
         lexicon=lex.name,
         metadata={"teacher": per.name, "teacher_params": _json_value(per),
                   "simulated": True})
-    state = learner.init(start)
+    core = SessionCore(start, lexicon=lex)
     t_ns = start_time_ns(seed)
     out: list[TimedEvent] = [(start, t_ns)]
-    seq = 1
 
-    def feed(event: Event, at_ns: int) -> tuple[Event, ...]:
-        nonlocal state, seq
-        state, derived = learner.step(state, event)
-        out.append((event, at_ns))
-        seq += 1
-        for d in derived:
-            if d.seq != seq:  # CONTRACTS.md: the learner numbers them input seq + 1, ...
-                d = msgspec.structs.replace(d, seq=seq)
-            out.append((d, at_ns))
-            seq += 1
-        return derived
-
-    def last_decision(derived: tuple[Event, ...]) -> Decision:
-        decisions = [d for d in derived if isinstance(d, Decision)]
-        if not decisions:  # pragma: no cover - a learner bug, not a user error
-            raise AssertionError(f"learner '{learner_name}' made no decision")
-        return decisions[-1]
+    def record(events: list[Event], at_ns: int) -> Decision | None:
+        out.extend((e, at_ns) for e in events)
+        return next((e for e in reversed(events) if isinstance(e, Decision)), None)
 
     for turn in range(1, per.turns + 1):
         plan = teacher.plan(turn)
         mis = plan.misrecognition
         seen = mis.object if mis is not None and mis.target == "perception" else plan.object
         heard = mis if mis is not None else plan
-        feed(Perception(seq=seq, turn=turn, object=seen, source="simulated"), t_ns)
+        record(core.perceive(seen, "simulated"), t_ns)
         at = t_ns + _ns(UTTERANCE_OFFSET_S)
-        decision = last_decision(feed(
-            Utterance(seq=seq, turn=turn, text=heard.text, word=heard.word,
-                      particle=heard.particle, label=heard.label), at))
+        decision = record(core.hear(heard.text, heard.word, heard.particle), at)
         if mis is not None:
             at += _ns(CORRECTION_DELAY_S)
             if mis.target == "perception":
-                fix = Correction(seq=seq, turn=turn, target="perception", object=plan.object,
-                                 label=plan.label, reason="simulated perception error")
+                fix = core.correct(obj=plan.object, reason="simulated perception error")
             else:
-                fix = Correction(seq=seq, turn=turn, target="utterance", text=plan.text,
-                                 word=plan.word, particle=plan.particle, label=plan.label,
-                                 reason="simulated speech recognition error")
-            decision = last_decision(feed(fix, at))
+                fix = core.correct(text=plan.text, word=plan.word, particle=plan.particle,
+                                   reason="simulated speech recognition error")
+            decision = record(fix, at)
+        if decision is None:  # pragma: no cover - a learner bug, not a user error
+            raise AssertionError(f"learner '{learner_name}' made no decision")
         value = teacher.reward(plan, decision.motion, decision.speech)
-        feed(Reward(seq=seq, turn=turn, value=value, judged_turn=turn,
-                    latency_s=plan.latency_s), at + _ns(plan.latency_s))
+        record(core.reward(value, latency_s=plan.latency_s), at + _ns(plan.latency_s))
         t_ns += _ns(plan.duration_s)
-    end = SessionEnd(seq=seq, turn=per.turns, reason="completed", turns=per.turns)
-    feed(end, t_ns)
+    record(core.end("completed"), t_ns)
     return out
 
 
