@@ -163,7 +163,7 @@ def safe_text(text: str) -> str:
 
 def _utterance_text(text: str) -> str:
     shown = safe_text(text)
-    return shown if shown == text else "(text in a script the viewer cannot draw)"
+    return shown if shown == text else "(non-Latin text)"
 
 
 def _fmt(x: float) -> str:
