@@ -525,24 +525,49 @@ class RecordingWriter:
             stream = target
             self._owns_stream = False
         self._stream = stream
-        try:
-            self._fileno = stream.fileno() if fsync else -1
-            if mode == "durable":
-                self._mcap = Writer(stream, use_chunking=False,
-                                    compression=CompressionType.NONE,
-                                    index_types=IndexType.ALL)
-            else:
-                self._mcap = Writer(stream, chunk_size=BULK_CHUNK_SIZE,
-                                    compression=CompressionType.ZSTD,
-                                    index_types=IndexType.ALL)
-            self._mcap.start(profile=PROFILE, library=LIBRARY)
-            if mode == "durable":
-                self._sync()
-        except BaseException:
-            if self._owns_stream:
-                stream.close()
-            raise
         self._guarded = _GUARD.acquire()
+        started = False
+        try:
+            guarded = self._enter()
+            try:
+                self._fileno = stream.fileno() if fsync else -1
+                if mode == "durable":
+                    self._mcap = Writer(stream, use_chunking=False,
+                                        compression=CompressionType.NONE,
+                                        index_types=IndexType.ALL)
+                else:
+                    self._mcap = Writer(stream, chunk_size=BULK_CHUNK_SIZE,
+                                        compression=CompressionType.ZSTD,
+                                        index_types=IndexType.ALL)
+                self._mcap.start(profile=PROFILE, library=LIBRARY)
+                started = True
+                if mode == "durable":
+                    self._sync()
+            finally:
+                self._leave(guarded)
+        except BaseException:
+            if started:  # e.g. Ctrl-C while opening: leave a finished, empty recording
+                self.close()
+            else:
+                self._closed = True
+                if self._guarded:
+                    _GUARD.release()
+                if self._owns_stream:
+                    stream.close()
+            raise
+
+    def _enter(self) -> bool:
+        """Start a part that SIGINT must not split; True if it is guarded."""
+        if self._guarded and threading.get_ident() == _GUARD.main_ident:
+            _GUARD.depth += 1
+            return True
+        return False
+
+    @staticmethod
+    def _leave(guarded: bool) -> None:
+        """End it; raises the KeyboardInterrupt of a SIGINT that arrived meanwhile."""
+        if guarded:
+            _GUARD.leave()
 
     def _sync(self) -> None:
         self._mcap.flush()  # type: ignore[no-untyped-call]
@@ -579,9 +604,7 @@ class RecordingWriter:
                 raise EventValidationError(
                     f"{self.name}: seq {seq}: {ev.schema_name(cls)} fails its schema: {exc}"
                 ) from None
-        guarded = self._guarded and threading.get_ident() == _GUARD.main_ident
-        if guarded:
-            _GUARD.depth += 1
+        guarded = self._enter()
         try:
             channel = self._channels.get(cls)
             if channel is None:
@@ -595,8 +618,7 @@ class RecordingWriter:
             self._last_seq = seq
             self.messages_written += 1
         finally:
-            if guarded:
-                _GUARD.leave()
+            self._leave(guarded)
 
     @property
     def closed(self) -> bool:
@@ -607,9 +629,7 @@ class RecordingWriter:
         if self._closed:
             return
         self._closed = True
-        guarded = self._guarded and threading.get_ident() == _GUARD.main_ident
-        if guarded:
-            _GUARD.depth += 1
+        guarded = self._enter()
         try:
             self._mcap.finish()  # type: ignore[no-untyped-call]
             # finish() does not flush a BufferedWriter that mcap wrapped around a raw stream
@@ -623,8 +643,7 @@ class RecordingWriter:
             finally:
                 if self._guarded:
                     _GUARD.release()
-                if guarded:
-                    _GUARD.leave()
+                self._leave(guarded)
 
     def __enter__(self) -> Self:
         return self
