@@ -22,9 +22,9 @@ from pathlib import Path
 
 os.environ.setdefault("CI", "1")
 
-from dalog import view  # noqa: E402
-from dalog.mcap_io import read_messages, write_recording  # noqa: E402
-from dalog.simulate import simulate  # noqa: E402
+from dalog import view
+from dalog.mcap_io import read_messages, write_recording
+from dalog.simulate import simulate
 
 
 def best(fn: Callable[[], object], repeat: int) -> float:
