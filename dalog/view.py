@@ -929,12 +929,22 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def spawn(sessions: Sequence[SessionInput]) -> None:
-    """Open the native viewer (needs a display) and send it the sessions."""
+def spawn(sessions: Sequence[SessionInput], *, port: int = 9876) -> None:
+    """Open the native viewer (needs a display) and send it the sessions; returns once sent.
+
+    The viewer is the ``rerun`` beside this Python (the venv's) when there is one, else the
+    one on PATH; an already running viewer on ``port`` is reused.
+    """
     bp = blueprint([layout_of(s.messages) for s in sessions])
-    for s in sessions:
+    beside = Path(sys.executable).with_name("rerun")
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    for i, s in enumerate(sessions):
         rec = new_recording(s.file)
-        rec.spawn(default_blueprint=bp)
+        if i == 0:
+            rr.spawn(port=port, default_blueprint=bp, recording=rec,
+                     executable_path=str(beside) if beside.is_file() else None)
+        else:
+            rec.connect_grpc(url, default_blueprint=bp)
         log_session(rec, s.messages, file=s.file)
         rec.flush()
 
