@@ -993,6 +993,21 @@ class LiveView:
                           else time.time_ns())
         return view
 
+    @classmethod
+    def connect(cls, start: ev.SessionStart | None = None, *, file: str = "",
+                url: str = "rerun+http://127.0.0.1:9876/proxy",
+                start_time_ns: int | None = None) -> LiveView:
+        """Stream the live view into a viewer (or server) already running at ``url``."""
+        rec = new_recording(recording_name(start, file))
+        rec.connect_grpc(url)
+        view = cls(rec, file=file)
+        if start is not None:
+            import time
+
+            view.on_event(start, start_time_ns if start_time_ns is not None
+                          else time.time_ns())
+        return view
+
     @property
     def open_command(self) -> str:
         """The shell command that opens a native viewer on this live view."""
