@@ -21,6 +21,13 @@ Entity paths (``{p}`` a particle, ``{s}`` a state key, ``{a}`` an action)::
     /log                             one TextLog line per turn (INFO), corrections (WARN),
                                      splits (SPLIT), policy changes (POLICY)
     /session                         the session's properties as markdown
+    /utterances/origin               an invisible point at (turn 0, 0) that makes every
+                                     particle's plots start at turn 0, so columns line up
+
+Blueprint (:func:`blueprint`, one function per view): tab "dashboard" = one column per
+particle (Fig. 3 beside p(choice), then one P(action) plot per block), below them the
+turn log, memory and the session; tab "probabilities" = the same plots full size with
+legends; tab "Q values". Probability axes are fixed to 0..1.
 
 After a split of ``{p}`` in a block, the ``{p}`` series of that block end at the split
 turn and ``{p}_yes``/``{p}_no`` begin there. Every action has one colour in every plot;
