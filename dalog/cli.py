@@ -123,9 +123,9 @@ def recover(
 
 def _register_commands() -> None:
     """Commands that live in ``dalog.commands`` (each module has ``register(app)``)."""
-    from dalog.commands import record, replay, simulate
+    from dalog.commands import record, replay, simulate, view
 
-    for module in (record, simulate, replay):
+    for module in (record, simulate, replay, view):
         module.register(app)
 
 

@@ -189,3 +189,21 @@ def test_ctrl_c_in_the_terminal_ends_the_session_cleanly(
     assert rec.finished
     end = events[-1]
     assert isinstance(end, ev.SessionEnd) and end.reason == reason and end.turns == 1
+
+
+def test_record_serve_streams_a_live_view_and_still_records(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    f = tmp_path / "served.mcap"
+    stdin = _lines({"type": "perception", "object": "apple"},
+                   {"type": "utterance", "text": "ringo da yo"},
+                   {"type": "reward", "value": 1}, {"type": "end"})
+    proc = subprocess.run([*DALOG, "record", "--jsonl", "--serve", "--serve-port", str(port),
+                           "-o", str(f), "-p", "L1"], input=stdin, capture_output=True,
+                          text=True, env=ENV, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert f"127.0.0.1:{port}" in proc.stderr and "rerun" in proc.stderr
+    assert sum(isinstance(e, ev.Reward) for e in read_events(f)) == 1

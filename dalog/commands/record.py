@@ -33,6 +33,8 @@ def record(
     fsync: Annotated[bool, typer.Option(help="fsync after every message, too.")] = False,
     serve: Annotated[bool, typer.Option(
         "--serve", help="Stream the session live to a rerun viewer (gRPC).")] = False,
+    serve_port: Annotated[int | None, typer.Option(
+        help="gRPC port of --serve (default: rerun's 9876).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")]
     = False,
 ) -> None:
@@ -47,7 +49,7 @@ def record(
 
     from dalog.learners import parse_set
     from dalog.lexicon import load_lexicon
-    from dalog.session import Session
+    from dalog.session import EndReason, Session
     from dalog.world import load_world
 
     params = parse_set(set_ or [])
@@ -62,17 +64,15 @@ def record(
     if serve:
         from dalog.view import LiveView
 
-        live = LiveView.serve(session.core.start)
+        live = LiveView.serve(session.core.start, file=out.name, grpc_port=serve_port)
         session.add_listener(live.on_event)
         sys.stderr.write(f"dalog: serving the live view; open it with: {live.open_command}\n")
-    reason = "interrupted"
+    reason: EndReason = "interrupted"
     try:
         if jsonl:
             from dalog.drivers import jsonl as proto
 
             reason = proto.run(session, sys.stdin, sys.stdout)
-            session.close(reason)  # type: ignore[arg-type]
-            proto.send_end(session, reason, sys.stdout)
         else:
             from dalog.drivers.terminal import TerminalDriver, stdio
 
@@ -80,9 +80,11 @@ def record(
             io.write(f"dalog record · {participant} · learner {learner} · seed {seed} · "
                      f"{out}\n")
             reason = TerminalDriver(session, io).run()
-            session.close(reason)  # type: ignore[arg-type]
-            io.write(f"{out}: {max(session.core.answered, 0)} turns recorded ({reason})\n")
     except KeyboardInterrupt:
-        session.close("interrupted")
+        reason = "interrupted"
     finally:
-        session.close(reason)  # type: ignore[arg-type]
+        session.close(reason)
+    if jsonl:
+        proto.send_end(session, reason, sys.stdout)
+    else:
+        io.write(f"{out}: {max(session.core.answered, 0)} turns recorded ({reason})\n")

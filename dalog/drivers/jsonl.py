@@ -35,7 +35,7 @@ import msgspec
 
 from dalog import events as ev
 from dalog.errors import DalogError
-from dalog.session import Session
+from dalog.session import EndReason, Session
 
 _decode = msgspec.json.Decoder().decode
 _encode = msgspec.json.Encoder().encode
@@ -104,7 +104,7 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
                     "correction, end)")
 
 
-def run(session: Session, lines: Iterable[str], out: IO[str]) -> str:
+def run(session: Session, lines: Iterable[str], out: IO[str]) -> EndReason:
     """Drive ``session`` from ``lines`` until an ``end`` line or end of input.
 
     Returns the end reason; the caller closes the session with it.
@@ -132,11 +132,11 @@ def run(session: Session, lines: Iterable[str], out: IO[str]) -> str:
     return "interrupted" if session.core.awaiting_reward else "completed"
 
 
-def end_message(session: Session, reason: str) -> dict[str, Any]:
+def end_message(session: Session, reason: EndReason) -> dict[str, Any]:
     return {"type": "end", "turns": max(session.core.answered, 0), "reason": reason,
             "file": str(session.path)}
 
 
-def send_end(session: Session, reason: str, out: IO[str]) -> None:
+def send_end(session: Session, reason: EndReason, out: IO[str]) -> None:
     out.write(_encode(end_message(session, reason)).decode() + "\n")
     out.flush()

@@ -22,7 +22,7 @@ from typing import IO
 
 from dalog import events as ev
 from dalog.errors import DalogError
-from dalog.session import Session
+from dalog.session import EndReason, Session
 
 
 class Quit(Exception):
@@ -168,7 +168,7 @@ class TerminalDriver:
                 continue
             self.io.write(f"  '{key}' is not a reward; press + or - (c corrects, q quits)\n")
 
-    def run(self) -> str:
+    def run(self) -> EndReason:
         """Run turns; returns the end reason for :meth:`Session.close`."""
         try:
             while True:
