@@ -937,30 +937,34 @@ class Recording:
         schemas: dict[int, str] = {}
         channels: dict[int, _Channel] = {}
         last_seq = -1
-        rec, unpack_msg = _REC, _MSG
+        # hot loop: locals instead of globals
+        rec, unpack_msg, op_message, op_chunk = _REC, _MSG, _OP_MESSAGE, _OP_CHUNK
+        decode_error = msgspec.DecodeError
         while pos + 9 <= stop:
             op, length = rec(buf, pos)
             body = pos + 9
             end = body + length
             if end > stop:
                 raise self._error("record extends past the end of the data", pos)
-            if op == _OP_MESSAGE:
+            if op == op_message:
                 if length < 22:
                     raise self._error("message record too short", pos)
                 cid, _, log_time = unpack_msg(buf, body)
                 ch = channels.get(cid)
                 if ch is None:
                     raise self._error(f"message on undefined channel {cid}", pos)
+                topic, decode, schema = ch
                 try:
-                    event = ch.decode(buf[body + 22:end])
-                except msgspec.DecodeError as exc:
-                    raise self._error(f"message fails schema {ch.schema}: {exc}", pos,
-                                      ch.topic) from None
-                if event.seq <= last_seq:
-                    raise self._error(f"seq {event.seq} after seq {last_seq}", pos, ch.topic)
-                last_seq = event.seq
-                yield Message(event, ch.topic, log_time) if full else event
-            elif op == _OP_CHUNK:
+                    event = decode(buf[body + 22:end])
+                except decode_error as exc:
+                    raise self._error(f"message fails schema {schema}: {exc}", pos,
+                                      topic) from None
+                seq = event.seq
+                if seq <= last_seq:
+                    raise self._error(f"seq {seq} after seq {last_seq}", pos, topic)
+                last_seq = seq
+                yield Message(event, topic, log_time) if full else event
+            elif op == op_chunk:
                 try:
                     data = self._chunk_data(buf, body, end)
                 except _Corrupt as exc:
@@ -974,7 +978,7 @@ class Recording:
                     iend = ibody + ilength
                     if iend > istop:
                         raise self._error("record extends past its chunk", ipos, chunk=pos)
-                    if iop == _OP_MESSAGE:
+                    if iop == op_message:
                         if ilength < 22:
                             raise self._error("message record too short", ipos, chunk=pos)
                         cid, _, log_time = unpack_msg(data, ibody)
@@ -982,16 +986,18 @@ class Recording:
                         if ch is None:
                             raise self._error(f"message on undefined channel {cid}", ipos,
                                               chunk=pos)
+                        topic, decode, schema = ch
                         try:
-                            event = ch.decode(data[ibody + 22:iend])
-                        except msgspec.DecodeError as exc:
-                            raise self._error(f"message fails schema {ch.schema}: {exc}", ipos,
-                                              ch.topic, pos) from None
-                        if event.seq <= last_seq:
-                            raise self._error(f"seq {event.seq} after seq {last_seq}", ipos,
-                                              ch.topic, pos)
-                        last_seq = event.seq
-                        yield Message(event, ch.topic, log_time) if full else event
+                            event = decode(data[ibody + 22:iend])
+                        except decode_error as exc:
+                            raise self._error(f"message fails schema {schema}: {exc}", ipos,
+                                              topic, pos) from None
+                        seq = event.seq
+                        if seq <= last_seq:
+                            raise self._error(f"seq {seq} after seq {last_seq}", ipos, topic,
+                                              pos)
+                        last_seq = seq
+                        yield Message(event, topic, log_time) if full else event
                     elif iop == _OP_SCHEMA:
                         try:
                             self._schema(schemas, data, ibody, iend)
