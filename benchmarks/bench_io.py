@@ -101,7 +101,7 @@ def _raw_write(path: Path, encoded: list[tuple[type[ev.Event], bytes, int]],
                        index_types=IndexType.ALL)
         w.start("dalog", "raw")
         if durable:
-            w.flush()
+            w.flush()  # type: ignore[no-untyped-call]
         channels: dict[type[ev.Event], int] = {}
         for cls, data, t in encoded:
             ch = channels.get(cls)
@@ -111,8 +111,8 @@ def _raw_write(path: Path, encoded: list[tuple[type[ev.Event], bytes, int]],
                 ch = channels[cls] = w.register_channel(ev.TOPICS[cls], "json", sid)
             w.add_message(ch, t, data, t, 0)
             if durable:
-                w.flush()
-        w.finish()
+                w.flush()  # type: ignore[no-untyped-call]
+        w.finish()  # type: ignore[no-untyped-call]
 
 
 def _raw_read(path: Path) -> int:

@@ -31,14 +31,18 @@ SIGINT that lands inside :meth:`RecordingWriter.write` or :meth:`~RecordingWrite
 deferred until that message (or the summary) is complete, then raised as usual: the mcap
 writer is never left with half a record, so the ``with`` block still finishes the file.
 
-Reading does not use mcap's readers (pure Python, about 160k messages/s, and they return
-short data for a truncated record instead of failing). It is a tight parser of the MCAP
-records in memory (:func:`struct.unpack_from`, zstd/lz4 decompression, chunk CRCs checked)
-that yields only records that are complete, in file order (= write order), validating every
-message by msgspec decoding into the type named by its channel's schema. Any problem with a
-file is a :class:`~dalog.errors.FileFormatError` naming the file, topic and byte offset; an
-unfinished file (no footer, truncated tail) gives one :class:`UnfinishedRecordingWarning`
-and every complete message.
+Reading does not use mcap's readers: they are pure Python (measured: 167k messages/s from
+zstd chunks, 265k/s unchunked, *without* decoding), ``make_reader`` fails on a file with no
+footer, and each of mcap's exceptions would need converting. It is a tight parser of the
+MCAP records of the whole file in memory (:func:`struct.unpack_from`, zstd/lz4, chunk CRCs
+checked) that yields only complete records, in file order (= write order), and validates
+every message by decoding it into the type its channel's schema names, with
+:func:`fast_decoder` (2.5x msgspec's on name-keyed maps, same verdicts). Read + decode to
+typed events: 1.4x raw mcap's iteration of a bulk file, 0.9x of a durable one
+(``benchmarks/bench_io.py``). Any problem with a file is a
+:class:`~dalog.errors.FileFormatError` naming the file, topic and byte offset; an unfinished
+file (no footer, truncated tail) gives one :class:`UnfinishedRecordingWarning` and every
+complete message.
 """
 
 from __future__ import annotations
@@ -100,6 +104,7 @@ __all__ = [
     "BULK_CHUNK_SIZE",
     "PROFILE",
     "SESSION_METADATA",
+    "DalogWarning",
     "EventValidationError",
     "Message",
     "Mode",
@@ -109,6 +114,7 @@ __all__ = [
     "SeqOrderError",
     "UnfinishedRecordingWarning",
     "WriterClosedError",
+    "fast_decoder",
     "open_recording",
     "read_events",
     "read_messages",
@@ -452,8 +458,8 @@ def fast_decoder(cls: type[ev.Event]) -> Callable[[bytes], ev.Event]:
     def decode(data: bytes) -> ev.Event:
         try:
             event: ev.Event = conv(fast(data))
-        except (msgspec.DecodeError, _PatternMismatch):
-            event = real(data)  # raises msgspec's error (or, if the fast path erred, decides)
+        except Exception:  # a pattern mismatch, msgspec's error, or a bug of the fast path:
+            event = real(data)  # the validating decoder decides, with msgspec's own message
         return event
 
     return decode
@@ -530,7 +536,11 @@ class RecordingWriter:
         try:
             guarded = self._enter()
             try:
-                self._fileno = stream.fileno() if fsync else -1
+                try:
+                    self._fileno = stream.fileno() if fsync else -1
+                except (OSError, AttributeError):
+                    raise ParameterError(
+                        f"{self.name}: fsync=True needs a real file, not this stream") from None
                 if mode == "durable":
                     self._mcap = Writer(stream, use_chunking=False,
                                         compression=CompressionType.NONE,
@@ -590,6 +600,8 @@ class RecordingWriter:
         if cls not in ev.TOPICS:
             raise EventValidationError(f"{self.name}: {cls.__name__} is not a dalog event type")
         seq = event.seq
+        if type(seq) is not int:
+            raise EventValidationError(f"{self.name}: seq {seq!r} is not an int")
         if seq <= self._last_seq:
             raise SeqOrderError(
                 f"{self.name}: seq {seq} after seq {self._last_seq} (must strictly increase)")

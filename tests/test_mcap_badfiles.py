@@ -43,7 +43,7 @@ def _raw(path: Path, messages: list[tuple[str, str, bytes]], *, chunked: bool = 
                 sid = w.register_schema(schema, schema_encoding, b"{}")
                 channels[topic, schema] = w.register_channel(topic, message_encoding, sid)
             w.add_message(channels[topic, schema], i, data, i)
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     return path
 
 

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -35,7 +36,7 @@ def _run_until(path: Path, n: int, *extra: str) -> subprocess.Popen[str]:
     raise AssertionError(f"writer ended early ({proc.returncode}): {proc.stderr.read()}")  # type: ignore[union-attr]
 
 
-def _assert_prefix(events: list[object], at_least: int) -> None:
+def _assert_prefix(events: Sequence[object], at_least: int) -> None:
     assert len(events) >= at_least
     for i, event in enumerate(events):
         assert event == crash_event(i)[0], f"message {i} differs"
@@ -65,7 +66,7 @@ def test_sigkill_loses_no_flushed_message_and_recover_makes_it_whole(
     with open(fixed, "rb") as f:
         reader = make_reader(f)
         assert reader.get_summary() is not None
-        got = [codec.decode(codec.TYPES_BY_SCHEMA[s.name], m.data)
+        got = [codec.decode(codec.TYPES_BY_SCHEMA[s.name], m.data)  # type: ignore[union-attr]
                for s, _, m in reader.iter_messages()]  # seeks by the index, log-time order
     assert got == events
     with warnings.catch_warnings():

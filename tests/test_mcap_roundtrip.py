@@ -224,3 +224,28 @@ def test_fast_decoder_returns_the_real_types(event: ev.Event) -> None:
                 walk(v)
 
     walk(got)
+
+
+@pytest.mark.parametrize("compression", ["LZ4", "NONE", "ZSTD"])
+@pytest.mark.parametrize("chunk_size", [200, 1024 * 1024])
+def test_files_of_other_mcap_writers_are_read(
+        tmp_path: Path, compression: str, chunk_size: int) -> None:
+    """Chunks compressed with lz4, uncompressed chunks, many small chunks: the same events."""
+    from mcap.writer import CompressionType, Writer
+
+    stream = _sample_stream()
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=chunk_size, compression=CompressionType[compression])
+        w.start("", "another tool")
+        channels: dict[type[ev.Event], int] = {}
+        for event, t in stream:
+            cls = type(event)
+            if cls not in channels:
+                sid = w.register_schema(ev.schema_name(cls), "jsonschema",
+                                        codec.schema_bytes(cls))
+                channels[cls] = w.register_channel(ev.TOPICS[cls], "json", sid)
+            w.add_message(channels[cls], t, codec.encode(event), t)
+        w.finish()  # type: ignore[no-untyped-call]
+    assert [(m.event, m.log_time_ns) for m in read_messages(path)] == stream
+    assert open_recording(path).library == "another tool"

@@ -195,7 +195,12 @@ def test_durable_mode_flushes_and_fsyncs_every_message(
     are in the file (visible to another reader) as soon as write() returns."""
     synced: list[int] = []
     real_fsync = os.fsync
-    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd))[1])
+
+    def counting_fsync(fd: int) -> None:
+        synced.append(fd)
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", counting_fsync)
     path = tmp_path / "x.mcap"
     with RecordingWriter(path, mode="durable", fsync=True) as w:
         assert len(synced) == 1  # header
@@ -216,3 +221,8 @@ def test_a_stream_target_is_left_open(tmp_path: Path) -> None:
     assert not buf.closed
     buf.seek(0)
     assert list(read_events(buf)) == [_start()]
+
+
+def test_fsync_needs_a_real_file() -> None:
+    with pytest.raises(ParameterError):
+        RecordingWriter(io.BytesIO(), mode="durable", fsync=True)
