@@ -15,6 +15,7 @@ from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
 from dalog.mcap_io import read_events, read_messages, write_recording
 from dalog.replay import diff_files, replay_file, verify_file
+
 from sessions import record_session
 
 DALOG = [sys.executable, "-m", "dalog"]

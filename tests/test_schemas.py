@@ -29,7 +29,7 @@ def test_check_fails_when_a_schema_file_is_edited(tmp_path: Path) -> None:
     data = json.loads(target.read_text())
     data["properties"].pop("belief")
     target.write_text(json.dumps(data))
-    with pytest.raises(SchemaDriftError, match="Decision.*out of date"):
+    with pytest.raises(SchemaDriftError, match=r"Decision.*out of date"):
         schemas_io.check(d)
 
 
