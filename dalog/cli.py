@@ -127,6 +127,8 @@ def _register_commands() -> None:
 
     for module in (record, simulate, replay, view):
         module.register(app)
+    from dalog.commands import sweep
+    sweep.register(app)
 
 
 _register_commands()
