@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import pytest
-from scripted import perception, reward, start, utterance
 
 import dalog
 from dalog.errors import ParameterError
@@ -22,6 +21,8 @@ from dalog.learners import (
 )
 from dalog.learners.base import argmax, sample, softmax, update
 from dalog.world import default_world
+
+from scripted import perception, reward, start, utterance
 
 # ---------------------------------------------------------------- eq. (1) and eq. (2)
 

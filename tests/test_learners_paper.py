@@ -9,9 +9,9 @@ rather than on ten hand-picked ones; the teacher is not tuned.
 
 from __future__ import annotations
 
-from scripted import NoWithYoTeacher, YesOnlyNodTeacher, run_closed_loop
-
 from dalog.events import Event, QSnapshot
+
+from scripted import NoWithYoTeacher, YesOnlyNodTeacher, run_closed_loop
 
 
 def last_snapshot(events: list[Event], block: str) -> dict[str, dict[str, float]]:

@@ -8,6 +8,12 @@ from typing import Any
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+from dalog.events import Decision, Event, QSnapshot, SessionEnd, SessionStart, is_input
+from dalog.learners import get, make_start
+from dalog.reduce import derive, derive_with_report, fold
+from dalog.world import label
+
 from scripted import (
     WORLD,
     correct_perception,
@@ -16,11 +22,6 @@ from scripted import (
     reward,
     utterance,
 )
-
-from dalog.events import Decision, Event, QSnapshot, SessionEnd, SessionStart, is_input
-from dalog.learners import get, make_start
-from dalog.reduce import derive, derive_with_report, fold
-from dalog.world import label
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])

@@ -6,11 +6,12 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from scripted import perception, reward, start, utterance
 
 from dalog.events import Decision, DerivedEvent, PolicyChange, QSnapshot, StateSplit
 from dalog.learners import STEPWISE, StepwiseState
 from dalog.learners.base import softmax
+
+from scripted import perception, reward, start, utterance
 
 LRN = STEPWISE
 # Q 1.0 for one action, 0 for the others: p = e^6.25 / (e^6.25 + n - 1)

@@ -5,11 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from scripted import perception, reward, start, utterance
 
 from dalog.events import Decision, DerivedEvent, QSnapshot
 from dalog.learners import SWITCHING, SwitchingState
 from dalog.learners.base import softmax
+
+from scripted import perception, reward, start, utterance
 
 LRN = SWITCHING
 

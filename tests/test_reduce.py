@@ -6,17 +6,6 @@ import copy
 
 import msgspec
 import pytest
-from scripted import (
-    NoWithYoTeacher,
-    YesOnlyNodTeacher,
-    correct_perception,
-    correct_utterance,
-    perception,
-    reward,
-    run_closed_loop,
-    start,
-    utterance,
-)
 
 from dalog.errors import ProtocolError, WorldError
 from dalog.events import (
@@ -30,6 +19,18 @@ from dalog.events import (
 )
 from dalog.learners import get
 from dalog.reduce import derive, derive_with_report, fold
+
+from scripted import (
+    NoWithYoTeacher,
+    YesOnlyNodTeacher,
+    correct_perception,
+    correct_utterance,
+    perception,
+    reward,
+    run_closed_loop,
+    start,
+    utterance,
+)
 
 
 def inputs_only(events: list[Event]) -> list[Event]:
