@@ -50,7 +50,7 @@ Scaffolding measures (Sec. II-C, III-C of the paper):
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Final
 
 import numpy as np
@@ -125,6 +125,8 @@ def _session_cols(extra: Mapping[str, pl.DataType] | None = None) -> dict[str, p
 
 def sessions(tables: Tables) -> pl.DataFrame:
     """Every session the tables know (``file``, ``participant``, ``learner``), by file."""
+    if "_sessions" in tables:
+        return tables["_sessions"].lazy().collect()
     kinds = ("session_start", "perception", "utterance", "reward", "session_end")
     parts = [_frame(tables, k, _session_cols()) for k in kinds if k in tables]
     if not parts:
@@ -133,8 +135,16 @@ def sessions(tables: Tables) -> pl.DataFrame:
             .sort("file").collect())
 
 
+def of_learner(tables: Tables, learner: str) -> dict[str, pl.LazyFrame]:
+    """The sessions of one learner only (every table filtered on ``learner``)."""
+    return {k: v.lazy().filter(pl.col("learner") == learner)
+            for k, v in tables.items() if not k.startswith("_")}
+
+
 def particles_of(tables: Tables) -> list[str]:
     """The particles of the sessions' worlds in world order, then any other heard."""
+    if "_particles" in tables:
+        return tables["_particles"].lazy().collect().to_series().to_list()
     out: list[str] = []
     start = tables.get("session_start")
     if start is not None and "world.particles" in start.lazy().collect_schema().names():
@@ -185,38 +195,59 @@ def turns(tables: Tables) -> pl.DataFrame:
 
 
 def with_turns(tables: Tables) -> dict[str, Frame]:
-    """``tables`` plus their :func:`turns` under ``"turns"``, computed once for reuse."""
+    """``tables`` plus what every analysis needs, computed once for reuse: :func:`turns`
+    under ``"turns"``, :func:`sessions` under ``"_sessions"`` and :func:`particles_of`
+    under ``"_particles"``. Every function of this module accepts the result."""
     out = dict(tables)
     out["turns"] = turns(tables)
+    out["_sessions"] = sessions(tables)
+    out["_particles"] = pl.DataFrame({"particle": particles_of(tables)}, schema={
+        "particle": STR})
     return out
 
 
+def _latest(col: str) -> pl.Expr:
+    """In a group: ``col`` of the row with the largest ``seq`` among those that set it."""
+    return pl.col(col).get(pl.when(pl.col(col).is_not_null()).then(pl.col("seq")).arg_max())
+
+
 def _turns_lazy(tables: Tables) -> pl.LazyFrame:
+    key = ["file", "turn"]
     rewards = (_frame(tables, "reward", _session_cols({"seq": INT, "judged_turn": INT,
                                                        "value": INT}))
                .rename({"judged_turn": "turn", "value": "reward"})
-               .sort("seq")
-               .group_by("file", "turn")
-               .agg(pl.col("participant", "learner", "reward").last()))
+               .group_by(key)
+               .agg(_latest("participant"), _latest("learner"), _latest("reward")))
     cols = {"file": STR, "turn": INT, "seq": INT, "object": STR, "word": STR,
             "particle": STR, "label": STR}
-    perception = _frame(tables, "perception", cols).with_columns(corrected=pl.lit(False))
-    utterance = _frame(tables, "utterance", cols).with_columns(corrected=pl.lit(False))
-    correction = _frame(tables, "correction", cols).with_columns(corrected=pl.lit(True))
-    inputs = (pl.concat([perception, utterance, correction])
-              .sort("file", "turn", "seq")
-              .group_by("file", "turn")
-              .agg(pl.col("object", "word", "particle", "label").drop_nulls().last(),
-                   pl.col("corrected").any()))
+    perception = (_frame(tables, "perception", cols).group_by(key)
+                  .agg(_latest("object")))
+    utterance = (_frame(tables, "utterance", cols).group_by(key)
+                 .agg(_latest("word"), _latest("particle"), _latest("label"),
+                      pl.col("seq").max().alias("_useq")))
+    correction = (_frame(tables, "correction", cols).group_by(key)
+                  .agg(*[_latest(c).alias(f"_c{c}") for c in ("object", "word", "particle",
+                                                             "label")],
+                       pl.col("seq").filter(pl.col("label").is_not_null()).max()
+                       .alias("_clseq"),
+                       pl.lit(True).alias("corrected")))
     decisions = (_frame(tables, "decision", {"file": STR, "turn": INT, "seq": INT,
                                              "motion": STR, "speech": STR, "belief": STR})
-                 .sort("seq")
-                 .group_by("file", "turn")
-                 .agg(pl.col("motion", "speech", "belief").last()))
+                 .group_by(key)
+                 .agg(_latest("motion"), _latest("speech"), _latest("belief")))
+    later_label = pl.col("_clabel").is_not_null() & (
+        pl.col("_useq").is_null() | (pl.col("_clseq") > pl.col("_useq")))
     return (rewards
-            .join(inputs, on=["file", "turn"], how="left")
-            .join(decisions, on=["file", "turn"], how="left")
-            .with_columns(pl.col("corrected").fill_null(False))
+            .join(perception, on=key, how="left")
+            .join(utterance, on=key, how="left")
+            .join(correction, on=key, how="left")
+            .join(decisions, on=key, how="left")
+            .with_columns(pl.coalesce("_cobject", "object").alias("object"),
+                          pl.coalesce("_cword", "word").alias("word"),
+                          pl.coalesce("_cparticle", "particle").alias("particle"),
+                          pl.when(later_label).then(pl.col("_clabel"))
+                          .otherwise(pl.col("label")).alias("label"),
+                          pl.col("corrected").fill_null(False))
             .select(list(TURN_SCHEMA))
             .sort("participant", "file", "turn"))
 
@@ -269,10 +300,56 @@ def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,
 # --------------------------------------------------------------------------- Table II
 
 
+_TIDY_Q: Final[dict[str, pl.DataType]] = _session_cols(
+    {"seq": INT, "turn": INT, "block": STR, "state": STR, "action": STR, "q": FLOAT,
+     "p": FLOAT})
+_WIDE_KEYS: Final[dict[str, pl.DataType]] = _session_cols(
+    {"seq": INT, "turn": INT, "block": STR})
+
+
+def _p_columns(names: Iterable[str]) -> list[str]:
+    return [c for c in names if c.startswith("states.") and c.endswith(".p")
+            and c.count(".") == 3]
+
+
+def _state_action(column: str) -> tuple[str, str]:
+    _, state, action, _ = column.split(".")
+    return state, action
+
+
 def _q_values(tables: Tables) -> pl.LazyFrame:
-    return _frame(tables, "q_values", _session_cols(
-        {"seq": INT, "turn": INT, "block": STR, "state": STR, "action": STR,
-         "q": FLOAT, "p": FLOAT}))
+    """The tidy Q table: ``q_values``, else unpivoted from the wide ``q_snapshot``."""
+    if "q_values" in tables or "q_snapshot" not in tables:
+        return _frame(tables, "q_values", _TIDY_Q)
+    snap = tables["q_snapshot"].lazy()
+    pcols = _p_columns(snap.collect_schema().names())
+    keys = list(_WIDE_KEYS)
+    if not pcols:
+        return pl.LazyFrame(schema=_TIDY_Q)
+    p = snap.unpivot(index=keys, on=pcols, variable_name="_c", value_name="p")
+    q = snap.unpivot(index=[], on=[c[:-1] + "q" for c in pcols], value_name="q").select("q")
+    names = {c: _state_action(c) for c in pcols}
+    return (pl.concat([p, q], how="horizontal").drop_nulls("p")
+            .with_columns(state=pl.col("_c").replace_strict({c: v[0] for c, v in names.items()},
+                                                            return_dtype=STR),
+                          action=pl.col("_c").replace_strict({c: v[1] for c, v in names.items()},
+                                                             return_dtype=STR))
+            .select([pl.col(c).cast(dt) for c, dt in _TIDY_Q.items()]))
+
+
+def _wide(tables: Tables) -> tuple[pl.LazyFrame, list[str]]:
+    """Snapshots, one row per block per reward, with a ``states.<s>.<a>.p`` column per
+    (state, action): ``q_snapshot``, else pivoted from ``q_values``."""
+    if "q_snapshot" in tables:
+        pcols = _p_columns(tables["q_snapshot"].lazy().collect_schema().names())
+        return _frame(tables, "q_snapshot", _WIDE_KEYS | dict.fromkeys(pcols, FLOAT)), pcols
+    tidy = _q_values(tables).collect()
+    if tidy.is_empty():
+        return pl.LazyFrame(schema=_WIDE_KEYS), []
+    wide = (tidy.with_columns(_c=pl.concat_str(pl.lit("states."), "state", pl.lit("."),
+                                               "action", pl.lit(".p")))
+            .pivot(on="_c", index=list(_WIDE_KEYS), values="p"))
+    return wide.lazy(), _p_columns(wide.columns)
 
 
 def _key_frame(key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
@@ -298,13 +375,24 @@ def outcomes(tables: Tables, *, at_turn: int | None = None,
     snapshot at a turn <= ``at_turn`` (``at_turn`` is that snapshot's turn; ``turns`` the
     session's answered turns). States frozen by a split are left out.
     """
-    q = _q_values(tables)
+    wide, pcols = _wide(tables)
+    actions = {a for spec in key_actions.values() for _, _, a in spec}
+    cols = [c for c in pcols if _state_action(c)[1] in actions]
     if at_turn is not None:
-        q = q.filter(pl.col("turn") <= at_turn)
-    last = (q.group_by("file", "block")
-            .agg(pl.col("seq").max().alias("_seq")))
-    snap = (q.join(last, left_on=["file", "block", "seq"], right_on=["file", "block", "_seq"],
-                   how="semi"))
+        wide = wide.filter(pl.col("turn") <= at_turn)
+    last = (wide.select(*_WIDE_KEYS, *cols)
+            .filter(pl.col("seq") == pl.col("seq").max().over("file", "block"))
+            .collect())
+    names = {c: _state_action(c) for c in cols}
+    snap = (last.unpivot(index=list(_WIDE_KEYS), on=cols, variable_name="_c",
+                         value_name="p")
+            .with_columns(pl.col("p").cast(FLOAT), pl.col("_c").cast(STR))
+            .drop_nulls("p")
+            .with_columns(state=pl.col("_c").replace_strict({c: v[0] for c, v in names.items()},
+                                                            return_dtype=STR),
+                          action=pl.col("_c").replace_strict({c: v[1] for c, v in names.items()},
+                                                             return_dtype=STR))
+            .lazy())
     keyed = (snap.join(_key_frame(key_actions), on=["learner", "block", "action"],
                        how="inner")
              .filter(pl.col("key_state").is_null() | (pl.col("key_state") == pl.col("state")))
@@ -332,32 +420,53 @@ def _column_names(key_actions: Mapping[str, Sequence[tuple[str, str | None, str]
 
 def outcome_table(tables: Tables, *, at_turn: int | None = None,
                   key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
-                  = KEY_ACTIONS) -> pl.DataFrame:
+                  = KEY_ACTIONS, by_state: bool = False) -> pl.DataFrame:
     """Table II: one row per session, one column per key (state, action) probability.
 
     Columns are ``<state>.<action>`` (``<state>.<block>.<action>`` where the same action
-    of two blocks could meet in one state), in particle and key-action order; ``at_turn``
-    is the latest snapshot turn used. Sessions without snapshots have nulls.
+    of two blocks could meet in one state), in particle order (parents before their
+    ``_yes``/``_no``) and key-action order; ``at_turn`` is the latest snapshot turn used.
+    Sessions without snapshots have nulls. ``by_state``: one row per session and state
+    instead, one column per key action (``<action>``, or ``<block>.<action>``), which
+    stays narrow for the stepwise learner's many split states.
     """
     long = outcomes(tables, at_turn=at_turn, key_actions=key_actions)
     needs_block = _column_names(key_actions)
-    names = {(lrn, b, st, a): (f"{st}.{b}.{a}" if needs_block.get((lrn, b, a), False)
-                               else f"{st}.{a}")
-             for lrn, b, st, a in long.select("learner", "block", "state", "action")
-             .unique(maintain_order=True).iter_rows()}
-    long = long.with_columns(column=pl.Series(
-        [names[k] for k in long.select("learner", "block", "state", "action").iter_rows()],
-        dtype=STR))
-    order = list(dict.fromkeys(long["column"].to_list()))
+    ps = particles_of(tables)
+    names: list[tuple[str, str, str, str, str]] = []
+    sort_key: dict[str, tuple[int, ...]] = {}
+    for lrn, b, st, a in long.select("learner", "block", "state", "action").unique(
+            maintain_order=True).iter_rows():
+        spec = key_actions.get(lrn, ())
+        k = next((i for i, (b2, s2, a2) in enumerate(spec)
+                  if b2 == b and a2 == a and s2 in (None, st)), len(spec))
+        action = f"{b}.{a}" if needs_block.get((lrn, b, a), False) else a
+        col = action if by_state else f"{st}.{action}"
+        names.append((lrn, b, st, a, col))
+        key = (k,) if by_state else (*state_sort_key(st, ps)[:2], k)
+        sort_key[col] = min(sort_key.get(col, key), key)
+    order = sorted(sort_key, key=lambda c: (sort_key[c], c))
     base = (sessions(tables).join(durations(tables).select("file", "turns"), on="file",
                                   how="left"))
     if long.is_empty():
-        return _session_order(base.with_columns(at_turn=pl.lit(None, dtype=INT)))
+        empty = base.with_columns(at_turn=pl.lit(None, dtype=INT))
+        if by_state:
+            empty = empty.with_columns(state=pl.lit(None, dtype=STR))
+        return _session_order(empty)
+    name_frame = pl.DataFrame(names, schema={"learner": STR, "block": STR, "state": STR,
+                                             "action": STR, "column": STR}, orient="row")
+    long = long.join(name_frame, on=["learner", "block", "state", "action"], how="left")
     at = long.group_by("file").agg(pl.col("at_turn").max())
-    wide = long.pivot(on="column", index="file", values="p")
+    if not by_state:
+        wide = long.pivot(on="column", index="file", values="p")
+        out = (base.join(at, on="file", how="left").join(wide, on="file", how="left")
+               .select(*SESSION_KEYS, "turns", "at_turn", *order))
+        return _session_order(out)
+    wide = long.pivot(on="column", index=["file", "state"], values="p")
     out = (base.join(at, on="file", how="left").join(wide, on="file", how="left")
-           .select(*SESSION_KEYS, "turns", "at_turn", *order))
-    return _session_order(out)
+           .select(*SESSION_KEYS, "turns", "at_turn", "state", *order))
+    return _sort_states(out.filter(pl.col("state").is_not_null()), ps, "_s").vstack(
+        out.filter(pl.col("state").is_null()))
 
 
 # --------------------------------------------------------------------------- curves
@@ -370,33 +479,32 @@ CURVE_SCHEMA: Final[dict[str, pl.DataType]] = {
 
 
 def _curves_lazy(tables: Tables, blocks: Sequence[str] | None) -> pl.LazyFrame:
-    q = _q_values(tables)
+    q = _q_values(tables).select(list(CURVE_SCHEMA))
     if blocks is not None:
         q = q.filter(pl.col("block").is_in(list(blocks)))
-    q = (q.join(_splits(tables), on=["file", "block", "state"], how="left")
-         .filter(pl.col("split_turn").is_null() | (pl.col("turn") <= pl.col("split_turn"))))
-    # One snapshot per block per turn (the last, should a turn hold more).
-    q = q.filter(pl.col("seq") == pl.col("seq").max().over("file", "block", "turn"))
-    return q.select(list(CURVE_SCHEMA))
+    splits = _splits(tables).collect()
+    if splits.is_empty():
+        return q
+    # Only rows of a state that split somewhere need the join (speed: most rows do not).
+    parents = splits["state"].unique().to_list()
+    maybe = (q.filter(pl.col("state").is_in(parents))
+             .join(splits.lazy(), on=["file", "block", "state"], how="left",
+                   maintain_order="left")
+             .filter(pl.col("split_turn").is_null() | (pl.col("turn") <= pl.col("split_turn")))
+             .drop("split_turn"))
+    return pl.concat([q.filter(~pl.col("state").is_in(parents)), maybe])
 
 
 def curves(tables: Tables, *, blocks: Sequence[str] | None = None) -> pl.DataFrame:
     """Learning curves: probability (and Q) of every action of every state by turn.
 
     One row per session, block, state, action and rewarded turn (``p`` after that
-    turn's update). A split parent's curve ends at its split turn; its children start
-    there. ``blocks`` limits the blocks (default all). Sorted by participant, file,
-    block, state, action, turn.
+    turn's update), from ``q_values``. A split parent's curve ends at its split turn; its
+    children start there. ``blocks`` limits the blocks (default all). The rows of one
+    curve keep the input's order (an export's: turn order); curves come in no particular
+    order (sorting millions of rows by strings would cost more than everything else).
     """
-    return _session_order(_curves_lazy(tables, blocks).collect(),
-                          "block", "state", "action", "turn")
-
-
-def _correct_frame(correct: Mapping[str, Mapping[str, Mapping[str, str]]]) -> pl.LazyFrame:
-    rows = [(lrn, b, s, a) for lrn, blocks in correct.items()
-            for b, states in blocks.items() for s, a in states.items()]
-    return pl.LazyFrame(rows, schema={"learner": STR, "block": STR, "state": STR,
-                                      "correct": STR}, orient="row")
+    return _curves_lazy(tables, blocks).collect()
 
 
 CRITERION_SCHEMA: Final[dict[str, pl.DataType]] = {
@@ -417,29 +525,81 @@ def turns_to_criterion(tables: Tables, *, threshold: float = DEFAULT_THRESHOLD,
     session, block and state that has a correct response; ``criterion_turn`` is null
     when it was not reached. ``first_turn``/``last_turn`` bound the state's curve.
     """
-    cf = _correct_frame(correct)
-    exact = cf.filter(pl.col("state") != "*")
-    default = cf.filter(pl.col("state") == "*").drop("state").rename({"correct": "default"})
-    c = (_curves_lazy(tables, None)
-         .join(exact, on=["learner", "block", "state"], how="left")
-         .join(default, on=["learner", "block"], how="left")
-         .with_columns(pl.coalesce("correct", "default").alias("correct"))
-         .filter(pl.col("action") == pl.col("correct")))
-    group = ["file", "participant", "learner", "block", "state", "action"]
-    last_bad = pl.col("turn").filter(pl.col("p") <= threshold).max().over(group)
-    agg = (c.with_columns(_last_bad=last_bad)
-           .sort("turn")
-           .group_by(group)
-           .agg(pl.col("turn").first().alias("first_turn"),
-                pl.col("turn").last().alias("last_turn"),
-                pl.col("p").last().alias("final_p"),
-                pl.col("turn").filter(pl.col("_last_bad").is_null()
-                                      | (pl.col("turn") > pl.col("_last_bad")))
-                .min().alias("criterion_turn"))
-           .select(list(CRITERION_SCHEMA)))
-    out = agg.collect()
-    ps = particles_of(tables)
-    return _sort_states(out, ps, "block", "_s")
+    wide, pcols = _wide(tables)
+    splits = _splits(tables).collect()
+    needed: dict[tuple[str, str], dict[str, str]] = {}  # (learner, block) -> column -> state
+    for lrn, blocks in correct.items():
+        for block, states in blocks.items():
+            cols = {}
+            for c in pcols:
+                state, action = _state_action(c)
+                if states.get(state, states.get("*")) == action:
+                    cols[c] = state
+            needed[(lrn, block)] = cols
+    jobs = [(lrn, block, cols) for (lrn, block), cols in needed.items() if cols]
+    frames = pl.collect_all([
+        wide.filter((pl.col("learner") == lrn) & (pl.col("block") == block))
+        .select(*_WIDE_KEYS, *cols) for lrn, block, cols in jobs])
+    parts = [_criterion_block(rows, cols, splits.filter(pl.col("block") == block), threshold)
+             for (_, block, cols), rows in zip(jobs, frames, strict=True) if rows.height]
+    out = (pl.concat(parts) if parts else pl.DataFrame(schema=CRITERION_SCHEMA))
+    return _sort_states(out, particles_of(tables), "block", "_s")
+
+
+def _criterion_block(rows: pl.DataFrame, cols: Mapping[str, str], splits: pl.DataFrame,
+                     threshold: float) -> pl.DataFrame:
+    """:func:`turns_to_criterion` of one (learner, block): numpy over the wide snapshots."""
+    names = list(cols)
+    fcode = rows["file"].cast(pl.Categorical).to_physical().to_numpy()
+    order = np.lexsort((rows["seq"].to_numpy(), fcode))
+    fcode = fcode[order]
+    t = rows["turn"].to_numpy()[order]
+    # (columns x snapshots), C-contiguous: every reduction runs along contiguous memory.
+    p = np.ascontiguousarray(rows.select(names).to_numpy().astype(np.float64).T[:, order])
+    k, n = p.shape
+    starts = np.flatnonzero(np.r_[True, fcode[1:] != fcode[:-1]])
+    sizes = np.diff(np.r_[starts, n])
+    keys = rows.select("file", "participant", "learner", "block")[order[starts]]
+    if not splits.is_empty():  # a frozen parent's curve ends at its split turn
+        group_of = {f: g for g, f in enumerate(keys["file"].to_list())}
+        col_of: dict[str, list[int]] = {}
+        for j, c in enumerate(names):
+            col_of.setdefault(cols[c], []).append(j)
+        split_at = np.full((k, len(starts)), np.iinfo(np.int64).max)
+        g_of = np.array([group_of.get(f, -1) for f in splits["file"].to_list()], dtype=np.int64)
+        s_state = splits["state"].to_numpy()
+        s_turn = splits["split_turn"].to_numpy()
+        for state, js in col_of.items():
+            m = (s_state == state) & (g_of >= 0)
+            for j in js:
+                split_at[j, g_of[m]] = s_turn[m]
+        p[t[None, :] > np.repeat(split_at, sizes, axis=1)] = np.nan
+    valid = ~np.isnan(p)
+    big = np.iinfo(np.int64).max
+    tt = t[None, :]
+    first = np.minimum.reduceat(np.where(valid, tt, big), starts, axis=1).T
+    last = np.maximum.reduceat(np.where(valid, tt, -1), starts, axis=1).T
+    last_row = np.maximum.reduceat(np.where(valid, np.arange(n)[None, :], -1), starts,
+                                   axis=1)
+    final = p[np.arange(k)[:, None], np.maximum(last_row, 0)].T
+    last_bad = np.maximum.reduceat(np.where(valid & (p <= threshold), tt, -1), starts,
+                                   axis=1)
+    after = valid & (tt > np.repeat(last_bad, sizes, axis=1))
+    crit = np.minimum.reduceat(np.where(after, tt, big), starts, axis=1).T
+    gi, ci = np.nonzero(last >= 0)
+    states = [_state_action(c) for c in names]
+    return keys[gi].with_columns(
+        pl.Series("state", [states[x][0] for x in ci], dtype=STR),
+        pl.Series("action", [states[x][1] for x in ci], dtype=STR),
+        pl.Series("first_turn", first[gi, ci], dtype=INT),
+        pl.Series("last_turn", last[gi, ci], dtype=INT),
+        pl.Series("final_p", final[gi, ci], dtype=FLOAT),
+        pl.Series("criterion_turn", np.where(crit[gi, ci] == big, 0, crit[gi, ci]),
+                  dtype=INT),
+        pl.Series("_reached", crit[gi, ci] != big),
+    ).with_columns(
+        pl.when(pl.col("_reached")).then(pl.col("criterion_turn")).alias("criterion_turn")
+    ).select(list(CRITERION_SCHEMA))
 
 
 def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.DataFrame:
@@ -468,16 +628,21 @@ def yes_no_walk(tables: Tables) -> pl.DataFrame:
     One row per answered turn: ``n`` is the index of the utterance among those with its
     particle, ``step`` +1 (Yes) or -1 (No), ``cum`` the running sum, with the reward.
     """
+    ps = particles_of(tables)
     t = (_turns_of(tables)
          .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null())
-         .sort("file", "turn")
-         .with_columns(step=pl.when(pl.col("label") == "yes").then(1).otherwise(-1)
-                       .cast(INT))
-         .with_columns(n=pl.int_range(1, pl.len() + 1, dtype=INT).over("file", "particle"),
-                       cum=pl.col("step").cum_sum().over("file", "particle"))
+         .with_columns(_o=pl.col("particle").replace_strict(
+             {p: i for i, p in enumerate(ps)}, default=len(ps), return_dtype=INT))
+         .sort("participant", "file", "_o", "particle", "turn")
+         .with_columns(step=pl.when(pl.col("label") == "yes").then(1).otherwise(-1).cast(INT),
+                       _g=((pl.col("file") != pl.col("file").shift())
+                           | (pl.col("particle") != pl.col("particle").shift()))
+                       .fill_null(True).cum_sum())
+         .with_columns(n=pl.int_range(1, pl.len() + 1, dtype=INT).over("_g"),
+                       cum=pl.col("step").cum_sum().over("_g"))
          .select(list(WALK_SCHEMA))
          .collect())
-    return _session_order(t, "particle", "turn")
+    return t
 
 
 def _xlogx(n: int) -> npt.NDArray[np.float64]:
@@ -485,10 +650,6 @@ def _xlogx(n: int) -> npt.NDArray[np.float64]:
     out = np.zeros(n + 1)
     out[1:] = a[1:] * np.log(a[1:])
     return out
-
-
-def _default_penalty(n: int) -> float:
-    return DEFAULT_PENALTY_SCALE * math.log(max(n, 2))
 
 
 def change_points_batch(
@@ -502,34 +663,54 @@ def change_points_batch(
     dynamic programme runs over all sequences together (numpy over sequences and
     candidate change points), so its cost is ``O(max_len^2 * len(seqs))``.
     """
-    if min_segment < 1:
-        raise ValueError("min_segment must be >= 1")
-    lengths = np.array([len(s) for s in seqs], dtype=np.int64)
-    out: list[list[int]] = [[] if n == 0 else [0] for n in lengths]
-    todo = np.flatnonzero(lengths >= 2 * min_segment)
-    if todo.size == 0:
-        return out
-    # Process sequences in buckets of similar length so padding stays small.
-    todo = todo[np.argsort(lengths[todo], kind="stable")]
-    for chunk in np.array_split(todo, max(1, math.ceil(todo.size / 256))):
-        _fit_chunk(seqs, chunk, lengths, min_segment, penalty, out)
+    lengths = np.array([len(x) for x in seqs], dtype=np.int64)
+    flat = (np.concatenate([np.asarray(x, dtype=np.int64) for x in seqs])
+            if len(seqs) else np.zeros(0, dtype=np.int64))
+    which, start = _segment_flat(flat, lengths, min_segment, penalty)
+    out: list[list[int]] = [[] for _ in seqs]
+    for i, st in zip(which.tolist(), start.tolist(), strict=True):
+        out[i].append(st)
     return out
 
 
-def _fit_chunk(seqs: Sequence[Sequence[int] | npt.NDArray[np.integer]],
-               idx: npt.NDArray[np.int64], lengths: npt.NDArray[np.int64],
-               min_segment: int, penalty: float | None, out: list[list[int]]) -> None:
-    n_max = int(lengths[idx].max())
-    s_count = idx.size
-    x = np.zeros((s_count, n_max), dtype=np.int64)
-    for row, i in enumerate(idx):
-        x[row, :lengths[i]] = np.asarray(seqs[i], dtype=np.int64)
-    if x.min() < 0 or x.max() > 1:
+def _segment_flat(flat: npt.NDArray[np.int64], lengths: npt.NDArray[np.int64],
+                  min_segment: int, penalty: float | None
+                  ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Segments of the sequences laid end to end in ``flat`` (``lengths`` each): the
+    sequence index and the (local, 0-based) start of every segment, in order."""
+    if min_segment < 1:
+        raise ValueError("min_segment must be >= 1")
+    if flat.size and (flat.min() < 0 or flat.max() > 1):
         raise ValueError("sequences must hold only 0 and 1")
+    offsets = np.r_[0, np.cumsum(lengths)[:-1]] if lengths.size else lengths
+    which = [np.flatnonzero((lengths > 0) & (lengths < 2 * min_segment))]
+    start = [np.zeros(which[0].size, dtype=np.int64)]
+    todo = np.flatnonzero(lengths >= 2 * min_segment)
+    # Buckets of similar length keep the padding small.
+    todo = todo[np.argsort(lengths[todo], kind="stable")]
+    for chunk in np.array_split(todo, max(1, math.ceil(todo.size / 256))):
+        if chunk.size:
+            w, st = _fit_chunk(flat, offsets[chunk], lengths[chunk], min_segment, penalty)
+            which.append(chunk[w])
+            start.append(st)
+    w_all, s_all = np.concatenate(which), np.concatenate(start)
+    order = np.lexsort((s_all, w_all))
+    return w_all[order], s_all[order]
+
+
+def _fit_chunk(flat: npt.NDArray[np.int64], offsets: npt.NDArray[np.int64],
+               lengths: npt.NDArray[np.int64], min_segment: int, penalty: float | None
+               ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    n_max = int(lengths.max())
+    s_count = lengths.size
+    rows = np.repeat(np.arange(s_count), lengths)
+    local = np.arange(rows.size) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    x = np.zeros((s_count, n_max), dtype=np.int64)
+    x[rows, local] = flat[np.repeat(offsets, lengths) + local]
     k = np.zeros((s_count, n_max + 1), dtype=np.int64)
     np.cumsum(x, axis=1, out=k[:, 1:])
-    pen = np.array([penalty if penalty is not None else _default_penalty(int(lengths[i]))
-                    for i in idx])
+    pen = (np.full(s_count, float(penalty)) if penalty is not None
+           else DEFAULT_PENALTY_SCALE * np.log(np.maximum(lengths, 2)))
     xl = _xlogx(n_max)
     f = np.full((s_count, n_max + 1), np.inf)
     f[:, 0] = -pen  # the first segment pays no change-point penalty
@@ -542,13 +723,17 @@ def _fit_chunk(seqs: Sequence[Sequence[int] | npt.NDArray[np.integer]],
         j = np.argmin(cost, axis=1)
         f[:, t] = cost[np.arange(s_count), j]
         back[:, t] = s[j]
-    for row, i in enumerate(idx):
-        starts = []
-        t = int(lengths[i])
-        while t > 0:
-            t = int(back[row, t])
-            starts.append(t)
-        out[i] = starts[::-1]
+    # Backtrack every sequence at once, from its end to 0.
+    which, start = [], []
+    cur = lengths.copy()
+    alive = np.arange(s_count)
+    while alive.size:
+        prev = back[alive, cur[alive]]
+        which.append(alive)
+        start.append(prev)
+        cur[alive] = prev
+        alive = alive[prev > 0]
+    return np.concatenate(which), np.concatenate(start)
 
 
 def change_points(x: Sequence[int] | npt.NDArray[np.integer], *,
@@ -581,26 +766,34 @@ def stages(tables: Tables, *, min_segment: int = DEFAULT_MIN_SEGMENT,
     """
     t = (_turns_of(tables)
          .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null())
-         .sort("file", "turn")
-         .group_by("file", "participant", "learner", "particle", maintain_order=True)
-         .agg(pl.col("turn"), (pl.col("label") == "no").cast(pl.Int8()).alias("x"))
+         .select("file", "participant", "learner", "particle", "turn",
+                 (pl.col("label") == "no").cast(INT).alias("x"))
+         .sort("file", "particle", "turn")
          .collect())
     if t.is_empty():
         return pl.DataFrame(schema=STAGE_SCHEMA)
-    xs = [np.asarray(v, dtype=np.int64) for v in t["x"].to_list()]
-    starts = change_points_batch(xs, min_segment=min_segment, penalty=penalty)
-    seg = [np.searchsorted(st, np.arange(len(x)), side="right")
-           for st, x in zip(starts, xs, strict=True)]
-    long = (t.with_columns(pl.Series("stage", [s.tolist() for s in seg],
-                                     dtype=pl.List(INT)))
-            .explode("turn", "x", "stage")
-            .group_by("file", "participant", "learner", "particle", "stage")
-            .agg(pl.col("turn").min().alias("start_turn"),
-                 pl.col("turn").max().alias("end_turn"),
-                 pl.len().cast(INT).alias("n"),
-                 pl.col("x").cast(INT).sum().alias("n_no"))
-            .with_columns(no_ratio=pl.col("n_no") / pl.col("n"))
-            .select(list(STAGE_SCHEMA)))
+    new = (t.select((pl.col("file") != pl.col("file").shift())
+                    | (pl.col("particle") != pl.col("particle").shift()))
+           .to_series().fill_null(True).to_numpy())
+    first_row = np.flatnonzero(new)
+    lengths = np.diff(np.r_[first_row, t.height])
+    x = t["x"].to_numpy()
+    turn = t["turn"].to_numpy()
+    which, start = _segment_flat(x, lengths, min_segment, penalty)
+    seg = first_row[which] + start  # global row of each stage's first utterance
+    is_last = np.r_[which[1:] != which[:-1], True]
+    end = np.where(is_last, first_row[which] + lengths[which], np.r_[seg[1:], 0])
+    k = np.r_[0, np.cumsum(x)]
+    run_start = np.flatnonzero(np.r_[True, which[1:] != which[:-1]])
+    stage = np.arange(which.size) - np.repeat(run_start, np.diff(np.r_[run_start,
+                                                                       which.size]))
+    long = t.select("file", "participant", "learner", "particle")[seg].with_columns(
+        pl.Series("stage", stage + 1, dtype=INT),
+        pl.Series("start_turn", turn[seg], dtype=INT),
+        pl.Series("end_turn", turn[end - 1], dtype=INT),
+        pl.Series("n", end - seg, dtype=INT),
+        pl.Series("n_no", k[end] - k[seg], dtype=INT),
+    ).with_columns(no_ratio=pl.col("n_no") / pl.col("n")).select(list(STAGE_SCHEMA))
     return _particle_order(long, particles_of(tables), "stage")
 
 
@@ -628,26 +821,33 @@ def tightening(tables: Tables, *, min_plus: int = 1, min_minus: int = 1) -> pl.D
     least ``min_minus`` ``-`` rewards is one row: first and last ``+`` turn, the first
     ``-`` turn (``minus_turn``) and the runs' lengths.
     """
-    situation = ["file", "participant", "learner", "label", "particle", "motion", "speech"]
-    runs = (_turns_of(tables)
-            .drop_nulls(["label", "particle", "motion", "speech", "reward"])
-            .sort("file", "turn")
-            .with_columns(run=pl.col("reward").rle_id().over(situation))
-            .group_by(*situation, "run")
-            .agg(pl.col("reward").first(), pl.col("turn").min().alias("start"),
-                 pl.col("turn").max().alias("end"), pl.len().cast(INT).alias("len"))
-            .sort(*situation, "run")
-            .with_columns(pl.col("reward", "start", "len").shift(-1).over(situation)
+    situation = ["file", "label", "particle", "motion", "speech"]
+    t = (_turns_of(tables)
+         .drop_nulls(["label", "particle", "motion", "speech", "reward"])
+         .sort(*situation, "turn"))
+    # A new run where the situation or the reward changes (rows are sorted by situation).
+    new_sit = pl.any_horizontal([pl.col(c) != pl.col(c).shift() for c in situation])
+    new_sit = new_sit.fill_null(True)
+    runs = (t.with_columns(_sit=new_sit.cum_sum(),
+                           _run=(new_sit | (pl.col("reward") != pl.col("reward").shift())
+                                 .fill_null(True)).cum_sum())
+            .group_by("_run")
+            .agg(pl.col("_sit", "participant", "learner", *situation, "reward").first(),
+                 pl.col("turn").min().alias("start"), pl.col("turn").max().alias("end"),
+                 pl.len().cast(INT).alias("len"))
+            .sort("_run")
+            .with_columns(pl.col("_sit", "reward", "start", "len").shift(-1)
                           .name.prefix("next_"))
-            .filter((pl.col("reward") == 1) & (pl.col("next_reward") == -1)
-                    & (pl.col("len") >= min_plus) & (pl.col("next_len") >= min_minus))
-            .select(*situation,
+            .filter((pl.col("_sit") == pl.col("next__sit")) & (pl.col("reward") == 1)
+                    & (pl.col("next_reward") == -1) & (pl.col("len") >= min_plus)
+                    & (pl.col("next_len") >= min_minus))
+            .select(*SESSION_KEYS, "label", "particle", "motion", "speech",
                     pl.col("start").alias("first_plus_turn"),
                     pl.col("end").alias("last_plus_turn"),
                     pl.col("next_start").alias("minus_turn"),
                     pl.col("len").alias("n_plus"),
                     pl.col("next_len").alias("n_minus"))
-            .select(list(TIGHTENING_SCHEMA))
+            .select([pl.col(c).cast(dt) for c, dt in TIGHTENING_SCHEMA.items()])
             .collect())
     return _session_order(runs, "minus_turn", "particle", "label")
 
@@ -657,20 +857,33 @@ def tightening(tables: Tables, *, min_plus: int = 1, min_minus: int = 1) -> pl.D
 
 def all_tables(tables: Tables, *, at_turn: int | None = None,
                threshold: float = DEFAULT_THRESHOLD, min_segment: int = DEFAULT_MIN_SEGMENT,
-               penalty: float | None = None) -> dict[str, pl.DataFrame]:
-    """Every analysis table of the sessions, the per-turn table computed once."""
+               penalty: float | None = None, threads: int = 4) -> dict[str, pl.DataFrame]:
+    """Every analysis table of the sessions: the per-turn table is computed once, then
+    the tables are computed concurrently in ``threads`` threads (polars and numpy release
+    the GIL; 1 runs them one after the other)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     t = with_turns(tables)
-    return {
-        "turns": turns(t),
-        "utterances": utterance_table(t),
-        "durations": durations(t),
-        "outcomes": outcome_table(t, at_turn=at_turn),
-        "curves": curves(t),
-        "criterion": turns_to_criterion(t, threshold=threshold),
-        "walk": yes_no_walk(t),
-        "stages": stages(t, min_segment=min_segment, penalty=penalty),
-        "tightening": tightening(t),
+    jobs: dict[str, Callable[[], pl.DataFrame]] = {
+        "curves": lambda: curves(t),
+        "criterion": lambda: turns_to_criterion(t, threshold=threshold),
+        "outcomes": lambda: outcome_table(t, at_turn=at_turn),
+        "stages": lambda: stages(t, min_segment=min_segment, penalty=penalty),
+        "tightening": lambda: tightening(t),
+        "walk": lambda: yes_no_walk(t),
+        "utterances": lambda: utterance_table(t),
+        "durations": lambda: durations(t),
     }
+    if threads <= 1:
+        done = {name: job() for name, job in jobs.items()}
+    else:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            futures = {name: pool.submit(job) for name, job in jobs.items()}
+            done = {name: f.result() for name, f in futures.items()}
+    order = ("turns", "utterances", "durations", "outcomes", "curves", "criterion", "walk",
+             "stages", "tightening")
+    done["turns"] = turns(t)
+    return {name: done[name] for name in order}
 
 
 # --------------------------------------------------------------------------- rendering
@@ -688,7 +901,7 @@ def to_markdown(df: pl.DataFrame, *, digits: int = 3) -> str:
             return ", ".join(cell(x) for x in v)
         return str(v).replace("|", "\\|")
 
-    lines = ["| " + " | ".join(df.columns) + " |",
+    lines = ["| " + " | ".join(c.replace("|", "\\|") for c in df.columns) + " |",
              "|" + "|".join("---" for _ in df.columns) + "|"]
     lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.iter_rows()]
     return "\n".join(lines) + "\n"

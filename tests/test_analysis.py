@@ -398,7 +398,11 @@ def test_many_sessions_give_the_rows_of_each_one(name: str, short: dict) -> None
     assert_frame_equal(together.sort(key, nulls_last=True),
                        alone.select(together.columns).sort(key, nulls_last=True),
                        check_dtypes=False)
-    assert together["participant"].to_list() == sorted(together["participant"].to_list())
+    if name == "curves":  # unsorted (documented); each curve in turn order
+        curve = ["file", "block", "state", "action"]
+        assert together.group_by(curve).agg(pl.col("turn").diff().min() > 0)["turn"].all()
+    else:
+        assert together["participant"].to_list() == sorted(together["participant"].to_list())
     if name == "utterances":
         assert together["participant"].to_list() == ["p-empty", "p-noreward", "p0", "p1",
                                                      "p2"]
