@@ -1,0 +1,123 @@
+"""``dalog table`` on real (simulated) recordings, through a small app built by register."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import polars as pl
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from dalog import analysis as an
+from dalog.commands import table
+from dalog.errors import DalogError, OutputExistsError, ParameterError
+from dalog.export import concat_tables, tables
+from dalog.mcap_io import write_recording
+from dalog.simulate import simulate
+
+SESSIONS = [("tightening", "stepwise", 3, "zoe"), ("yes-only", "switching", 4, "amy"),
+            ("no-from-start", "stepwise", 5, "max")]
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Path], dict]:
+    d = tmp_path_factory.mktemp("rec")
+    files, per = [], []
+    for persona, learner, seed, who in SESSIONS:
+        stream = simulate(persona, learner, seed=seed, turns=40, participant=who)
+        path = d / f"{who}.mcap"
+        write_recording(path, stream)
+        files.append(path)
+        per.append(tables(stream, file=path.name))
+    return files, concat_tables(per)
+
+
+def app() -> typer.Typer:
+    a = typer.Typer()
+
+    @a.callback()
+    def _root() -> None:
+        """A test app."""
+
+    table.register(a)
+    return a
+
+
+def run(*args: str) -> tuple[int, str, BaseException | None]:
+    result = CliRunner().invoke(app(), ["table", *args])
+    return result.exit_code, result.output, result.exception
+
+
+def test_csv_of_utterances_is_table_one_sorted_by_participant(recordings: tuple) -> None:
+    files, tabs = recordings
+    code, out, exc = run("utterances", *map(str, files), "--format", "csv")
+    assert code == 0, exc
+    got = pl.read_csv(out.encode())
+    assert got["participant"].to_list() == ["amy", "max", "zoe"]
+    expected = an.utterance_table(tabs)
+    assert got.select(expected.columns).rows() == expected.rows()
+    assert set(got["group"]) <= {"short", "middle", "long"}
+
+
+def test_outcomes_at_turn_in_markdown(recordings: tuple) -> None:
+    files, _ = recordings
+    code, out, exc = run("outcomes", *map(str, files), "--format", "markdown",
+                         "--at-turn", "10")
+    assert code == 0, exc
+    lines = out.splitlines()
+    assert lines[0].startswith("| file | participant | learner | turns | at_turn |")
+    assert len(lines) == 2 + 3
+    assert all("| 10 |" in line for line in lines[2:])
+    assert "| amy.mcap | amy | switching | 40 | 10 | " in out
+
+
+def test_rich_table_shows_one_table_per_learner(recordings: tuple) -> None:
+    files, _ = recordings
+    code, out, exc = run("outcomes", *map(str, files))
+    assert code == 0, exc
+    assert "outcomes: switching" in out and "outcomes: stepwise" in out
+
+
+@pytest.mark.parametrize("what", ["curves", "tightening", "stages"])
+def test_parquet_needs_out_and_refuses_to_overwrite(what: str, recordings: tuple,
+                                                    tmp_path: Path) -> None:
+    files, tabs = recordings
+    code, _, exc = run(what, *map(str, files), "--format", "parquet")
+    assert code != 0 and isinstance(exc, ParameterError)
+    target = tmp_path / f"{what}.parquet"
+    code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target))
+    assert code == 0, exc
+    written = pl.read_parquet(target)
+    assert written.height == table.compute(table.What(what), tabs).height
+    before = target.read_bytes()
+    code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target))
+    assert isinstance(exc, OutputExistsError) and "--force" in str(exc)
+    assert target.read_bytes() == before
+    code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target),
+                       "--force")
+    assert code == 0, exc
+
+
+def test_errors_are_single_line_dalog_errors(recordings: tuple, tmp_path: Path) -> None:
+    files, _ = recordings
+    cases = [
+        ["stages", str(tmp_path / "missing.mcap")],
+        ["stages", str(files[0]), "--at-turn", "5"],
+        ["stages", str(files[0]), str(files[0])],
+        ["stages", str(files[0]), "-o", str(files[0]), "--format", "csv", "--force"],
+    ]
+    for args in cases:
+        code, _, exc = run(*args)
+        assert code != 0 and isinstance(exc, DalogError), args
+        assert "\n" not in str(exc)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file")
+    code, _, exc = run("utterances", str(bad))
+    assert isinstance(exc, DalogError) and "\n" not in str(exc)
+
+
+def test_help_has_an_example() -> None:
+    result = CliRunner().invoke(app(), ["table", "--help"])
+    assert result.exit_code == 0
+    assert "Example" in result.output and "dalog table outcomes" in result.output
