@@ -1,0 +1,58 @@
+"""Run every analysis script on one folder of recordings; write markdown to analysis/out/.
+
+Reproduces, from the recordings in FOLDER (default ``recordings/``): Table I
+(``table1.md``), Table II at the end and after turn 68 (``table2.md``), Fig. 3
+(``fig3.md`` and the series ``fig3_walk.csv``, ``fig3_recall.csv``), Figs. 8-10
+(``curves.md``, ``curves_ka.csv``), and, by simulation (not from FOLDER), the persona
+summary on tightening of evaluation (``personas.md``; ``--seeds``, ``--turns``).
+
+Run: ``.venv/bin/python analysis/run_all.py [FOLDER] [--out-dir DIR] [--seeds N]
+[--turns T] [--no-personas]`` (default DIR: ``analysis/out/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import curves
+import fig3
+import personas
+import table1
+import table2
+from _common import DEFAULT_FOLDER, load, run
+
+from dalog import analysis as an
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("folder", nargs="?", type=Path, default=DEFAULT_FOLDER)
+    ap.add_argument("--out-dir", type=Path, default=Path(__file__).parent / "out")
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--turns", type=int, default=150)
+    ap.add_argument("--no-personas", action="store_true", help="skip the simulation")
+    args = ap.parse_args()
+    out: Path = args.out_dir
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    tabs = an.with_turns(load(args.folder))
+    results = {
+        "table1.md": table1.build(tabs),
+        "table2.md": table2.build(tabs) + "\n" + table2.build(tabs, at_turn=68),
+        "fig3.md": fig3.build(tabs, data=out),
+        "curves.md": curves.build(tabs, data=out),
+    }
+    if not args.no_personas:
+        sims = personas.simulate_all(args.seeds, args.turns, "stepwise")
+        results["personas.md"] = personas.build_from(sims, turns=args.turns,
+                                                     learner="stepwise")
+    for name, text in results.items():
+        (out / name).write_text(text)
+        print(out / name)
+    print(f"done in {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    run(main)
