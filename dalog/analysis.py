@@ -11,13 +11,21 @@ Decisions (written down here, relied on by ``dalog table`` and ``analysis/``):
   out everywhere; a session without rewards has no rows in per-turn frames and a row of
   zeros (counts) or nulls (probabilities) in per-session frames.
 * **Inputs after corrections**: a turn's object is the last one set by its Perception or
-  a Correction (by ``seq``); word, particle and text likewise from the Utterance and
+  a Correction (by ``seq``); word and particle likewise from the Utterance and
   Corrections; its ``label`` is the last non-null label of the Utterance and the turn's
   Corrections. ``motion``/``speech``/``belief`` are those of the turn's last Decision (the
   one the reward judged); null when the recording has no decisions.
-* **Probabilities** come from ``q_values`` (the tidy QSnapshot table). A state frozen by a
-  split (its ``StateSplit`` at turn ``t``) is kept by the learner in later snapshots; here
-  its curve ends at ``t`` and it is left out of outcomes at turns ``>= t``.
+* **Probabilities** come from the QSnapshot tables: :func:`curves` from the tidy
+  ``q_values``, :func:`outcomes` and :func:`turns_to_criterion` from the wide
+  ``q_snapshot`` (one row per snapshot, a ``states.<s>.<a>.p`` column per state and
+  action: many times fewer rows to touch); either table is derived from the other when
+  only one is given. A state frozen by a split (its ``StateSplit`` at turn ``t``) is kept
+  by the learner in later snapshots; here its curve ends at ``t`` and it is left out of
+  outcomes at turns ``>= t``.
+* **Order**: per-session frames are sorted by participant, then file; :func:`curves`
+  (millions of rows) keeps each curve in the input's order and the curves unsorted.
+* Pass :func:`with_turns` of the tables to compute several frames: the per-turn table,
+  the sessions and the particles are then computed once.
 * **Particles** are the sessions' worlds' (``world.particles`` of the SessionStart), in
   world order, plus any other particle heard; the paper's world when there is neither.
 * State keys sort by particle (world order), each parent before its ``_yes``/``_no``.
@@ -36,7 +44,7 @@ Scaffolding measures (Sec. II-C, III-C of the paper):
   20-200 utterances it finds a spurious change in at most ~4 % (against ~15 % at
   ``1.0 * ln n``), and it finds a 0.05 -> 0.5 jump half-way in 100 utterances > 99 % of
   the time. A sequence shorter than ``2 * min_segment`` is one stage. Ties between equal
-  costs go to the earliest change point.
+  costs go to the smallest candidate start (the longer last segment).
 * :func:`tightening` (Sec. III-C): within one session and one situation (label, particle,
   robot motion, robot speech), taken in turn order, every run of ``+`` rewards followed
   directly by a run of ``-`` rewards (of at least ``min_plus`` and ``min_minus`` rewards)
@@ -858,31 +866,41 @@ def tightening(tables: Tables, *, min_plus: int = 1, min_minus: int = 1) -> pl.D
 def all_tables(tables: Tables, *, at_turn: int | None = None,
                threshold: float = DEFAULT_THRESHOLD, min_segment: int = DEFAULT_MIN_SEGMENT,
                penalty: float | None = None, threads: int = 4) -> dict[str, pl.DataFrame]:
-    """Every analysis table of the sessions: the per-turn table is computed once, then
-    the tables are computed concurrently in ``threads`` threads (polars and numpy release
-    the GIL; 1 runs them one after the other)."""
-    from concurrent.futures import ThreadPoolExecutor
+    """Every analysis table of the sessions, the per-turn table computed once.
 
-    t = with_turns(tables)
-    jobs: dict[str, Callable[[], pl.DataFrame]] = {
-        "curves": lambda: curves(t),
-        "criterion": lambda: turns_to_criterion(t, threshold=threshold),
-        "outcomes": lambda: outcome_table(t, at_turn=at_turn),
-        "stages": lambda: stages(t, min_segment=min_segment, penalty=penalty),
-        "tightening": lambda: tightening(t),
-        "walk": lambda: yes_no_walk(t),
-        "utterances": lambda: utterance_table(t),
-        "durations": lambda: durations(t),
+    With ``threads > 1`` the tables are computed concurrently (polars and numpy release
+    the GIL): curves and criterion, which do not need the per-turn table, start while it
+    is computed. ``threads = 1`` computes them one after the other.
+    """
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    def later(t: Tables) -> dict[str, Callable[[], pl.DataFrame]]:
+        return {
+            "outcomes": lambda: outcome_table(t, at_turn=at_turn),
+            "stages": lambda: stages(t, min_segment=min_segment, penalty=penalty),
+            "tightening": lambda: tightening(t),
+            "walk": lambda: yes_no_walk(t),
+            "utterances": lambda: utterance_table(t),
+            "durations": lambda: durations(t),
+        }
+
+    first: dict[str, Callable[[], pl.DataFrame]] = {
+        "curves": lambda: curves(tables),
+        "criterion": lambda: turns_to_criterion(tables, threshold=threshold),
     }
     if threads <= 1:
-        done = {name: job() for name, job in jobs.items()}
+        t = with_turns(tables)
+        done = {name: job() for name, job in (first | later(t)).items()}
     else:
         with ThreadPoolExecutor(max_workers=threads) as pool:
-            futures = {name: pool.submit(job) for name, job in jobs.items()}
+            futures: dict[str, Future[pl.DataFrame]] = {
+                name: pool.submit(job) for name, job in first.items()}
+            t = with_turns(tables)
+            futures |= {name: pool.submit(job) for name, job in later(t).items()}
             done = {name: f.result() for name, f in futures.items()}
+    done["turns"] = turns(t)
     order = ("turns", "utterances", "durations", "outcomes", "curves", "criterion", "walk",
              "stages", "tightening")
-    done["turns"] = turns(t)
     return {name: done[name] for name in order}
 
 

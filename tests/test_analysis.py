@@ -503,10 +503,13 @@ def test_a_batch_fits_like_one_sequence_at_a_time(xs: list[list[int]]) -> None:
     assert batch == [an.change_points(x) for x in xs]
 
 
-def test_a_constant_no_ratio_is_one_stage() -> None:
+def test_a_noisy_constant_no_ratio_is_one_stage_under_the_default_penalty() -> None:
     rng = np.random.default_rng(3)
-    x = (rng.random(80) < 0.0).astype(int)
+    x = (rng.random(60) < 0.3).astype(int)
     assert an.change_points(x) == [0]
+    assert an.change_points(x) == an.change_points(x, penalty=1.5 * math.log(60))
+    assert len(an.change_points(x, penalty=0.0)) > 1  # without a penalty it overfits
+    assert an.change_points([1] * 40) == [0]
     with pytest.raises(ValueError):
         an.change_points([0, 2, 1] * 5)
 
@@ -517,3 +520,31 @@ def test_a_constant_no_ratio_is_one_stage() -> None:
 def test_to_markdown_renders_floats_and_nulls() -> None:
     df = pl.DataFrame({"a": ["x|y", None], "p": [0.12345, None]})
     assert an.to_markdown(df) == "| a | p |\n|---|---|\n| x\\|y | 0.123 |\n|  |  |\n"
+
+
+def test_wide_and_tidy_q_tables_give_the_same_probabilities(short: dict) -> None:
+    # Outcomes and criterion read the wide q_snapshot, curves the tidy q_values; each
+    # falls back on the other table when its own is missing.
+    only_tidy = {k: v for k, v in short.items() if k != "q_snapshot"}
+    only_wide = {k: v for k, v in short.items() if k != "q_values"}
+    for f in (an.outcomes, an.turns_to_criterion, an.curves, an.outcome_table):
+        want = f(short)
+        key = [c for c in want.columns if want.schema[c] != pl.Float64]
+        for tabs in (only_tidy, only_wide):
+            got = f(tabs)
+            assert_frame_equal(got.sort(key), want.sort(key), check_column_order=False)
+
+
+def test_outcome_table_by_state_has_a_row_per_state(short: dict) -> None:
+    wide = an.outcome_table(short, by_state=True)
+    assert wide.columns[5:] == ["state", "nod", "shake", "none", "nee"]
+    assert wide["state"].to_list() == ["yo", "ne", "ka", "ka_yes", "ka_no"]
+    row = wide.filter(pl.col("state") == "ka_no").row(0, named=True)
+    assert row["nee"] is None and row["shake"] == pytest.approx(
+        an.outcome_table(short)["ka_no.shake"][0])
+
+
+def test_of_learner_keeps_one_learners_sessions(short: dict) -> None:
+    tabs = concat_tables([short, *other_sessions()])
+    assert an.utterance_table(an.of_learner(tabs, "switching"))["file"].to_list() == \
+        ["b.mcap"]
