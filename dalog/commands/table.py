@@ -156,16 +156,16 @@ def table(
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")]
     = False,
 ) -> None:
-    """Tables of many recordings: Yes/No-utterance counts, final probabilities, ...
+    """Tables of many recordings (the paper's Tables I-II, Figs. 3 and 8-10), by participant.
 
     Example: [bold]dalog table outcomes recordings/*.mcap --at-turn 68 --format markdown[/bold]
 
-    utterances: turns and Yes/No-utterances per particle (Table I) and the duration group;
-    outcomes: each learner's key action probabilities at the end (Table II); curves: every
-    action's probability by turn; tightening: + then - for the same situation and
-    response; stages: change points of the No-ratio per particle. Rows by participant.
+    utterances: turns, Yes/No-utterances per particle (Table I), duration group.
+    outcomes: key action probabilities at the end or after --at-turn (Table II).
+    curves: every action's probability by turn (Figs. 8-10).
+    tightening: + then - for the same situation and the same robot response.
+    stages: change points of the No-ratio per particle (Fig. 3).
     """
-
     from rich.console import Console
 
     from dalog.analysis import to_markdown
