@@ -79,10 +79,11 @@ from dalog.events import (
     is_input,
 )
 from dalog.learners import get as get_learner
-from dalog.learners.base import check_forced, correction_fields, forced_action, protocol_error
+from dalog.learners.base import check_forced, forced_action
 from dalog.learners.params import CommonParams, params_of
 from dalog.learners.stepwise import BELIEFS, CONSISTENCY, MOTION, pair_keys, state_keys
 from dalog.learners.switching import PROCESS, SPEECH
+from dalog.protocol import correction_fields, protocol_error
 from dalog.rng import uniform
 from dalog.world import check_object, check_particle, check_word
 

@@ -11,15 +11,12 @@ and cannot be mutated in place). The only randomness is :func:`dalog.rng.uniform
 
 Shared decisions (where MODEL.md is silent):
 
-* Turn protocol enforced by ``step`` (CONTRACTS.md): a Perception opens turn ``t+1``
-  after turn ``t`` was closed by its Reward; an Utterance needs the turn's Perception;
-  a Reward needs the turn's Decision, with ``turn == judged_turn == the open turn``. A
-  Correction of the perception before the utterance only replaces the object (no
-  Decision); after a Decision, a Correction yields a new Decision (``attempt + 1``, same
-  draws). A Correction of the utterance before there is one, a Correction in a closed
-  turn, a second Utterance in a turn, events after a SessionEnd, a second SessionStart and
-  derived events as input raise :class:`ProtocolError` (with turn and seq). Names the
-  world does not know raise :class:`WorldError`.
+* Turn protocol (CONTRACTS.md) enforced by ``step`` through :func:`dalog.protocol.advance`,
+  the one implementation every consumer of inputs shares: a refused input raises
+  :class:`ProtocolError` (with turn and seq), a name the world does not know
+  :class:`WorldError`. A Correction of the perception before the utterance only replaces
+  the object (no Decision); after a Decision, a Correction yields a new Decision
+  (``attempt + 1``, same draws).
 * Sampling: the first action (in the block's action order) whose cumulative probability
   exceeds the draw; if rounding leaves the total below the draw, the last action with a
   non-zero probability.
@@ -35,8 +32,8 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import ClassVar, Final, Generic, TypeVar
+from collections.abc import Iterable, Mapping, Sequence
+from typing import ClassVar, Generic, TypeVar, cast
 
 import msgspec
 
@@ -47,24 +44,16 @@ from dalog.events import (
     Decision,
     DerivedEvent,
     Event,
-    Perception,
     Reward,
-    SessionEnd,
     SessionStart,
     Utterance,
     World,
 )
 from dalog.learners.params import CommonParams
-from dalog.world import check_object, check_particle, check_word
+from dalog.protocol import DECIDE, REWARD, START, TurnCursor, advance, protocol_error
 
 Row = tuple[float, ...]
 Table = tuple[Row, ...]
-
-# Turn phases held in a state.
-IDLE: Final = 0  # no turn open (start, or the last turn was rewarded)
-PERCEIVED: Final = 1  # the turn's perception arrived, no utterance yet
-DECIDED: Final = 2  # a decision was made, waiting for the reward
-ENDED: Final = 3  # the session end arrived
 
 
 def update(q: float, r: float, alpha: float) -> float:
@@ -171,12 +160,6 @@ def _action_value(q: float, p: float) -> ActionValue:
     return ActionValue(q=q, p=p)
 
 
-def protocol_error(event: Event, message: str) -> ProtocolError:
-    """A ProtocolError naming the event's kind, turn and seq."""
-    kind = type(event).__struct_config__.tag
-    return ProtocolError(f"{kind} at turn {event.turn} (seq {event.seq}): {message}")
-
-
 def check_forced(forced: Decision, event: Event, obj: str, word: str, particle: str) -> None:
     """Raise ProtocolError unless ``forced`` belongs to this turn and input."""
     if forced.turn != event.turn:
@@ -200,51 +183,24 @@ def forced_action(event: Event, block: str, actions: tuple[str, ...], action: st
             f"{', '.join(actions)}") from None
 
 
-def correction_fields(event: Correction) -> tuple[str | None, str | None, str | None]:
-    """(object, word, particle) a correction sets, checked against its target."""
-    if event.target == "perception":
-        if event.object is None:
-            raise protocol_error(event, "a perception correction must set 'object'")
-        return event.object, None, None
-    if event.word is None or event.particle is None:
-        raise protocol_error(event, "an utterance correction must set 'word' and 'particle'")
-    return None, event.word, event.particle
-
-
 class TurnState(msgspec.Struct, frozen=True, kw_only=True):
-    """What every learner state holds besides its tables: seed, world, the open turn.
-
-    ``obj``/``word``/``particle`` are indices into the world's names (-1: not yet known);
-    ``attempt`` is the attempt number of the turn's last decision.
-    """
+    """What every learner state holds besides its tables: seed, world, and where the
+    session is in the turn protocol (its :class:`~dalog.protocol.TurnCursor`)."""
 
     seed: int
     world: World
-    phase: int = IDLE
-    turn: int = 0
-    obj: int = -1
-    word: int = -1
-    particle: int = -1
-    attempt: int = -1
+    cursor: TurnCursor = START
 
 
 S = TypeVar("S", bound=TurnState)
 
 
-def _index(names: tuple[str, ...], name: str, check: Callable[[World, str], str],
-           world: World) -> int:
-    try:
-        return names.index(name)
-    except ValueError:
-        check(world, name)  # raises a WorldError listing the known names
-        raise  # pragma: no cover
-
-
 class Learner(ABC, Generic[S]):
     """A learner: a name, a parameter type, and a pure reducer over events.
 
-    ``step`` enforces the turn protocol here, once for every learner; a learner supplies
-    ``init``, ``_decide`` (a Decision for the open turn's input) and ``_reward``.
+    ``step`` enforces the turn protocol (:func:`dalog.protocol.advance`) for every
+    learner; a learner supplies ``init``, ``_decide`` (a Decision for the open turn's
+    input) and ``_reward``.
     """
 
     name: ClassVar[str]
@@ -263,68 +219,23 @@ class Learner(ABC, Generic[S]):
 
         ``forced``: teacher-forced mode; the recorded decision whose choices are kept.
         """
-        phase = state.phase
-        if phase == ENDED:
-            raise protocol_error(event, "the session has already ended")
-        world = state.world
-        if isinstance(event, Perception):
-            if phase != IDLE:
-                raise protocol_error(
-                    event, f"turn {state.turn} is still open (no reward yet); "
-                    "correct the perception with a Correction instead")
-            if event.turn != state.turn + 1:
-                raise protocol_error(event, f"expected turn {state.turn + 1}")
-            obj = _index(world.objects, event.object, check_object, world)
-            return msgspec.structs.replace(
-                state, phase=PERCEIVED, turn=event.turn, obj=obj, word=-1, particle=-1,
-                attempt=-1), ()
-        if isinstance(event, Utterance):
-            if phase != PERCEIVED or event.turn != state.turn:
-                if phase == DECIDED and event.turn == state.turn:
-                    raise protocol_error(
-                        event, "the turn already has an utterance; use a Correction")
-                raise protocol_error(event, "no perception opened this turn")
-            word = _index(world.words, event.word, check_word, world)
-            particle = _index(world.particles, event.particle, check_particle, world)
-            return self._decide(state, event, state.obj, word, particle, 0, forced)
-        if isinstance(event, Reward):
-            if phase != DECIDED or event.turn != state.turn:
-                raise protocol_error(event, "no decision in this turn to reward")
-            if event.judged_turn != event.turn:
-                raise protocol_error(
-                    event, f"judges turn {event.judged_turn}; only the open turn "
-                    f"{state.turn} can be rewarded (no delayed rewards)")
-            return self._reward(state, event)
-        if isinstance(event, Correction):
-            if phase == IDLE or event.turn != state.turn:
-                raise protocol_error(event, "no open turn to correct")
-            c_obj, c_word, c_particle = correction_fields(event)
-            obj = state.obj if c_obj is None else _index(
-                world.objects, c_obj, check_object, world)
-            if phase == PERCEIVED:
-                if c_obj is None:
-                    raise protocol_error(event, "no utterance in this turn to correct")
-                return msgspec.structs.replace(state, obj=obj), ()
-            word = state.word if c_word is None else _index(
-                world.words, c_word, check_word, world)
-            particle = state.particle if c_particle is None else _index(
-                world.particles, c_particle, check_particle, world)
-            return self._decide(state, event, obj, word, particle, state.attempt + 1, forced)
-        if isinstance(event, SessionEnd):
-            return msgspec.structs.replace(state, phase=ENDED), ()
-        if isinstance(event, SessionStart):
-            raise protocol_error(event, "a second session start inside a session")
-        raise protocol_error(event, "a derived event is not an input of a learner")
+        cursor, step = advance(state.cursor, event, state.world)
+        if step == DECIDE:
+            return self._decide(state, cast("Utterance | Correction", event), cursor, forced)
+        if step == REWARD:
+            return self._reward(state, cast("Reward", event), cursor)
+        return msgspec.structs.replace(state, cursor=cursor), ()
 
     @abstractmethod
-    def _decide(self, state: S, event: Utterance | Correction, obj: int, word: int,
-                particle: int, attempt: int, forced: Decision | None
+    def _decide(self, state: S, event: Utterance | Correction, cursor: TurnCursor,
+                forced: Decision | None) -> tuple[S, tuple[DerivedEvent, ...]]:
+        """The Decision on ``cursor``'s object, word and particle (its attempt); the new
+        state holds ``cursor``."""
+
+    @abstractmethod
+    def _reward(self, state: S, event: Reward, cursor: TurnCursor
                 ) -> tuple[S, tuple[DerivedEvent, ...]]:
-        """The Decision for the open turn (phase becomes DECIDED)."""
-
-    @abstractmethod
-    def _reward(self, state: S, event: Reward) -> tuple[S, tuple[DerivedEvent, ...]]:
-        """Updates of the reward (phase becomes IDLE)."""
+        """Updates of the reward of the last decision; the new state holds ``cursor``."""
 
     @abstractmethod
     def divergences(self, decision: Decision, params: CommonParams | None = None

@@ -62,8 +62,6 @@ from dalog.events import (
     World,
 )
 from dalog.learners.base import (
-    DECIDED,
-    IDLE,
     Learner,
     QTable,
     TurnState,
@@ -76,6 +74,7 @@ from dalog.learners.base import (
     update,
 )
 from dalog.learners.params import CommonParams, StepwiseParams, params_of
+from dalog.protocol import TurnCursor
 from dalog.rng import uniform
 
 NAME: Final = "stepwise"
@@ -185,9 +184,10 @@ class Stepwise(Learner[StepwiseState]):
 
     # ------------------------------------------------------------------ decision
 
-    def _decide(self, state: StepwiseState, event: Utterance | Correction, obj: int,
-                word: int, particle: int, attempt: int, forced: Decision | None
+    def _decide(self, state: StepwiseState, event: Utterance | Correction,
+                cursor: TurnCursor, forced: Decision | None
                 ) -> tuple[StepwiseState, tuple[DerivedEvent, ...]]:
+        obj, word, particle = cursor.obj, cursor.word, cursor.particle
         world = state.world
         seed = state.seed
         turn = event.turn
@@ -236,17 +236,17 @@ class Stepwise(Learner[StepwiseState]):
                                       draw=d_speech),
             },
             motion=MOTION[mo], speech=SPEECH[sp], belief=BELIEFS[belief],
-            recall_probability=None, verified=None, attempt=attempt,
+            recall_probability=None, verified=None, attempt=cursor.attempt,
         )
         new = msgspec.structs.replace(
-            state, phase=DECIDED, obj=obj, word=word, particle=particle, attempt=attempt,
-            belief=belief, motion_row=motion_row, chosen_motion=mo, motion_prob=motion_p[mo],
+            state, cursor=cursor, belief=belief, motion_row=motion_row, chosen_motion=mo,
+            motion_prob=motion_p[mo],
             speech_row=speech_row, chosen_speech=sp, speech_prob=speech_p[sp])
         return new, (decision,)
 
     # ------------------------------------------------------------------ reward
 
-    def _reward(self, state: StepwiseState, event: Reward
+    def _reward(self, state: StepwiseState, event: Reward, cursor: TurnCursor
                 ) -> tuple[StepwiseState, tuple[DerivedEvent, ...]]:
         params = state.params
         alpha = params.alpha
@@ -282,7 +282,7 @@ class Stepwise(Learner[StepwiseState]):
                 reason=f"first scaffolding detection: {first.block} state '{first.parent}'"))
 
         # memorization policy (the new policy applies from the detecting turn on)
-        pair = state.obj * len(state.world.words) + state.word
+        pair = cursor.obj * len(state.world.words) + cursor.word
         memory = state.memory
         if not reward_driven:
             memory = memory.with_learned(pair, CONSISTENT, 1.0, alpha, tau)
@@ -306,7 +306,7 @@ class Stepwise(Learner[StepwiseState]):
         out.append(QSnapshot(seq=seq + 3 + n, turn=turn, block="speech", states=speech.snapshot(
             keys, speech_rows)))
         new = msgspec.structs.replace(
-            state, phase=IDLE, memory=memory, motion=motion, motion_split=motion_split,
+            state, cursor=cursor, memory=memory, motion=motion, motion_split=motion_split,
             motion_rows=motion_rows, speech=speech, speech_split=speech_split,
             speech_rows=speech_rows, reward_driven=reward_driven)
         return new, tuple(out)

@@ -45,8 +45,6 @@ from dalog.events import (
     Utterance,
 )
 from dalog.learners.base import (
-    DECIDED,
-    IDLE,
     Learner,
     QTable,
     TurnState,
@@ -56,6 +54,7 @@ from dalog.learners.base import (
     sample,
 )
 from dalog.learners.params import CommonParams, SwitchingParams, params_of
+from dalog.protocol import TurnCursor
 from dalog.rng import uniform
 
 NAME: Final = "switching"
@@ -115,9 +114,10 @@ class Switching(Learner[SwitchingState]):
 
     # ------------------------------------------------------------------ decision
 
-    def _decide(self, state: SwitchingState, event: Utterance | Correction, obj: int,
-                word: int, particle: int, attempt: int, forced: Decision | None
+    def _decide(self, state: SwitchingState, event: Utterance | Correction,
+                cursor: TurnCursor, forced: Decision | None
                 ) -> tuple[SwitchingState, tuple[DerivedEvent, ...]]:
+        obj, word, particle = cursor.obj, cursor.word, cursor.particle
         world = state.world
         seed = state.seed
         turn = event.turn
@@ -159,28 +159,27 @@ class Switching(Learner[SwitchingState]):
                                       draw=d_speech),
             },
             motion=motion, speech=SPEECH[sp], belief=None,
-            recall_probability=recall_probability, verified=verified, attempt=attempt,
+            recall_probability=recall_probability, verified=verified, attempt=cursor.attempt,
         )
         new = msgspec.structs.replace(
-            state, phase=DECIDED, obj=obj, word=word, particle=particle, attempt=attempt,
-            chosen_process=proc, chosen_speech=sp, shook=motion == SHAKE)
+            state, cursor=cursor, chosen_process=proc, chosen_speech=sp, shook=motion == SHAKE)
         return new, (decision,)
 
     # ------------------------------------------------------------------ reward
 
-    def _reward(self, state: SwitchingState, event: Reward
+    def _reward(self, state: SwitchingState, event: Reward, cursor: TurnCursor
                 ) -> tuple[SwitchingState, tuple[DerivedEvent, ...]]:
         params = state.params
         alpha, tau = params.alpha, params.tau
         r = float(event.value)
-        i = state.particle
+        i = cursor.particle
         process = state.process.with_learned(i, state.chosen_process, r, alpha, tau)
         speech = state.speech.with_learned(i, state.chosen_speech, r, alpha, tau)
         memory = state.memory
         if params.memory_update == "always" or state.chosen_process == MEMORIZE:
-            memory = memory.with_learned(state.obj, state.word, -r if state.shook else r,
+            memory = memory.with_learned(cursor.obj, cursor.word, -r if state.shook else r,
                                          alpha, tau)
-        new = msgspec.structs.replace(state, phase=IDLE, process=process, speech=speech,
+        new = msgspec.structs.replace(state, cursor=cursor, process=process, speech=speech,
                                       memory=memory)
         world = state.world
         seq, turn = event.seq, event.turn
