@@ -123,12 +123,10 @@ def recover(
 
 def _register_commands() -> None:
     """Commands that live in ``dalog.commands`` (each module has ``register(app)``)."""
-    from dalog.commands import record, replay, simulate, view
+    from dalog.commands import record, replay, simulate, sweep, table, view
 
-    for module in (record, simulate, replay, view):
+    for module in (record, simulate, replay, sweep, view, table):
         module.register(app)
-    from dalog.commands import sweep
-    sweep.register(app)
 
 
 _register_commands()

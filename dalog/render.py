@@ -106,10 +106,15 @@ def print_replay_summary(s: ReplaySummary, out: str, console: Console) -> None:
     console.print(f"divergences: {s.divergences} (first: {first})"
                   + (f"; by block: {blocks}" if blocks else ""))
     console.print(f"splits: old {_splits_text(s.splits_old)}; new {_splits_text(s.splits_new)}")
-    t = Table(title="final selection probabilities", title_justify="left")
+    moved = [r for r in s.final if r[3] is None or r[4] is None or abs(r[3] - r[4]) >= 5e-4]
+    if not moved:
+        console.print(f"final selection probabilities: all {len(s.final)} unchanged")
+        return
+    t = Table(title=f"final selection probabilities that changed ({len(moved)} of "
+              f"{len(s.final)}; 'dalog diff' shows all)", title_justify="left")
     for col in ("block", "state", "action", "old", "new"):
         t.add_column(col, justify="right" if col in ("old", "new") else "left")
-    for block, state, action, a, b in s.final:
+    for block, state, action, a, b in moved:
         t.add_row(block, state, action, _p(a), _p(b))
     console.print(t)
 

@@ -103,6 +103,22 @@ def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path
         raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
 
 
+def _terminal_columns(df: pl.DataFrame) -> pl.DataFrame:
+    """Leave out columns that say nothing on a terminal (the files keep them all):
+    ``file`` when each participant has one file, ``learner`` when there is one learner,
+    ``at_turn`` when it is every session's last turn."""
+    drop = []
+    if {"file", "participant"} <= set(df.columns) and df.height and (
+            df.select("participant", "file").unique().height
+            == df["participant"].n_unique() == df["file"].n_unique()):
+        drop.append("file")
+    if "learner" in df.columns and df["learner"].n_unique() == 1:
+        drop.append("learner")
+    if {"at_turn", "turns"} <= set(df.columns) and (df["at_turn"] == df["turns"]).all():
+        drop.append("at_turn")
+    return df.drop(drop)
+
+
 def _rich_tables(what: What, df: pl.DataFrame, tabs: dict[str, pl.DataFrame] | None = None,
                  at_turn: int | None = None) -> list[object]:
     from rich.table import Table
@@ -129,6 +145,7 @@ def _rich_tables(what: What, df: pl.DataFrame, tabs: dict[str, pl.DataFrame] | N
         parts = [(what.value, df)]
     out: list[object] = []
     for title, part in parts:
+        part = _terminal_columns(part)
         tab = Table(title=title, title_justify="left",
                     caption=None if part.height else "no rows")
         for c in part.columns:

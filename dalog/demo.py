@@ -1,0 +1,63 @@
+"""``make demo``: the main job on the embedded defaults, shown as the commands it runs.
+
+``python -m dalog.demo [OUTDIR]`` (default ``demo-out``):
+
+1. simulates a ``tightening`` teacher (after the paper's participant S1) with the
+   ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
+2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
+3. replays the recording with a changed parameter and prints ``dalog diff``;
+4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``.
+
+Each step is printed as the ``dalog`` command it is, so the demo is also a tour.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+from dalog.cli import app
+
+console = Console()
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run(*args: str) -> None:
+    """Run one dalog command in this process, printing it first."""
+    console.print(f"\n[bold cyan]$ dalog {shlex.join(args)}[/bold cyan]")
+    try:
+        app(args=list(args), standalone_mode=False)
+    except SystemExit as exc:  # a command that exits non-zero stops the demo
+        if exc.code not in (0, None):
+            raise
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = sys.argv[1:] if argv is None else argv
+    out = Path(args[0] if args else "demo-out")
+    out.mkdir(parents=True, exist_ok=True)
+    rec = out / "tightening-stepwise.mcap"
+    replayed = out / "tightening-stepwise-threshold0.9.mcap"
+    rrd = out / "tightening-stepwise.rrd"
+    recordings = sorted(os.path.relpath(p) for p in (ROOT / "recordings").glob("*.mcap"))
+
+    run("simulate", "--teacher", "tightening", "--learner", "stepwise", "--seed", "7",
+        "-o", str(rec), "--force")
+    run("info", str(rec))
+    run("view", str(rec), "--save", str(rrd), "--force")
+    run("replay", str(rec), "-o", str(replayed), "--set", "split_threshold=0.9", "--force")
+    run("diff", str(rec), str(replayed))
+    if recordings:
+        run("table", "utterances", *recordings)
+        run("table", "outcomes", *recordings)
+    rerun = Path(sys.executable).with_name("rerun")
+    console.print(f"\n[bold]Open the timeline:[/bold] {shlex.quote(str(rerun))} "
+                  f"{shlex.quote(str(rrd))}")
+
+
+if __name__ == "__main__":
+    main()
