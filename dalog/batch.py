@@ -57,35 +57,40 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Final, Literal, get_origin
+from typing import Any, Final, Literal, cast, get_origin
 
 import msgspec
 import numpy as np
 import numpy.typing as npt
 
 from dalog.analysis import CORRECT_RESPONSES, DEFAULT_THRESHOLD
-from dalog.errors import ParameterError, ProtocolError
+from dalog.errors import ParameterError
 from dalog.events import (
     Correction,
     Decision,
     Event,
     ParamValue,
-    Perception,
     Reward,
-    SessionEnd,
     SessionStart,
     Utterance,
     World,
     is_input,
 )
 from dalog.learners import get as get_learner
-from dalog.learners.base import check_forced, forced_action
+from dalog.learners.base import check_forced, forced_action, missing_forced
 from dalog.learners.params import CommonParams, params_of
 from dalog.learners.stepwise import BELIEFS, CONSISTENCY, MOTION, pair_keys, state_keys
 from dalog.learners.switching import PROCESS, SPEECH
-from dalog.protocol import correction_fields, protocol_error
+from dalog.protocol import (
+    DECIDE,
+    REWARD,
+    START,
+    TurnCursor,
+    advance,
+    protocol_error,
+    require_start,
+)
 from dalog.rng import uniform
-from dalog.world import check_object, check_particle, check_word
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -270,96 +275,33 @@ class Program:
         return int(self.reward_turn.shape[0])
 
 
-_IDLE, _PERCEIVED, _DECIDED, _ENDED = 0, 1, 2, 3
-
-
-def _index(names: tuple[str, ...], name: str, check: Any, world: World) -> int:
-    try:
-        return names.index(name)
-    except ValueError:
-        check(world, name)  # raises a WorldError listing the known names
-        raise  # pragma: no cover
-
-
 class _Compiler:
-    """Follows the turn protocol exactly as ``Learner.step`` does, recording the work."""
+    """Follows the turn protocol (:func:`dalog.protocol.advance`), recording the work."""
 
     def __init__(self, start: SessionStart) -> None:
         self.learner = start.learner
         self.world = start.world
-        self.phase = _IDLE
-        self.turn = 0
-        self.obj = self.word = self.particle = -1
-        self.attempt = -1
+        self.cursor = START
         self.decisions: list[tuple[int, int, int, int, int, int, int, int]] = []
         self.rewards: list[tuple[int, float, int]] = []
         self.ops: list[int] = []
 
     def step(self, event: Event, forced: Decision | None) -> None:
-        phase = self.phase
-        if phase == _ENDED:
-            raise protocol_error(event, "the session has already ended")
-        world = self.world
-        if isinstance(event, Perception):
-            if phase != _IDLE:
-                raise protocol_error(
-                    event, f"turn {self.turn} is still open (no reward yet); "
-                    "correct the perception with a Correction instead")
-            if event.turn != self.turn + 1:
-                raise protocol_error(event, f"expected turn {self.turn + 1}")
-            self.obj = _index(world.objects, event.object, check_object, world)
-            self.phase, self.turn = _PERCEIVED, event.turn
-            self.word = self.particle = self.attempt = -1
-        elif isinstance(event, Utterance):
-            if phase != _PERCEIVED or event.turn != self.turn:
-                if phase == _DECIDED and event.turn == self.turn:
-                    raise protocol_error(
-                        event, "the turn already has an utterance; use a Correction")
-                raise protocol_error(event, "no perception opened this turn")
-            word = _index(world.words, event.word, check_word, world)
-            particle = _index(world.particles, event.particle, check_particle, world)
-            self._decide(event, self.obj, word, particle, 0, forced)
-        elif isinstance(event, Reward):
-            if phase != _DECIDED or event.turn != self.turn:
-                raise protocol_error(event, "no decision in this turn to reward")
-            if event.judged_turn != event.turn:
-                raise protocol_error(
-                    event, f"judges turn {event.judged_turn}; only the open turn "
-                    f"{self.turn} can be rewarded (no delayed rewards)")
+        cursor, step = advance(self.cursor, event, self.world)
+        if step == DECIDE:
+            self._decide(cast("Utterance | Correction", event), cursor, forced)
+        elif step == REWARD:
             self.ops.append(-len(self.rewards) - 1)
-            self.rewards.append((event.turn, float(event.value), len(self.decisions) - 1))
-            self.phase = _IDLE
-        elif isinstance(event, Correction):
-            if phase == _IDLE or event.turn != self.turn:
-                raise protocol_error(event, "no open turn to correct")
-            c_obj, c_word, c_particle = correction_fields(event)
-            obj = self.obj if c_obj is None else _index(
-                world.objects, c_obj, check_object, world)
-            if phase == _PERCEIVED:
-                if c_obj is None:
-                    raise protocol_error(event, "no utterance in this turn to correct")
-                self.obj = obj
-                return
-            word = self.word if c_word is None else _index(
-                world.words, c_word, check_word, world)
-            particle = self.particle if c_particle is None else _index(
-                world.particles, c_particle, check_particle, world)
-            self._decide(event, obj, word, particle, self.attempt + 1, forced)
-        elif isinstance(event, SessionEnd):
-            self.phase = _ENDED
-        elif isinstance(event, SessionStart):
-            raise protocol_error(event, "a second session start inside a session")
-        else:
-            raise protocol_error(event, "a derived event is not an input of a learner")
+            self.rewards.append((event.turn, float(cast("Reward", event).value),
+                                 len(self.decisions) - 1))
+        self.cursor = cursor
 
-    def _decide(self, event: Utterance | Correction, obj: int, word: int, particle: int,
-                attempt: int, forced: Decision | None) -> None:
+    def _decide(self, event: Utterance | Correction, cursor: TurnCursor,
+                forced: Decision | None) -> None:
         world = self.world
+        obj, word, particle = cursor.obj, cursor.word, cursor.particle
         if forced is None:
-            kind = type(event).__struct_config__.tag
-            raise ProtocolError(
-                f"{kind} at turn {event.turn} (seq {event.seq}): forced replay needs the "
-                "recorded decision that followed it, and the stream has none")
+            raise missing_forced(event)
         check_forced(forced, event, world.objects[obj], world.words[word],
                      world.particles[particle])
         if self.learner == "stepwise":
@@ -384,10 +326,8 @@ class _Compiler:
             speech = forced_action(event, "speech", SPEECH, forced.speech)
             motion = {"nod": _NOD, "shake": _SHAKE}.get(forced.motion, _OTHER)
         self.ops.append(len(self.decisions))
-        self.decisions.append((event.turn, attempt, obj, word, particle, hidden, motion,
+        self.decisions.append((event.turn, cursor.attempt, obj, word, particle, hidden, motion,
                                speech))
-        self.obj, self.word, self.particle, self.attempt = obj, word, particle, attempt
-        self.phase = _DECIDED
 
 
 def compile_recording(events: Iterable[Event]) -> Program:
@@ -396,13 +336,7 @@ def compile_recording(events: Iterable[Event]) -> Program:
     Raises the errors a forced scalar re-reduction would raise on the same stream.
     """
     it = iter(events)
-    first = next(it, None)
-    if not isinstance(first, SessionStart):
-        if first is None:
-            raise ProtocolError("empty stream: a recording starts with a session start")
-        raise ProtocolError(
-            f"stream starts with a {type(first).__struct_config__.tag} at turn "
-            f"{first.turn} (seq {first.seq}), not a session start")
+    first = require_start(next(it, None))
     learner = get_learner(first.learner)
     if first.learner not in LEARNERS:  # pragma: no cover - only these are registered
         raise ParameterError(f"the batch reducer does not know learner '{first.learner}'")

@@ -74,6 +74,8 @@ class TurnCursor(msgspec.Struct, frozen=True):
 #: The cursor before the first turn.
 START: Final = TurnCursor()
 
+_replace = msgspec.structs.replace
+
 # --------------------------------------------------------------------------- rules
 
 #: Why a turn input is refused.
@@ -202,7 +204,7 @@ def advance(cursor: TurnCursor, event: Event, world: World) -> tuple[TurnCursor,
             raise protocol_error(
                 event, f"judges turn {event.judged_turn}; only the open turn "
                 f"{turn} can be rewarded (no delayed rewards)")
-        return msgspec.structs.replace(cursor, phase=IDLE), REWARD
+        return _replace(cursor, phase=IDLE), REWARD
     if isinstance(event, Correction):
         rule = _PERCEPTION_CORRECTION if event.target == "perception" else _UTTERANCE_CORRECTION
         reason = rule[phase]
@@ -213,14 +215,14 @@ def advance(cursor: TurnCursor, event: Event, world: World) -> tuple[TurnCursor,
         if reason is not None:
             raise _refused(event, reason, turn)
         if phase == PERCEIVED:
-            return msgspec.structs.replace(cursor, obj=obj), AMEND
+            return _replace(cursor, obj=obj), AMEND
         word = cursor.word if c_word is None else _index(world.words, c_word, check_word, world)
         particle = cursor.particle if c_particle is None else _index(
             world.particles, c_particle, check_particle, world)
         return TurnCursor(phase=DECIDED, turn=turn, obj=obj, word=word, particle=particle,
                           attempt=cursor.attempt + 1), DECIDE
     if isinstance(event, SessionEnd):
-        return msgspec.structs.replace(cursor, ended=True), END
+        return _replace(cursor, ended=True), END
     if isinstance(event, SessionStart):
         raise protocol_error(event, "a second session start inside a session")
     raise protocol_error(event, "a derived event is not an input of a learner")

@@ -32,11 +32,11 @@ from typing import Any
 
 import msgspec
 
-from dalog.errors import ProtocolError
 from dalog.events import Decision, DerivedEvent, Event, SessionStart, is_input
 from dalog.learners import get
-from dalog.learners.base import Learner
+from dalog.learners.base import Learner, missing_forced
 from dalog.learners.params import params_of
+from dalog.protocol import require_start
 
 
 class Divergence(msgspec.Struct, frozen=True):
@@ -93,14 +93,7 @@ def _derive(events: Iterable[Event], learner: str | None, params: Mapping[str, A
             seed: int | None, forced: bool, report: list[Divergence] | None,
             counter: list[int]) -> Iterator[Event]:
     it = iter(events)
-    first = next(it, None)
-    if not isinstance(first, SessionStart):
-        if first is None:
-            raise ProtocolError("empty stream: a recording starts with a session start")
-        raise ProtocolError(
-            f"stream starts with a {type(first).__struct_config__.tag} at turn "
-            f"{first.turn} (seq {first.seq}), not a session start")
-    start = _new_start(first, learner, params, seed)
+    start = _new_start(require_start(next(it, None)), learner, params, seed)
     lrn: Learner[Any] = get(start.learner)
     state = lrn.init(start)
     lparams = lrn.params_of(state)
@@ -113,10 +106,7 @@ def _derive(events: Iterable[Event], learner: str | None, params: Mapping[str, A
         nonlocal state, n
         state, derived = lrn.step(state, ev, rec if forced else None)
         if forced and rec is None and any(isinstance(d, Decision) for d in derived):
-            kind = type(ev).__struct_config__.tag
-            raise ProtocolError(
-                f"{kind} at turn {ev.turn} (seq {ev.seq}): forced replay needs the recorded "
-                "decision that followed it, and the stream has none")
+            raise missing_forced(ev)
         if ev.seq != n:
             ev = msgspec.structs.replace(ev, seq=n)
             derived = tuple(msgspec.structs.replace(d, seq=n + 1 + k)

@@ -173,6 +173,12 @@ def check_forced(forced: Decision, event: Event, obj: str, word: str, particle: 
             f"but the input is {(obj, word, particle)}")
 
 
+def missing_forced(event: Event) -> ProtocolError:
+    """The error of a forced replay whose input has no recorded decision after it."""
+    return protocol_error(event, "forced replay needs the recorded decision that followed "
+                          "it, and the stream has none")
+
+
 def forced_action(event: Event, block: str, actions: tuple[str, ...], action: str) -> int:
     """Index of a forced decision's ``action`` of ``block``; ProtocolError if unknown."""
     try:
