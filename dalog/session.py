@@ -5,7 +5,9 @@ sequence numbering and the learner fold. It does no I/O and reads no clock: the 
 passes each input's log time. :class:`Session` joins it to a durable MCAP writer and a
 clock; the terminal and line-protocol drivers, and the CLI, all use :class:`Session`.
 
-The turn protocol (decided here; the line protocol and the terminal follow it):
+The turn protocol is :mod:`dalog.protocol`'s (the line protocol and the terminal follow
+it); the core asks it whether an input may come now and phrases a refusal for the
+operator before it builds the event:
 
 * ``perceive`` begins a turn. It is refused while the previous turn awaits its reward
   (a decision was made but not judged). A second perception in a turn that has no
@@ -29,31 +31,30 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Literal
-
-import msgspec
+from typing import Any, Final, Literal
 
 from dalog import events as ev
 from dalog import learners as learner_registry
 from dalog.errors import DalogError, ProtocolError
 from dalog.lexicon import Lexicon, load_lexicon, parse
+from dalog.protocol import DECIDED, IDLE, Kind, Reason, TurnCursor, refusal
 from dalog.world import check_object, check_particle, check_word, default_world, label
 
 Listener = Callable[[ev.Event, int], None]
 EndReason = Literal["completed", "operator_quit", "interrupted"]
 
 
-class _Turn(msgspec.Struct):
-    """What the current turn has received so far (mutable bookkeeping of the core)."""
-
-    index: int
-    perception: ev.Perception | None = None
-    utterance_text: str | None = None
-    word: str | None = None
-    particle: str | None = None
-    decision: ev.Decision | None = None
-    decision_time_ns: int | None = None
-    rewarded: bool = False
+#: How the operator is told why an input is refused (``{turn}``: the current turn).
+_OPERATOR_TEXT: Final[Mapping[Reason, str]] = {
+    "awaits_reward": "turn {turn} awaits its reward (+ or -) before a new perception",
+    "has_perception": "turn {turn} already has a perception; send a correction to replace it",
+    "no_perception": "an utterance needs a perception first (turn {next} has none)",
+    "has_utterance": "turn {turn} already has an utterance; send a correction to replace it",
+    "not_open": "nothing to correct: no turn is open",
+    "no_utterance": "turn {turn} has no utterance to correct yet",
+    "no_decision": "a reward needs a decision to judge",
+    "judged": "a reward needs a decision to judge (turn {turn} is already judged)",
+}
 
 
 class SessionCore:
@@ -66,52 +67,69 @@ class SessionCore:
         self.learner = learner_registry.get(start.learner)
         self._state: Any = self.learner.init(start)
         self._next_seq = start.seq + 1
-        self._turn = _Turn(index=0, rewarded=True)
-        self.closed = False
+        self._decision: ev.Decision | None = None  # the current turn's last decision
 
     # -- helpers ---------------------------------------------------------------
     @property
+    def _cursor(self) -> TurnCursor:
+        """Where the session is in the turn protocol (held in the learner's state)."""
+        cursor: TurnCursor = self._state.cursor
+        return cursor
+
+    @property
+    def closed(self) -> bool:
+        """True once the session end is recorded."""
+        return self._cursor.ended
+
+    @property
     def turn(self) -> int:
         """The index of the current (or last) turn; 0 before the first perception."""
-        return self._turn.index
+        return self._cursor.turn
 
     @property
     def answered(self) -> int:
         """How many turns have been rewarded."""
-        return self._turn.index if self._turn.rewarded else self._turn.index - 1
+        c = self._cursor
+        return c.turn if c.phase == IDLE else c.turn - 1
 
     @property
     def awaiting_reward(self) -> bool:
-        return self._turn.decision is not None and not self._turn.rewarded
+        return self._cursor.phase == DECIDED
 
     @property
     def last_decision(self) -> ev.Decision | None:
-        return self._turn.decision
+        return self._decision
+
+    def _refuse(self, kind: Kind) -> None:
+        """Raise ProtocolError, phrased for the operator, unless ``kind`` may come now."""
+        c = self._cursor
+        reason = refusal(c.phase, kind)
+        if reason is None:
+            return
+        if reason == "judged" and c.turn == 0:
+            reason = "no_decision"  # nothing was judged yet
+        raise ProtocolError(_OPERATOR_TEXT[reason].format(turn=c.turn, next=c.turn + 1))
 
     def _feed(self, make: Callable[[int, int], ev.Event]) -> list[ev.Event]:
         if self.closed:
             raise ProtocolError("the session is closed")
-        event = make(self._next_seq, self._turn.index)
+        event = make(self._next_seq, self._cursor.turn)
         self._state, derived = self.learner.step(self._state, event)
         out = [event, *derived]
         self._next_seq = out[-1].seq + 1
+        for e in derived:
+            if isinstance(e, ev.Decision):
+                self._decision = e
         return out
 
     # -- inputs ----------------------------------------------------------------
     def perceive(self, obj: str, source: Literal["camera", "operator", "simulated"],
                  confidence: float | None = None) -> list[ev.Event]:
-        t = self._turn
-        if t.decision is not None and not t.rewarded:
-            raise ProtocolError(f"turn {t.index} awaits its reward (+ or -) before a new "
-                                "perception")
-        if t.perception is not None and t.utterance_text is None:
-            raise ProtocolError(f"turn {t.index} already has a perception; send a correction "
-                                "to replace it")
+        self._refuse("perception")
         check_object(self.world, obj)
-        self._turn = _Turn(index=t.index + 1)
-        out = self._feed(lambda s, n: ev.Perception(seq=s, turn=n, object=obj, source=source,
-                                                    confidence=confidence))
-        self._turn.perception = out[0]  # type: ignore[assignment]
+        out = self._feed(lambda s, n: ev.Perception(seq=s, turn=n + 1, object=obj,
+                                                    source=source, confidence=confidence))
+        self._decision = None
         return out
 
     def parse_text(self, text: str) -> tuple[str, str]:
@@ -122,81 +140,56 @@ class SessionCore:
     def hear(self, text: str, word: str | None = None,
              particle: str | None = None) -> list[ev.Event]:
         """Record an utterance (parsed from ``text`` unless word and particle are given)."""
-        t = self._turn
-        if t.perception is None or t.rewarded:
-            raise ProtocolError(f"an utterance needs a perception first (turn {t.index + 1} "
-                                "has none)")
-        if t.utterance_text is not None:
-            raise ProtocolError(f"turn {t.index} already has an utterance; send a correction "
-                                "to replace it")
+        self._refuse("utterance")
         if word is None or particle is None:
             word, particle = self.parse_text(text)
         else:
             check_word(self.world, word)
             check_particle(self.world, particle)
-        lab = label(self.world, t.perception.object, word)
+        lab = label(self.world, self._object(), word)
         w, p = word, particle
-        out = self._feed(lambda s, n: ev.Utterance(seq=s, turn=n, text=text, word=w,
-                                                   particle=p, label=lab))
-        t.utterance_text, t.word, t.particle = text, word, particle
-        self._note_decision(out)
-        return out
+        return self._feed(lambda s, n: ev.Utterance(seq=s, turn=n, text=text, word=w,
+                                                    particle=p, label=lab))
 
     def correct(self, *, obj: str | None = None, text: str | None = None,
                 word: str | None = None, particle: str | None = None,
                 reason: str = "") -> list[ev.Event]:
         """Replace this turn's perception (``obj``) or utterance (``text``) before the reward."""
-        t = self._turn
-        if t.perception is None or t.rewarded:
-            raise ProtocolError("nothing to correct: no turn is open")
+        self._refuse("perception_correction")
         if (obj is None) == (text is None):
             raise ProtocolError("a correction replaces either the object or the utterance")
         if obj is not None:
             check_object(self.world, obj)
-            lab = label(self.world, obj, t.word) if t.word is not None else None
-            out = self._feed(lambda s, n: ev.Correction(
+            c = self._cursor
+            lab = label(self.world, obj, self.world.words[c.word]) if c.word >= 0 else None
+            return self._feed(lambda s, n: ev.Correction(
                 seq=s, turn=n, target="perception", object=obj, label=lab, reason=reason))
-            t.perception = msgspec.structs.replace(t.perception, object=obj)
-        else:
-            assert text is not None
-            if t.utterance_text is None:
-                raise ProtocolError(f"turn {t.index} has no utterance to correct yet")
-            if word is None or particle is None:
-                word, particle = self.parse_text(text)
-            w, p = word, particle
-            lab = label(self.world, t.perception.object, w)
-            out = self._feed(lambda s, n: ev.Correction(
-                seq=s, turn=n, target="utterance", text=text, word=w, particle=p, label=lab,
-                reason=reason))
-            t.utterance_text, t.word, t.particle = text, w, p
-        self._note_decision(out)
-        return out
+        assert text is not None
+        self._refuse("utterance_correction")
+        if word is None or particle is None:
+            word, particle = self.parse_text(text)
+        w, p = word, particle
+        lab = label(self.world, self._object(), w)
+        return self._feed(lambda s, n: ev.Correction(
+            seq=s, turn=n, target="utterance", text=text, word=w, particle=p, label=lab,
+            reason=reason))
 
     def reward(self, value: int, latency_s: float | None = None) -> list[ev.Event]:
-        t = self._turn
-        if t.decision is None or t.rewarded:
-            raise ProtocolError("a reward needs a decision to judge"
-                                + (f" (turn {t.index} is already judged)" if t.rewarded
-                                   and t.index else ""))
+        self._refuse("reward")
         if value not in (1, -1):
             raise ProtocolError(f"a reward is +1 or -1, not {value}")
         v: Literal[1, -1] = 1 if value == 1 else -1
-        out = self._feed(lambda s, n: ev.Reward(seq=s, turn=n, value=v, judged_turn=n,
-                                                latency_s=latency_s))
-        t.rewarded = True
-        return out
+        return self._feed(lambda s, n: ev.Reward(seq=s, turn=n, value=v, judged_turn=n,
+                                                 latency_s=latency_s))
 
     def end(self, reason: EndReason) -> list[ev.Event]:
         answered = max(self.answered, 0)
-        out = self._feed(lambda s, n: ev.SessionEnd(seq=s, turn=n, reason=reason,
-                                                    turns=answered))
-        self.closed = True
-        return out
+        return self._feed(lambda s, n: ev.SessionEnd(seq=s, turn=n, reason=reason,
+                                                     turns=answered))
 
-    def _note_decision(self, out: Sequence[ev.Event]) -> None:
-        for e in out:
-            if isinstance(e, ev.Decision):
-                self._turn.decision = e
+    def _object(self) -> str:
+        """The current turn's (corrected) object."""
+        return self.world.objects[self._cursor.obj]
 
 
 def make_session_start(
