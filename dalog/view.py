@@ -168,9 +168,21 @@ def safe_text(text: str) -> str:
                    else "?" for c in text)
 
 
-def _utterance_text(text: str) -> str:
+def _utterance_text(text: str, word: str | None = None, particle: str | None = None) -> str:
+    """The text as the viewer can draw it: kana or kanji (which its font lacks) become
+    the romaji of the parsed (word, particle), marked as such."""
     shown = safe_text(text)
-    return shown if shown == text else "(non-Latin text)"
+    if shown == text:
+        return text
+    if word and particle:
+        from dalog.errors import DalogError
+        from dalog.lexicon import surface
+
+        try:
+            return f"{surface(word, particle)} [kana]"
+        except (DalogError, KeyError):
+            pass
+    return "(non-Latin text)"
 
 
 def _fmt(x: float) -> str:
@@ -301,8 +313,8 @@ class _Fold:
             what = f"object {cur.object} -> {e.object}"
             cur.object = e.object
         else:
-            what = (f"utterance \u201c{_utterance_text(cur.text)}\u201d -> "
-                    f"\u201c{_utterance_text(e.text or '')}\u201d "
+            what = (f"utterance \u201c{_utterance_text(cur.text, cur.word, cur.particle)}"
+                    f"\u201d -> \u201c{_utterance_text(e.text or '', e.word, e.particle)}\u201d "
                     f"({e.word}, {e.particle})")
             cur.text = e.text or cur.text
             cur.word = e.word or cur.word
@@ -370,7 +382,8 @@ class _Fold:
     def _turn_line(self, cur: _Turn, reward: int | None) -> str:
         parts = [f"#{cur.turn} {cur.object or '?'} shown"]
         if cur.text:
-            parts.append(f"\u201c{_utterance_text(cur.text)}\u201d ({cur.word}, {cur.particle}; "
+            said = _utterance_text(cur.text, cur.word, cur.particle)
+            parts.append(f"\u201c{said}\u201d ({cur.word}, {cur.particle}; "
                          f"{_yes_no(cur.label)})")
         d = cur.decision
         if d is None:

@@ -287,6 +287,12 @@ def test_text_the_viewer_cannot_draw_is_replaced() -> None:
     assert view.safe_text("りんごだよ") == "?????"
 
 
+def test_kana_utterances_show_in_the_log_as_the_romaji_of_their_parse() -> None:
+    assert view._utterance_text("りんごだよ", "apple", "yo") == "ringo da yo [kana]"
+    assert view._utterance_text("ringo da yo", "apple", "yo") == "ringo da yo"
+    assert view._utterance_text("りんごだよ") == "(non-Latin text)"
+
+
 # ------------------------------------------------------------------------------ command
 
 
