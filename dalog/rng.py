@@ -28,14 +28,36 @@ _SCALE: Final = 2.0**-53
 _LIMIT: Final = 2**64
 
 
-def uniform(seed: int, turn: int, block: str) -> float:
-    """The random number in [0, 1) of ``block`` on ``turn`` of a session with ``seed``."""
+def _check(seed: int, turn: int) -> None:
     if not 0 <= seed < _LIMIT or not 0 <= turn < _LIMIT:
         raise ParameterError(
             f"rng: seed and turn must be integers in [0, 2**64) (got seed={seed}, turn={turn})"
         )
+
+
+def uniform(seed: int, turn: int, block: str) -> float:
+    """The random number in [0, 1) of ``block`` on ``turn`` of a session with ``seed``."""
+    _check(seed, turn)
     h = blake2b(digest_size=8, person=_PERSON)
     h.update(seed.to_bytes(8, "big"))
     h.update(turn.to_bytes(8, "big"))
     h.update(block.encode("utf-8"))
     return (int.from_bytes(h.digest(), "big") >> 11) * _SCALE
+
+
+def uniforms(seed: int, turn: int, blocks: tuple[bytes, ...]) -> list[float]:
+    """``[uniform(seed, turn, b) for b in blocks]``, the block names given UTF-8 encoded.
+
+    Faster for several blocks of one turn: the hash of (seed, turn) is computed once and
+    copied for each block (the same bytes are hashed, so the same numbers come out).
+    """
+    _check(seed, turn)
+    h0 = blake2b(seed.to_bytes(8, "big") + turn.to_bytes(8, "big"), digest_size=8,
+                 person=_PERSON)
+    from_bytes = int.from_bytes
+    out = []
+    for block in blocks:
+        h = h0.copy()
+        h.update(block)
+        out.append((from_bytes(h.digest(), "big") >> 11) * _SCALE)
+    return out

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping, Sequence
-from typing import ClassVar, Generic, TypeVar, cast
+from typing import ClassVar, Generic, TypeVar
 
 import msgspec
 
@@ -55,6 +55,8 @@ from dalog.protocol import DECIDE, REWARD, START, TurnCursor, advance, protocol_
 Row = tuple[float, ...]
 Table = tuple[Row, ...]
 
+_replace = msgspec.structs.replace
+
 
 def update(q: float, r: float, alpha: float) -> float:
     """Eq. (1): ``Q <- Q + alpha * (r - Q)``."""
@@ -64,9 +66,10 @@ def update(q: float, r: float, alpha: float) -> float:
 def softmax(q: Sequence[float], tau: float) -> Row:
     """Eq. (2), computed stably (the maximum is subtracted before ``exp``)."""
     m = max(q)
-    e = [math.exp((x - m) / tau) for x in q]
+    exp = math.exp
+    e = [exp((x - m) / tau) for x in q]
     s = sum(e)
-    return tuple(x / s for x in e)
+    return tuple([x / s for x in e])
 
 
 def sample(p: Sequence[float], draw: float) -> int:
@@ -124,17 +127,19 @@ class QTable(msgspec.Struct, frozen=True):
 
     def with_row(self, i: int, row: Row, tau: float) -> QTable:
         """Row ``i`` set to the Q values ``row`` (probabilities follow)."""
+        actions = self.actions
         p = softmax(row, tau)
-        items = tuple(zip(self.actions, map(_action_value, row, p), strict=True))
-        return QTable(actions=self.actions,
-                      q=(*self.q[:i], row, *self.q[i + 1:]),
-                      p=(*self.p[:i], p, *self.p[i + 1:]),
-                      items=(*self.items[:i], items, *self.items[i + 1:]))
+        items = tuple(zip(actions, map(ActionValue, row, p), strict=True))
+        q, ps, its = self.q, self.p, self.items
+        j = i + 1
+        return QTable(actions, (*q[:i], row, *q[j:]), (*ps[:i], p, *ps[j:]),
+                      (*its[:i], items, *its[j:]))
 
     def with_learned(self, i: int, a: int, r: float, alpha: float, tau: float) -> QTable:
         """Eq. (1) on state row ``i``, action ``a``, with reward (or target) ``r``."""
         row = self.q[i]
-        return self.with_row(i, replace_at(row, a, update(row[a], r, alpha)), tau)
+        x = row[a]
+        return self.with_row(i, (*row[:a], x + alpha * (r - x), *row[a + 1:]), tau)
 
     def with_copies(self, src: int, dst: Sequence[int]) -> QTable:
         """Rows ``dst`` set to copies of row ``src``."""
@@ -154,10 +159,6 @@ class QTable(msgspec.Struct, frozen=True):
         """Q values (or probabilities) of ``rows`` as nested plain dicts."""
         t = self.p if probabilities else self.q
         return {keys[i]: dict(zip(self.actions, t[i], strict=True)) for i in rows}
-
-
-def _action_value(q: float, p: float) -> ActionValue:
-    return ActionValue(q=q, p=p)
 
 
 def check_forced(forced: Decision, event: Event, obj: str, word: str, particle: str) -> None:
@@ -227,10 +228,10 @@ class Learner(ABC, Generic[S]):
         """
         cursor, step = advance(state.cursor, event, state.world)
         if step == DECIDE:
-            return self._decide(state, cast("Utterance | Correction", event), cursor, forced)
+            return self._decide(state, event, cursor, forced)  # type: ignore[arg-type]
         if step == REWARD:
-            return self._reward(state, cast("Reward", event), cursor)
-        return msgspec.structs.replace(state, cursor=cursor), ()
+            return self._reward(state, event, cursor)  # type: ignore[arg-type]
+        return _replace(state, cursor=cursor), ()
 
     @abstractmethod
     def _decide(self, state: S, event: Utterance | Correction, cursor: TurnCursor,

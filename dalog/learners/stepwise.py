@@ -75,7 +75,7 @@ from dalog.learners.base import (
 )
 from dalog.learners.params import CommonParams, StepwiseParams, params_of
 from dalog.protocol import TurnCursor
-from dalog.rng import uniform
+from dalog.rng import uniforms
 
 NAME: Final = "stepwise"
 CONSISTENCY: Final = ("consistent", "inconsistent")
@@ -89,6 +89,7 @@ BELIEFS: Final = ("yes", "no")
 POLICY: Final = "memorization"
 POLICY_OLD: Final = "always_consistent"
 POLICY_NEW: Final = "reward_driven"
+_DRAWN: Final = (b"memory", b"motion", b"speech")  # the blocks drawn for, UTF-8
 
 
 def state_keys(world: World) -> tuple[str, ...]:
@@ -193,9 +194,7 @@ class Stepwise(Learner[StepwiseState]):
         turn = event.turn
         pair = obj * len(world.words) + word
         mem_p = state.memory.p[pair]
-        d_mem = uniform(seed, turn, "memory")
-        d_motion = uniform(seed, turn, "motion")
-        d_speech = uniform(seed, turn, "speech")
+        d_mem, d_motion, d_speech = uniforms(seed, turn, _DRAWN)
         greedy = state.params.consistency == "greedy"
         if forced is None:
             belief = argmax(mem_p) if greedy else sample(mem_p, d_mem)
@@ -226,13 +225,13 @@ class Stepwise(Learner[StepwiseState]):
             particle=world.particles[particle],
             blocks={
                 "memory": BlockChoice(state=state.pairs[pair], action=CONSISTENCY[belief],
-                                      probabilities=dict(zip(CONSISTENCY, mem_p, strict=True)),
+                                      probabilities=dict(zip(CONSISTENCY, mem_p, strict=False)),
                                       draw=d_mem),
                 "motion": BlockChoice(state=keys[motion_row], action=MOTION[mo],
-                                      probabilities=dict(zip(MOTION, motion_p, strict=True)),
+                                      probabilities=dict(zip(MOTION, motion_p, strict=False)),
                                       draw=d_motion),
                 "speech": BlockChoice(state=keys[speech_row], action=SPEECH[sp],
-                                      probabilities=dict(zip(SPEECH, speech_p, strict=True)),
+                                      probabilities=dict(zip(SPEECH, speech_p, strict=False)),
                                       draw=d_speech),
             },
             motion=MOTION[mo], speech=SPEECH[sp], belief=BELIEFS[belief],

@@ -55,7 +55,7 @@ from dalog.learners.base import (
 )
 from dalog.learners.params import CommonParams, SwitchingParams, params_of
 from dalog.protocol import TurnCursor
-from dalog.rng import uniform
+from dalog.rng import uniforms
 
 NAME: Final = "switching"
 PROCESS: Final = ("memorize", "recall")
@@ -65,6 +65,7 @@ RECALL: Final = 1
 NOD: Final = "nod"
 SHAKE: Final = "shake"
 BLOCKS: Final = ("process", "speech", "memory")
+_DRAWN: Final = (b"process", b"speech")  # the blocks drawn for, UTF-8
 
 
 class SwitchingState(TurnState, frozen=True, kw_only=True):
@@ -124,8 +125,7 @@ class Switching(Learner[SwitchingState]):
         pname = world.particles[particle]
         proc_p = state.process.p[particle]
         speech_p = state.speech.p[particle]
-        d_proc = uniform(seed, turn, "process")
-        d_speech = uniform(seed, turn, "speech")
+        d_proc, d_speech = uniforms(seed, turn, _DRAWN)
         recall_probability: float | None = None
         verified: bool | None = None
         if forced is None:
@@ -152,10 +152,10 @@ class Switching(Learner[SwitchingState]):
             object=world.objects[obj], word=world.words[word], particle=pname,
             blocks={
                 "process": BlockChoice(state=pname, action=PROCESS[proc],
-                                       probabilities=dict(zip(PROCESS, proc_p, strict=True)),
+                                       probabilities=dict(zip(PROCESS, proc_p, strict=False)),
                                        draw=d_proc),
                 "speech": BlockChoice(state=pname, action=SPEECH[sp],
-                                      probabilities=dict(zip(SPEECH, speech_p, strict=True)),
+                                      probabilities=dict(zip(SPEECH, speech_p, strict=False)),
                                       draw=d_speech),
             },
             motion=motion, speech=SPEECH[sp], belief=None,
