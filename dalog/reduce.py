@@ -9,7 +9,10 @@ Pure: no I/O, no clock. The MCAP adapter and the CLI feed events in and write ev
   that under ``forced=True`` the recorded Decision following an input is the source of the
   choices kept in teacher-forced mode (MODEL.md, last section).
 * :func:`derive_with_report` also returns, per decision whose blocks' own draws would have
-  chosen otherwise than the (kept) action, a :class:`Divergence`.
+  chosen otherwise than the (kept) action, a :class:`Divergence`. :func:`derive_groups`
+  is the same re-reduction one input at a time (the input, its derived events, where it
+  was in the recording), for consumers that attach something to each input (the replay
+  gives derived events their input's log time).
 * :func:`fold` steps a start and its inputs and returns the derived events with the
   inputs' own seq numbers (CONTRACTS.md), so a recording's fold equals its derived events.
 
@@ -28,11 +31,19 @@ Decisions where MODEL.md is silent:
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
-from typing import Any
+from typing import Any, Final
 
 import msgspec
 
-from dalog.events import Decision, DerivedEvent, Event, SessionStart, is_input
+from dalog.events import (
+    EVENT_TYPES,
+    INPUT_TYPES,
+    Decision,
+    DerivedEvent,
+    Event,
+    SessionStart,
+    is_input,
+)
 from dalog.learners import get
 from dalog.learners.base import Learner, missing_forced
 from dalog.learners.params import params_of
@@ -89,65 +100,115 @@ def _new_start(start: SessionStart, learner: str | None, params: Mapping[str, An
         seed=start.seed if seed is None else seed)
 
 
-def _derive(events: Iterable[Event], learner: str | None, params: Mapping[str, Any] | None,
-            seed: int | None, forced: bool, report: list[Divergence] | None,
-            counter: list[int]) -> Iterator[Event]:
+#: One input of the re-reduced stream: the (renumbered) input, its freshly derived events,
+#: and the input's index in the recorded stream (0: the SessionStart).
+Group = tuple[Event, tuple[DerivedEvent, ...], int]
+
+_INPUTS: Final = frozenset(INPUT_TYPES)
+_KNOWN: Final = frozenset(EVENT_TYPES)
+_replace = msgspec.structs.replace
+
+
+class Tally:
+    """Collects the divergences of :func:`derive_groups` while its groups are consumed."""
+
+    __slots__ = ("decisions", "divergences")
+
+    def __init__(self) -> None:
+        self.decisions = 0
+        self.divergences: list[Divergence] = []
+
+    def report(self) -> DivergenceReport:
+        """The report so far (complete once the groups are exhausted)."""
+        return DivergenceReport(decisions=self.decisions, divergences=tuple(self.divergences))
+
+
+def _groups(events: Iterable[Event], learner: str | None, params: Mapping[str, Any] | None,
+            seed: int | None, forced: bool, tally: Tally | None) -> Iterator[Group]:
+    """The re-reduced stream, one :data:`Group` per input (the new start first, with none).
+
+    ``tally``: where the divergences go (None: not computed).
+    """
     it = iter(events)
     start = _new_start(require_start(next(it, None)), learner, params, seed)
     lrn: Learner[Any] = get(start.learner)
     state = lrn.init(start)
     lparams = lrn.params_of(state)
-    yield start
+    step = lrn.step
+    divergences = lrn.divergences
+    inputs, known = _INPUTS, _KNOWN
+    yield start, (), 0
     n = 1
     pending: Event | None = None
+    pos = 0
     recorded: Decision | None = None
 
-    def run(ev: Event, rec: Decision | None) -> Iterator[Event]:
+    def run(ev: Event, rec: Decision | None, pos: int) -> Group:
         nonlocal state, n
-        state, derived = lrn.step(state, ev, rec if forced else None)
-        if forced and rec is None and any(isinstance(d, Decision) for d in derived):
-            raise missing_forced(ev)
-        if ev.seq != n:
-            ev = msgspec.structs.replace(ev, seq=n)
-            derived = tuple(msgspec.structs.replace(d, seq=n + 1 + k)
-                            for k, d in enumerate(derived))
-        yield ev
-        yield from derived
-        n += 1 + len(derived)
-        if report is not None:
+        state, derived = step(state, ev, rec if forced else None)
+        if (forced and rec is None) or tally is not None:
             for d in derived:
                 if isinstance(d, Decision):
-                    counter[0] += 1
-                    blocks = lrn.divergences(d, lparams)
-                    if blocks:
-                        report.append(Divergence(turn=d.turn, attempt=d.attempt, blocks=blocks))
+                    if forced and rec is None:
+                        raise missing_forced(ev)
+                    if tally is not None:
+                        tally.decisions += 1
+                        blocks = divergences(d, lparams)
+                        if blocks:
+                            tally.divergences.append(
+                                Divergence(turn=d.turn, attempt=d.attempt, blocks=blocks))
+        if ev.seq != n:
+            ev = _replace(ev, seq=n)
+            derived = tuple(_replace(d, seq=n + 1 + k) for k, d in enumerate(derived))
+        n += 1 + len(derived)
+        return ev, derived, pos
 
-    for ev in it:
-        if is_input(ev):
+    for i, ev in enumerate(it, 1):
+        cls = type(ev)
+        if cls in inputs or (cls not in known and is_input(ev)):
             if pending is not None:
-                yield from run(pending, recorded)
-            pending, recorded = ev, None
+                yield run(pending, recorded, pos)
+            pending, recorded, pos = ev, None, i
         elif forced and recorded is None and isinstance(ev, Decision):
             recorded = ev
     if pending is not None:
-        yield from run(pending, recorded)
+        yield run(pending, recorded, pos)
+
+
+def _flat(groups: Iterator[Group]) -> Iterator[Event]:
+    for ev, derived, _ in groups:
+        yield ev
+        yield from derived
 
 
 def derive(events: Iterable[Event], *, learner: str | None = None,
            params: Mapping[str, Any] | None = None, seed: int | None = None,
            forced: bool = False) -> Iterator[Event]:
     """The re-reduced stream of a recording: new start, inputs, freshly derived events."""
-    return _derive(events, learner, params, seed, forced, None, [0])
+    return _flat(_groups(events, learner, params, seed, forced, None))
+
+
+def derive_groups(events: Iterable[Event], *, learner: str | None = None,
+                  params: Mapping[str, Any] | None = None, seed: int | None = None,
+                  forced: bool = False) -> tuple[Iterator[Group], Tally]:
+    """:func:`derive` one :data:`Group` per input (lazy), and the tally of its divergences
+    (:meth:`Tally.report` is complete once the groups are exhausted)."""
+    tally = Tally()
+    return _groups(events, learner, params, seed, forced, tally), tally
 
 
 def derive_with_report(events: Iterable[Event], *, learner: str | None = None,
                        params: Mapping[str, Any] | None = None, seed: int | None = None,
                        forced: bool = False) -> tuple[list[Event], DivergenceReport]:
     """:func:`derive` as a list, with the report of every decision's divergences."""
-    report: list[Divergence] = []
-    counter = [0]
-    stream = list(_derive(events, learner, params, seed, forced, report, counter))
-    return stream, DivergenceReport(decisions=counter[0], divergences=tuple(report))
+    groups, tally = derive_groups(events, learner=learner, params=params, seed=seed,
+                                  forced=forced)
+    stream: list[Event] = []
+    append, extend = stream.append, stream.extend
+    for ev, derived, _ in groups:
+        append(ev)
+        extend(derived)
+    return stream, tally.report()
 
 
 def fold(start: SessionStart, inputs: Iterable[Event]) -> list[DerivedEvent]:
