@@ -26,8 +26,10 @@ Decisions (where the issue is silent):
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import hashlib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +40,7 @@ from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
-from dalog.reduce import DivergenceReport, derive_with_report
+from dalog.reduce import DivergenceReport, derive_groups
 
 Timed = tuple[ev.Event, int]
 
@@ -111,8 +113,7 @@ def replay_stream(
     seed: int | None = None, cross_learner: bool = False,
 ) -> tuple[list[Timed], ReplaySummary]:
     """The replayed stream (with log times) and its summary."""
-    events = [e for e, _ in timed]
-    old_start = _start_of(events, source)
+    old_start = _start_of([timed[0][0]] if timed else [], source)
     if learner is not None and learner != old_start.learner and not cross_learner:
         raise ParameterError(
             f"{source} was recorded with learner '{old_start.learner}'; replaying it with "
@@ -122,12 +123,32 @@ def replay_stream(
         base = dict(old_start.params) if new_learner == old_start.learner else {}
         validate_overrides(new_learner, {**{k: str(v) for k, v in base.items()}, **overrides})
     same_learner = new_learner == old_start.learner
-    # Teacher-forced in both cases: the new learner takes from each recorded decision
-    # what it has (another learner's hidden choices are absent, so it draws its own).
-    stream, report = derive_with_report(
-        events, learner=learner, params=dict(overrides or {}) or None,
-        seed=seed, forced=True)
-    new_start = stream[0]
+    with _gc_paused():
+        # Teacher-forced in both cases: the new learner takes from each recorded decision
+        # what it has (another learner's hidden choices are absent, so it draws its own).
+        groups, tally = derive_groups(
+            (e for e, _ in timed), learner=learner, params=dict(overrides or {}) or None,
+            seed=seed, forced=True)
+        # The output with log times (inputs keep theirs, derived events take their
+        # input's), and what the summary needs of it, in one pass.
+        out: list[Timed] = []
+        append = out.append
+        rewards = 0
+        splits_new: list[tuple[int, str, str]] = []
+        last_new: dict[str, ev.QSnapshot] = {}
+        for e, derived, pos in groups:
+            t = timed[pos][1]
+            append((e, t))
+            if isinstance(e, ev.Reward):
+                rewards += 1
+            for d in derived:
+                append((d, t))
+                if isinstance(d, ev.QSnapshot):
+                    last_new[d.block] = d
+                elif isinstance(d, ev.StateSplit):
+                    splits_new.append((d.turn, d.block, d.parent))
+        old = _splits_and_last(e for e, _ in timed)
+    new_start = out[0][0]
     assert isinstance(new_start, ev.SessionStart)
     changed = changed_parameters(old_start, new_start)
     provenance: dict[str, Any] = {
@@ -139,43 +160,75 @@ def replay_stream(
         provenance["previous"] = old_start.metadata["replay"]
     new_start = msgspec.structs.replace(
         new_start, metadata={**old_start.metadata, "replay": provenance})
-    stream[0] = new_start
-    out = _with_times(timed, stream)
-    return out, summarize_replay(source, events, stream, changed, report)
+    out[0] = (new_start, out[0][1])
+    return out, _summary(source, new_start.learner, rewards, changed, tally.report(),
+                         old, (tuple(splits_new), last_new))
 
 
-def _with_times(timed: Sequence[Timed], stream: Sequence[ev.Event]) -> list[Timed]:
-    """Inputs keep their recorded log times; derived events take their input's."""
-    input_times = [t for e, t in timed if ev.is_input(e)]
-    out: list[Timed] = []
-    i = -1
-    now = timed[0][1] if timed else 0
-    for e in stream:
-        if ev.is_input(e):
-            i += 1
-            now = input_times[i]
-        out.append((e, now))
-    return out
+@contextlib.contextmanager
+def _gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection inside (restored after, also on errors).
+
+    A replay allocates a few hundred thousand small, acyclic objects (events, their dicts,
+    the (event, time) pairs) that all stay alive until the file is written; every full
+    collection the allocations trigger traverses all of them again, which cost about a
+    third of a replay's time (2,000 turns: ~130 ms of ~400 ms). Reference counting still
+    frees everything that is dropped; nothing here forms cycles.
+    """
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
 
 
 def _splits(events: Iterable[ev.Event]) -> tuple[tuple[int, str, str], ...]:
     return tuple((e.turn, e.block, e.parent) for e in events if isinstance(e, ev.StateSplit))
 
 
-def final_probabilities(events: Iterable[ev.Event]) -> dict[tuple[str, str, str], float]:
+def _splits_and_last(events: Iterable[ev.Event]) -> _SplitsAndLast:
+    """:func:`_splits` and the last QSnapshot of each block (in order of first appearance)
+    in one pass."""
+    splits: list[tuple[int, str, str]] = []
     last: dict[str, ev.QSnapshot] = {}
     for e in events:
         if isinstance(e, ev.QSnapshot):
             last[e.block] = e
+        elif isinstance(e, ev.StateSplit):
+            splits.append((e.turn, e.block, e.parent))
+    return tuple(splits), last
+
+
+def _last_snapshots(events: Iterable[ev.Event]) -> dict[str, ev.QSnapshot]:
+    last: dict[str, ev.QSnapshot] = {}
+    for e in events:
+        if isinstance(e, ev.QSnapshot):
+            last[e.block] = e
+    return last
+
+
+def _probabilities(last: dict[str, ev.QSnapshot]) -> dict[tuple[str, str, str], float]:
     return {(b, s, a): av.p for b, snap in last.items() for s, acts in snap.states.items()
             for a, av in acts.items()}
 
 
-def compare_final(a: Iterable[ev.Event], b: Iterable[ev.Event]
+def final_probabilities(events: Iterable[ev.Event]) -> dict[tuple[str, str, str], float]:
+    return _probabilities(_last_snapshots(events))
+
+
+def _compare_last(a: dict[str, ev.QSnapshot], b: dict[str, ev.QSnapshot]
                   ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
-    fa, fb = final_probabilities(a), final_probabilities(b)
+    fa, fb = _probabilities(a), _probabilities(b)
     keys = list(fa) + [k for k in fb if k not in fa]
     return tuple((*k, fa.get(k), fb.get(k)) for k in keys)
+
+
+def compare_final(a: Iterable[ev.Event], b: Iterable[ev.Event]
+                  ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
+    return _compare_last(_last_snapshots(a), _last_snapshots(b))
 
 
 def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Event],
@@ -183,12 +236,21 @@ def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Even
                      report: DivergenceReport) -> ReplaySummary:
     start = new[0]
     assert isinstance(start, ev.SessionStart)
+    return _summary(source, start.learner, sum(isinstance(e, ev.Reward) for e in new),
+                    changed, report, _splits_and_last(old), _splits_and_last(new))
+
+
+_SplitsAndLast = tuple[tuple[tuple[int, str, str], ...], dict[str, ev.QSnapshot]]
+
+
+def _summary(source: str, learner: str, turns: int, changed: dict[str, dict[str, Any]],
+             report: DivergenceReport, old: _SplitsAndLast, new: _SplitsAndLast
+             ) -> ReplaySummary:
     return ReplaySummary(
-        source=source, learner=start.learner,
-        turns=sum(isinstance(e, ev.Reward) for e in new), changed=changed,
+        source=source, learner=learner, turns=turns, changed=changed,
         divergences=report.count, first_divergence=report.first_turn,
-        divergent_blocks=report.by_block(), splits_old=_splits(old), splits_new=_splits(new),
-        final=compare_final(old, new))
+        divergent_blocks=report.by_block(), splits_old=old[0], splits_new=new[0],
+        final=_compare_last(old[1], new[1]))
 
 
 def _first_field(a: Any, b: Any, path: str) -> tuple[str, Any, Any] | None:
@@ -271,11 +333,13 @@ def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str
         raise OutputExistsError(f"{dst}: is the input itself; choose another output")
     if dst_p.exists() and not overwrite:
         raise OutputExistsError(f"{dst}: already exists (use --force to overwrite)")
-    timed, _ = _read_timed(src_p)
-    out, summary = replay_stream(timed, source=str(src_p), source_sha256=sha256_of(src_p),
-                                 overrides=overrides, learner=learner, seed=seed,
-                                 cross_learner=cross_learner)
-    write_recording(dst_p, out, mode="bulk", overwrite=overwrite)
+    with _gc_paused():  # from reading to writing (see _gc_paused)
+        timed, _ = _read_timed(src_p)
+        out, summary = replay_stream(timed, source=str(src_p), source_sha256=sha256_of(src_p),
+                                     overrides=overrides, learner=learner, seed=seed,
+                                     cross_learner=cross_learner)
+        write_recording(dst_p, out, mode="bulk", overwrite=overwrite)
+        del timed, out  # freed while paused: the collector never has to look at them
     return summary
 
 
