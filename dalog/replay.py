@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import hashlib
+import operator
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,7 @@ from dalog.learners.params import params_of
 from dalog.reduce import DivergenceReport, derive_groups
 
 Timed = tuple[ev.Event, int]
+_event = operator.itemgetter(0)
 
 
 class ReplaySummary(msgspec.Struct, frozen=True):
@@ -127,7 +129,7 @@ def replay_stream(
         # Teacher-forced in both cases: the new learner takes from each recorded decision
         # what it has (another learner's hidden choices are absent, so it draws its own).
         groups, tally = derive_groups(
-            (e for e, _ in timed), learner=learner, params=dict(overrides or {}) or None,
+            map(_event, timed), learner=learner, params=dict(overrides or {}) or None,
             seed=seed, forced=True)
         # The output with log times (inputs keep theirs, derived events take their
         # input's), and what the summary needs of it, in one pass.
@@ -147,7 +149,7 @@ def replay_stream(
                     last_new[d.block] = d
                 elif isinstance(d, ev.StateSplit):
                     splits_new.append((d.turn, d.block, d.parent))
-        old = _splits_and_last(e for e, _ in timed)
+        old = _splits_and_last(map(_event, timed))
     new_start = out[0][0]
     assert isinstance(new_start, ev.SessionStart)
     changed = changed_parameters(old_start, new_start)
