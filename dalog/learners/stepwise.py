@@ -190,24 +190,26 @@ class Stepwise(Learner[StepwiseState]):
                 ) -> tuple[StepwiseState, tuple[DerivedEvent, ...]]:
         obj, word, particle = cursor.obj, cursor.word, cursor.particle
         world = state.world
-        seed = state.seed
         turn = event.turn
+        o_name, w_name, p_name = world.objects[obj], world.words[word], world.particles[particle]
         pair = obj * len(world.words) + word
         mem_p = state.memory.p[pair]
-        d_mem, d_motion, d_speech = uniforms(seed, turn, _DRAWN)
-        greedy = state.params.consistency == "greedy"
+        d_mem, d_motion, d_speech = uniforms(state.seed, turn, _DRAWN)
         if forced is None:
-            belief = argmax(mem_p) if greedy else sample(mem_p, d_mem)
+            belief = (argmax(mem_p) if state.params.consistency == "greedy"
+                      else sample(mem_p, d_mem))
         else:
-            check_forced(forced, event, world.objects[obj], world.words[word],
-                         world.particles[particle])
+            if (forced.turn != turn or forced.object != o_name or forced.word != w_name
+                    or forced.particle != p_name):
+                check_forced(forced, event, o_name, w_name, p_name)  # raises
             if forced.belief is not None:
                 belief = BELIEFS.index(forced.belief)
             elif "memory" in forced.blocks:
                 belief = forced_action(event, "memory", CONSISTENCY,
                                        forced.blocks["memory"].action)
             else:
-                belief = argmax(mem_p) if greedy else sample(mem_p, d_mem)
+                belief = (argmax(mem_p) if state.params.consistency == "greedy"
+                          else sample(mem_p, d_mem))
         motion_row = _route(state.motion_split, particle, belief)
         speech_row = _route(state.speech_split, particle, belief)
         motion_p = state.motion.p[motion_row]
@@ -219,22 +221,19 @@ class Stepwise(Learner[StepwiseState]):
             mo = forced_action(event, "motion", MOTION, forced.motion)
             sp = forced_action(event, "speech", SPEECH, forced.speech)
         keys = state.keys
+        motion, speech = MOTION[mo], SPEECH[sp]
+        # rows have the length of their block's actions by construction
         decision = Decision(
-            seq=event.seq + 1, turn=turn,
-            object=world.objects[obj], word=world.words[word],
-            particle=world.particles[particle],
+            seq=event.seq + 1, turn=turn, object=o_name, word=w_name, particle=p_name,
             blocks={
-                "memory": BlockChoice(state=state.pairs[pair], action=CONSISTENCY[belief],
-                                      probabilities=dict(zip(CONSISTENCY, mem_p, strict=False)),
-                                      draw=d_mem),
-                "motion": BlockChoice(state=keys[motion_row], action=MOTION[mo],
-                                      probabilities=dict(zip(MOTION, motion_p, strict=False)),
-                                      draw=d_motion),
-                "speech": BlockChoice(state=keys[speech_row], action=SPEECH[sp],
-                                      probabilities=dict(zip(SPEECH, speech_p, strict=False)),
-                                      draw=d_speech),
+                "memory": BlockChoice(state.pairs[pair], CONSISTENCY[belief],
+                                      dict(zip(CONSISTENCY, mem_p, strict=False)), d_mem),
+                "motion": BlockChoice(keys[motion_row], motion,
+                                      dict(zip(MOTION, motion_p, strict=False)), d_motion),
+                "speech": BlockChoice(keys[speech_row], speech,
+                                      dict(zip(SPEECH, speech_p, strict=False)), d_speech),
             },
-            motion=MOTION[mo], speech=SPEECH[sp], belief=BELIEFS[belief],
+            motion=motion, speech=speech, belief=BELIEFS[belief],
             recall_probability=None, verified=None, attempt=cursor.attempt,
         )
         new = msgspec.structs.replace(

@@ -138,7 +138,10 @@ class Switching(Learner[SwitchingState]):
             else:
                 motion = NOD
         else:
-            check_forced(forced, event, world.objects[obj], world.words[word], pname)
+            o_name, w_name = world.objects[obj], world.words[word]
+            if (forced.turn != turn or forced.object != o_name or forced.word != w_name
+                    or forced.particle != pname):
+                check_forced(forced, event, o_name, w_name, pname)  # raises
             bc = forced.blocks.get("process")
             proc = sample(proc_p, d_proc) if bc is None else forced_action(
                 event, "process", PROCESS, bc.action)
