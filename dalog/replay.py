@@ -173,9 +173,9 @@ def _gc_paused() -> Iterator[None]:
 
     A replay allocates a few hundred thousand small, acyclic objects (events, their dicts,
     the (event, time) pairs) that all stay alive until the file is written; every full
-    collection the allocations trigger traverses all of them again, which cost about a
-    third of a replay's time (2,000 turns: ~130 ms of ~400 ms). Reference counting still
-    frees everything that is dropped; nothing here forms cycles.
+    collection the allocations trigger traverses all of them again: 2,000 turns, 70-130 ms
+    of a 340-420 ms replay (more the more else lives in the process). Reference counting
+    still frees everything that is dropped; nothing here forms cycles.
     """
     if not gc.isenabled():
         yield
