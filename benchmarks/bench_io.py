@@ -9,8 +9,13 @@ decision, reward and three Q snapshots; a session start and end) with
 * read+decode:   read_events (typed, validated)      vs  make_reader(f).iter_messages(
                                                          log_time_order=False), no decoding
 
-Run: ``.venv/bin/python benchmarks/bench_io.py [--events N] [--repeat R]``. Prints a
-markdown table (best of R runs, baseline and dalog measured in the same run).
+Run: ``.venv/bin/python benchmarks/bench_io.py [--events N] [--repeat R] [--quick]``
+(``--quick``: 50,000 events, best of 3). Prints a markdown table: best of R runs, raw and
+dalog run alternately in the same process so that both see the same machine load.
+
+The bulk writer compresses each chunk on a worker thread (zstd and CRC release the GIL)
+while the next one is built, so on a machine with a free second core its compression is
+off the writing thread; raw mcap's Writer compresses inline.
 """
 
 from __future__ import annotations
@@ -151,9 +156,14 @@ def _best(raw: Callable[[], object], mine: Callable[[], object],
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--events", type=int, default=200_000)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--events", type=int, default=None, help="default 200,000")
+    parser.add_argument("--repeat", type=int, default=None, help="default 5")
+    parser.add_argument("--quick", action="store_true", help="50,000 events, best of 3")
     args = parser.parse_args()
+    if args.events is None:
+        args.events = 50_000 if args.quick else 200_000
+    if args.repeat is None:
+        args.repeat = 3 if args.quick else 5
     events = make_events(args.events)
     n = len(events)
     encoded = [(type(e), codec.encode(e), t) for e, t in events]
@@ -168,7 +178,7 @@ def main() -> None:
                 args.repeat)
             size = os.path.getsize(dalog_path)
             rows.append((f"{mode} write ({size / 1e6:.1f} MB)", n / raw, n / mine,
-                         ">= 50,000 ev/s" if mode == "durable" else ""))
+                         ">= 50,000 ev/s" if mode == "durable" else ">= 0.8x raw"))
         for mode in ("bulk", "durable"):
             path = d / f"dalog_{mode}.mcap"
             assert _raw_read(path) == n and _dalog_read(path) == n

@@ -25,10 +25,22 @@ Two writing modes:
   (chunk record, message index and chunk index per message), and it gains nothing: a live
   file is small and is read linearly. :func:`recover` (or any bulk re-write) adds the index.
 * ``bulk`` (derived or simulated files): zstd chunks of :data:`BULK_CHUNK_SIZE`, every index.
+  Written by dalog's own :class:`_BulkWriter`: byte for byte what mcap's ``Writer`` writes
+  for the same calls, but built with :mod:`struct` into one bytearray per chunk, each chunk
+  compressed (zstd and its CRC release the GIL) on a worker thread while the next one is
+  built. Encoding and validation included, 0.83x raw mcap's ``add_message`` of the same
+  pre-encoded bytes (205k vs 246k events/s; 0.72x if the worker must share one core, as
+  with the compression inline); with mcap's Writer it was 0.37x. The durable mode keeps
+  mcap's Writer (a record written and flushed at a time is all it does).
+
+Validation: every event is checked before it is written (``validate=False`` skips it, for
+trusted producers only) by :func:`fast_validator`: a decoder of the message bytes whose
+name-typed strings are Literals of the names already verified (a new name goes through
+the pattern check once), so the writer never writes what the reader would refuse.
 
 Ctrl-C: while a writer is open in the main thread under Python's default SIGINT handler, a
 SIGINT that lands inside :meth:`RecordingWriter.write` or :meth:`~RecordingWriter.close` is
-deferred until that message (or the summary) is complete, then raised as usual: the mcap
+deferred until that message (or the summary) is complete, then raised as usual: the
 writer is never left with half a record, so the ``with`` block still finishes the file.
 
 Reading does not use mcap's readers: they are pure Python (measured: 167k messages/s from
@@ -48,6 +60,8 @@ complete message.
 from __future__ import annotations
 
 import functools
+import io
+import itertools
 import operator
 import os
 import re
@@ -60,6 +74,7 @@ import typing
 import warnings
 import zlib
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType, TracebackType
@@ -232,11 +247,13 @@ _NAME_CACHE_LIMIT: Final = 4096
 
 
 class _Pattern:
-    """Checks strings against the patterns of one Meta, remembering the ones that match."""
+    """Checks strings against the patterns of one Meta, remembering the ones that match
+    (``ok``; ``order``: the same, in the order first seen)."""
 
     def __init__(self, patterns: tuple[str, ...]) -> None:
         self.regexes = [re.compile(p) for p in patterns]
         self.ok: set[str] = set()
+        self.order: list[str] = []
 
     def one(self, value: str) -> str:
         if value not in self.ok:
@@ -245,6 +262,7 @@ class _Pattern:
                     raise _PatternMismatch(value)
             if len(self.ok) < _NAME_CACHE_LIMIT:
                 self.ok.add(value)
+                self.order.append(value)
         return value
 
     def many(self, values: Iterable[str]) -> None:
@@ -264,16 +282,21 @@ def _without_pattern(meta: msgspec.Meta) -> msgspec.Meta | None:
 class _Plan(NamedTuple):
     """How to decode one type fast: the mirror type, and how to turn its value into the real
     one (``conv`` None: nothing to do; ``inplace``: conv only checks and returns its input;
-    ``pattern``: the type is a pattern-constrained string)."""
+    ``pattern``: the type is a pattern-constrained string). ``check`` does conv's checks
+    without building anything (None exactly when conv is None), for the writer's validation;
+    ``keys``: the type is a dict whose only check is this pattern on its keys."""
 
     mirror: Any
     conv: Conv | None = None
     inplace: bool = True
     pattern: _Pattern | None = None
+    check: Conv | None = None
+    keys: _Pattern | None = None
 
 
 class _Mirror:
-    """Builds mirror types (patterns removed) and converters back to the real types."""
+    """Builds mirror types (patterns removed), converters back to the real types, and checks
+    of the patterns alone."""
 
     def __init__(self) -> None:
         self.structs: dict[type[msgspec.Struct], _Plan] = {}
@@ -311,15 +334,16 @@ class _Mirror:
         if pattern is None:
             pattern = self.patterns[patterns] = _Pattern(patterns)
         mirror = Annotated[(inner.mirror, *kept)] if kept else inner.mirror
-        return _Plan(mirror, pattern.one, True, pattern)
+        return _Plan(mirror, pattern.one, True, pattern, pattern.one)
 
     def _union(self, tp: Any, args: tuple[Any, ...]) -> _Plan:
         members = [self.relax(a) for a in args]
         if all(m.conv is None for m in members):
             return _Plan(tp)
         table: dict[type, Conv] = {}
+        checks: dict[type, Conv] = {}
         for member in members:
-            if member.conv is not None:
+            if member.conv is not None and member.check is not None:
                 base = member.mirror
                 if get_origin(base) is Annotated:
                     base = get_args(base)[0]
@@ -327,13 +351,19 @@ class _Mirror:
                 if not isinstance(runtime, type) or runtime in table:  # pragma: no cover
                     raise TypeError(f"cannot dispatch the union {tp!r}")
                 table[runtime] = member.conv
+                checks[runtime] = member.check
 
         def union_conv(value: Any) -> Any:
             conv = table.get(type(value))
             return value if conv is None else conv(value)
 
+        def union_check(value: Any) -> None:
+            check = checks.get(type(value))
+            if check is not None:
+                check(value)
+
         mirror = functools.reduce(operator.or_, (m.mirror for m in members))
-        return _Plan(mirror, union_conv, all(m.inplace for m in members))
+        return _Plan(mirror, union_conv, all(m.inplace for m in members), check=union_check)
 
     def _dict(self, tp: Any, key: _Plan, value: _Plan) -> _Plan:
         if key.conv is None and value.conv is None:
@@ -341,7 +371,7 @@ class _Mirror:
         mirror = types.GenericAlias(dict, (key.mirror, value.mirror))
         if key.conv is not None and key.pattern is None:  # pragma: no cover - not in dalog
             raise TypeError(f"unsupported key type in {tp!r}")
-        kpat, vconv = key.pattern, value.conv
+        kpat, vconv, vcheck = key.pattern, value.conv, value.check
         if vconv is None:
             assert kpat is not None
             many = kpat.many
@@ -350,8 +380,22 @@ class _Mirror:
                 many(d)
                 return d
 
-            return _Plan(mirror, check_keys)
+            return _Plan(mirror, check_keys, check=check_keys, keys=kpat)
         if value.inplace:
+            inner = value.keys
+            if inner is not None:  # dict of dicts with checked keys: one C-level pass
+                inner_ok, chain = inner.ok, itertools.chain.from_iterable
+
+                def check_nested(d: dict[Any, Any]) -> dict[Any, Any]:
+                    if kpat is not None:
+                        kpat.many(d)
+                    if not inner_ok.issuperset(chain(d.values())):
+                        for v in d.values():
+                            vconv(v)
+                    return d
+
+                return _Plan(mirror, check_nested, check=check_nested)
+
             def check_items(d: dict[Any, Any]) -> dict[Any, Any]:
                 if kpat is not None:
                     kpat.many(d)
@@ -359,26 +403,39 @@ class _Mirror:
                     vconv(v)
                 return d
 
-            return _Plan(mirror, check_items)
+            return _Plan(mirror, check_items, check=check_items)
+        assert vcheck is not None
 
         def rebuild(d: dict[Any, Any]) -> dict[Any, Any]:
             if kpat is not None:
                 kpat.many(d)
             return {k: vconv(v) for k, v in d.items()}
 
-        return _Plan(mirror, rebuild, False)
+        def check_values(d: dict[Any, Any]) -> None:
+            if kpat is not None:
+                kpat.many(d)
+            for v in d.values():
+                vcheck(v)
+
+        return _Plan(mirror, rebuild, False, check=check_values)
 
     def _fixed_tuple(self, tp: Any, args: tuple[Any, ...]) -> _Plan:
         items = [self.relax(a) for a in args]
         if all(i.conv is None for i in items):
             return _Plan(tp)
         convs = [i.conv for i in items]
+        checks = [i.check for i in items]
 
         def tuple_conv(value: tuple[Any, ...]) -> tuple[Any, ...]:
             return tuple(v if c is None else c(v) for v, c in zip(value, convs, strict=True))
 
+        def tuple_check(value: tuple[Any, ...]) -> None:
+            for v, c in zip(value, checks, strict=True):
+                if c is not None:
+                    c(v)
+
         mirror = types.GenericAlias(tuple, tuple(i.mirror for i in items))
-        return _Plan(mirror, tuple_conv, False)
+        return _Plan(mirror, tuple_conv, False, check=tuple_check)
 
     def _collection(self, tp: Any, origin: Any, item: _Plan) -> _Plan:
         if item.conv is None:
@@ -392,16 +449,23 @@ class _Mirror:
                 many(value)
                 return value
 
-            return _Plan(mirror, check_strings)
-        iconv = item.conv
+            return _Plan(mirror, check_strings, check=check_strings)
+        iconv, icheck = item.conv, item.check
         if item.inplace:
             def check_each(value: Any) -> Any:
                 for v in value:
                     iconv(v)
                 return value
 
-            return _Plan(mirror, check_each)
-        return _Plan(mirror, lambda value: origin(iconv(v) for v in value), False)
+            return _Plan(mirror, check_each, check=check_each)
+        assert icheck is not None
+
+        def each_check(value: Any) -> None:
+            for v in value:
+                icheck(v)
+
+        return _Plan(mirror, lambda value: origin(iconv(v) for v in value), False,
+                     check=each_check)
 
     def struct(self, cls: type[msgspec.Struct]) -> _Plan:
         known = self.structs.get(cls)
@@ -409,7 +473,7 @@ class _Mirror:
             return known
         config = cls.__struct_config__
         fields: list[tuple[str, Any] | tuple[str, Any, Any]] = []
-        convs: dict[str, Conv] = {}
+        plans: dict[str, _Plan] = {}
         rename: dict[str, str] = {}
         for f in msgspec.structs.fields(cls):
             plan = self.relax(f.type)
@@ -421,10 +485,10 @@ class _Mirror:
             else:
                 fields.append((f.name, plan.mirror))
             if plan.conv is not None:
-                convs[f.name] = plan.conv
+                plans[f.name] = plan
             if f.encode_name != f.name:
                 rename[f.name] = f.encode_name
-        if not convs:
+        if not plans:
             self.structs[cls] = _Plan(cls)
             return self.structs[cls]
         mirror_cls = msgspec.defstruct(
@@ -432,12 +496,31 @@ class _Mirror:
             tag_field=config.tag_field, forbid_unknown_fields=config.forbid_unknown_fields,
             array_like=config.array_like, rename=rename or None, module=__name__)
         # One generated function per Struct: ``cls(a=m.a, b=conv_b(m.b), ...)`` (the field
-        # names are the Struct's own identifiers); twice as fast as a generic loop.
-        args = ", ".join(f"{f}=_c_{f}(m.{f})" if f in convs else f"{f}=m.{f}"
+        # names are the Struct's own identifiers); twice as fast as a generic loop. Its check
+        # tests the fields of one pattern together against the names already seen (one
+        # C-level ``issuperset``), and calls the checks of the other fields.
+        args = ", ".join(f"{f}=_c_{f}(m.{f})" if f in plans else f"{f}=m.{f}"
                          for f in cls.__struct_fields__)
-        namespace: dict[str, Any] = {"_cls": cls, **{f"_c_{f}": c for f, c in convs.items()}}
-        exec(f"def struct_conv(m):\n    return _cls({args})\n", namespace)
-        self.structs[cls] = _Plan(mirror_cls, namespace["struct_conv"], False)
+        namespace: dict[str, Any] = {"_cls": cls}
+        groups: dict[int, list[str]] = {}
+        lines: list[str] = []
+        for name, plan in plans.items():
+            namespace[f"_c_{name}"] = plan.conv
+            if plan.pattern is not None:
+                namespace[f"_ok{id(plan.pattern)}"] = plan.pattern.ok
+                namespace[f"_many{id(plan.pattern)}"] = plan.pattern.many
+                groups.setdefault(id(plan.pattern), []).append(name)
+            else:
+                namespace[f"_k_{name}"] = plan.check
+                lines.append(f"    _k_{name}(m.{name})")
+        for key, names in groups.items():
+            values = "(" + "".join(f"m.{f}, " for f in names) + ")"
+            lines.insert(0, f"    if not _ok{key}.issuperset({values}):\n"
+                            f"        _many{key}({values})")
+        exec(f"def struct_conv(m):\n    return _cls({args})\n"
+             f"def struct_check(m):\n" + "\n".join(lines) + "\n", namespace)
+        self.structs[cls] = _Plan(mirror_cls, namespace["struct_conv"], False,
+                                  check=namespace["struct_check"])
         return self.structs[cls]
 
 
@@ -450,7 +533,7 @@ def fast_decoder(cls: type[ev.Event]) -> Callable[[bytes], ev.Event]:
     :func:`dalog.codec.decoder_for` does (same errors too), about 2.5x faster on events
     with name-keyed maps."""
     real = codec.decoder_for(cls).decode
-    mirror, conv, _, _ = _MIRROR.struct(cls)
+    mirror, conv, _, _, _, _ = _MIRROR.struct(cls)
     if conv is None:
         return real
     fast = msgspec.json.Decoder(mirror).decode
@@ -463,6 +546,168 @@ def fast_decoder(cls: type[ev.Event]) -> Callable[[bytes], ev.Event]:
         return event
 
     return decode
+
+
+@functools.cache
+def _pattern_validator(cls: type[ev.Event]) -> Callable[[bytes], object]:
+    """A check of one event type's message: raises exactly when (and as)
+    :func:`dalog.codec.decoder_for` does, like :func:`fast_decoder`, but builds nothing
+    (the mirror's values are checked and dropped); learns the names that match."""
+    real = codec.decoder_for(cls).decode
+    plan = _MIRROR.struct(cls)
+    check = plan.check
+    if check is None:
+        return real
+    fast = msgspec.json.Decoder(plan.mirror).decode
+
+    def validate(data: bytes) -> object:
+        try:
+            check(fast(data))
+        except Exception:  # as in fast_decoder: the validating decoder decides
+            real(data)
+        return None
+
+    return validate
+
+
+# The writer validates every message, so its check must cost little next to the encoding.
+# The check above still calls Python per map and per name; a *known-names* decoder does it
+# all in msgspec: each pattern-constrained string becomes a Literal of the names that have
+# already matched that pattern (the sets of _Pattern, which only grow), and every Struct a
+# gc=False copy (nothing of a decoded message is kept, and untracked objects are cheaper).
+# It accepts only what the real decoder accepts (a known name matched the pattern, and all
+# other constraints are the same); what it rejects (a new name, or an invalid message) goes
+# to the check above, which learns the new names; the decoder is then rebuilt, at most once
+# per _REBUILD_EVERY rejections, so a stream of ever-new names (fuzzing) stays cheap.
+
+_REBUILD_EVERY: Final = 64
+_KEYED_LIMIT: Final = 64  # names up to which a name-keyed map decodes as a Struct
+
+
+class _NotLiteral(Exception):
+    """Internal: a type the known-names decoder cannot mirror (the check path is used)."""
+
+
+class _KnownNames:
+    """Builds the mirror types of the known-names decoder from a snapshot of the names."""
+
+    def __init__(self) -> None:
+        self.structs: dict[type[msgspec.Struct], Any] = {}
+
+    def names(self, tp: Any) -> tuple[str, ...] | None:
+        """The known names of a pattern-constrained string type; None for another type."""
+        if get_origin(tp) is not Annotated:
+            return None
+        base, *metas = get_args(tp)
+        patterns = tuple(m.pattern for m in metas
+                         if isinstance(m, msgspec.Meta) and m.pattern is not None)
+        if not patterns:
+            return None
+        if base is not str or any(
+                not isinstance(m, msgspec.Meta) or _without_pattern(m) is not None
+                for m in metas):
+            raise _NotLiteral(tp)  # other constraints on a name: not in dalog
+        pattern = _MIRROR.patterns.get(patterns)
+        if pattern is None or not pattern.ok:
+            raise _NotLiteral(tp)  # no name known yet
+        # first seen first: msgspec matches a key fastest when it is the next field
+        return tuple(pattern.order)
+
+    def relax(self, tp: Any) -> Any:
+        origin, args = get_origin(tp), get_args(tp)
+        names = self.names(tp)
+        if names is not None:
+            return Literal[names]
+        if origin is Annotated:
+            return Annotated[(self.relax(args[0]), *args[1:])]
+        if origin is typing.Union or origin is types.UnionType:
+            return functools.reduce(operator.or_, (self.relax(a) for a in args))
+        if origin is dict:
+            keys = self.names(args[0])
+            if keys is not None and len(keys) <= _KEYED_LIMIT:
+                # a map keyed by names: a Struct with an optional field per known name
+                # decodes faster than a dict, and accepts the same objects
+                value = self.relax(args[1])
+                return msgspec.defstruct(
+                    "KnownKeys", [(f"k{i}", value, None) for i in range(len(keys))],
+                    rename={f"k{i}": k for i, k in enumerate(keys)},
+                    forbid_unknown_fields=True, gc=False, module=__name__)
+        if origin in (dict, tuple, list, set, frozenset):
+            return types.GenericAlias(origin, tuple(a if a is Ellipsis else self.relax(a)
+                                                    for a in args))
+        if isinstance(tp, type) and issubclass(tp, msgspec.Struct):
+            return self.struct(tp)
+        return tp
+
+    def struct(self, cls: type[msgspec.Struct]) -> Any:
+        known = self.structs.get(cls)
+        if known is not None:
+            return known
+        config = cls.__struct_config__
+        fields: list[tuple[str, Any] | tuple[str, Any, Any]] = []
+        rename: dict[str, str] = {}
+        for f in msgspec.structs.fields(cls):
+            tp = self.relax(f.type)
+            if f.default_factory is not msgspec.NODEFAULT:
+                fields.append((f.name, tp, msgspec.field(default_factory=f.default_factory)))
+            elif f.default is not msgspec.NODEFAULT:
+                fields.append((f.name, tp, f.default))
+            else:
+                fields.append((f.name, tp))
+            if f.encode_name != f.name:
+                rename[f.name] = f.encode_name
+        mirror = self.structs[cls] = msgspec.defstruct(
+            f"Known{cls.__name__}", fields, kw_only=True, tag=config.tag,
+            tag_field=config.tag_field, forbid_unknown_fields=config.forbid_unknown_fields,
+            array_like=config.array_like, rename=rename or None, gc=False, module=__name__)
+        return mirror
+
+
+def _known_names_decoder(cls: type[ev.Event]) -> Callable[[bytes], object] | None:
+    try:
+        decoder = msgspec.json.Decoder(_KnownNames().struct(cls))
+    except (_NotLiteral, TypeError):  # TypeError: a union msgspec cannot decode
+        return None
+    return decoder.decode
+
+
+def _names_known() -> int:
+    return sum(len(p.ok) for p in _MIRROR.patterns.values())
+
+
+class _Validator:
+    """The writer's check of one event type's messages (see the comment above): calling it
+    raises exactly when (and as) :func:`dalog.codec.decoder_for` does, and builds nothing.
+    ``known`` is the known-names decoder (None until built); whatever it accepts is valid."""
+
+    def __init__(self, cls: type[ev.Event]) -> None:
+        self.cls = cls
+        self.checked = _pattern_validator(cls)
+        self.known: Callable[[bytes], object] | None = None
+        self.names = -1  # _names_known() when ``known`` was built
+        self.rejected = 0  # rejections by ``known`` since
+
+    def __call__(self, data: bytes) -> None:
+        known = self.known
+        if known is not None:
+            try:
+                known(data)
+                return
+            except Exception:  # a new name, or an invalid message: the check path decides
+                pass
+        self.checked(data)  # raises if invalid
+        self.rejected += 1
+        if (self.rejected >= _REBUILD_EVERY or known is None) and _names_known() != self.names:
+            self.names, self.rejected = _names_known(), 0
+            self.known = _known_names_decoder(self.cls)
+
+
+@functools.cache
+def fast_validator(cls: type[ev.Event]) -> _Validator:
+    """What the writer checks each message of type ``cls`` with: raises exactly when (and
+    as) :func:`dalog.codec.decoder_for` does, builds nothing, and costs about a third of
+    the validating decoder."""
+    return _Validator(cls)
 
 
 # ------------------------------------------------------------------------------ writing
@@ -492,6 +737,266 @@ def _session_metadata(event: ev.SessionStart) -> dict[str, str]:
     }
 
 
+MAGIC: Final = b"\x89MCAP0\r\n"
+_OP_HEADER: Final = 0x01
+_OP_FOOTER: Final = 0x02
+_OP_SCHEMA: Final = 0x03
+_OP_CHANNEL: Final = 0x04
+_OP_MESSAGE: Final = 0x05
+_OP_CHUNK: Final = 0x06
+_OP_MESSAGE_INDEX: Final = 0x07
+_OP_CHUNK_INDEX: Final = 0x08
+_OP_ATTACHMENT_INDEX: Final = 0x0A
+_OP_STATISTICS: Final = 0x0B
+_OP_METADATA: Final = 0x0C
+_OP_METADATA_INDEX: Final = 0x0D
+_OP_SUMMARY_OFFSET: Final = 0x0E
+_OP_DATA_END: Final = 0x0F
+_FOOTER_RECORD: Final = 9 + 20
+
+_PACK_RECORD: Final = struct.Struct("<BQ").pack  # opcode, length of the body
+# opcode, length, channel id, sequence, log time, publish time: a message record's head
+_PACK_MESSAGE: Final = struct.Struct("<BQHIQQ").pack
+_PACK_ID_U64: Final = struct.Struct("<HQ").pack  # an entry of a map from channel id to u64
+_ZSTD: Final = struct.pack("<I", 4) + b"zstd"  # the compression string of the chunks
+
+
+def _mcap_string(value: str) -> bytes:
+    data = value.encode()
+    return struct.pack("<I", len(data)) + data
+
+
+def _mcap_map(values: dict[str, str]) -> bytes:
+    body = b"".join(_mcap_string(k) + _mcap_string(v) for k, v in values.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return _PACK_RECORD(opcode, len(body)) + body
+
+
+def _compress_chunk(data: bytearray) -> tuple[bytes, int]:
+    """The zstd frame of a chunk's records (as ``zstandard.compress``, level 3, content size
+    in the frame) and their CRC. Both release the GIL: this runs on the worker thread."""
+    return zstandard.ZstdCompressor(level=3).compress(data), zlib.crc32(data)
+
+
+_POOL: ThreadPoolExecutor | None = None
+_POOL_PID = 0
+
+
+def _submit(fn: Callable[[bytearray], tuple[bytes, int]], data: bytearray
+            ) -> Future[tuple[bytes, int]] | None:
+    """Run ``fn(data)`` on the one worker thread of this process (a new one after a fork);
+    None if it cannot take work (interpreter shutting down): the caller runs it."""
+    global _POOL, _POOL_PID
+    if _POOL is None or os.getpid() != _POOL_PID:
+        _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="dalog-zstd")
+        _POOL_PID = os.getpid()
+    try:
+        return _POOL.submit(fn, data)
+    except RuntimeError:
+        return None
+
+
+class _BulkWriter:
+    """The writer of bulk files: the very bytes that mcap's ``Writer(stream,
+    chunk_size=chunk_size, compression=CompressionType.ZSTD, index_types=IndexType.ALL)``
+    writes for the same calls (``start``, ``register_schema``, ``register_channel``,
+    ``add_message``, ``add_metadata``, ``finish``), built with :mod:`struct` into one
+    bytearray per chunk instead of a record object and a BytesIO per field, and each chunk
+    compressed on a worker thread while the next one is built.
+
+    As mcap's: a chunk is finished once its uncompressed records exceed ``chunk_size`` (a
+    chunk holds at least one message; schema and channel records wait for the next message);
+    each chunk is followed by one message index per channel in the order of their first
+    message in it; its CRC is of the uncompressed records; the data section CRC is 0 (not
+    computed); the summary repeats the schemas and channels, then the statistics, the chunk
+    indexes, an empty attachment index group, the metadata indexes, and one summary offset
+    per group; the footer's CRC covers the summary and the footer up to the CRC. Offsets
+    count from the stream position at the start. tests/test_mcap_bulk_writer.py compares
+    the two byte for byte.
+    """
+
+    def __init__(self, stream: IO[bytes], chunk_size: int, profile: str, library: str) -> None:
+        self._buffered: io.BufferedWriter | None = None
+        if isinstance(stream, io.RawIOBase):  # as mcap: a raw stream may write partially
+            self._buffered = io.BufferedWriter(stream)
+            stream = cast(IO[bytes], self._buffered)
+        self._stream = stream
+        try:
+            self._pos = stream.tell()
+        except (OSError, AttributeError):  # a pipe: offsets from where it is written
+            self._pos = 0
+        self.chunk_size = chunk_size
+        self._pending: list[tuple[int, dict[int, list[int]], Future[tuple[bytes, int]]]] = []
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._chunk_indexes: list[bytes] = []
+        self._metadata_indexes: list[bytes] = []
+        self._channel_counts: dict[int, int] = {}
+        self._message_count = 0
+        self._start_time = 0
+        self._end_time = 0
+        # the chunk being built: its records, and per channel the log time and the offset
+        # in the chunk of each message (its message index, flat). RecordingWriter.write
+        # appends its messages to them itself, as add_message does, and then calls
+        # finish_chunk once the chunk is over chunk_size.
+        self.chunk = bytearray()
+        self.index: dict[int, list[int]] = {}
+        self._write(MAGIC)
+        self._write(_record(_OP_HEADER, _mcap_string(profile) + _mcap_string(library)))
+
+    def _write(self, data: bytes) -> None:
+        self._stream.write(data)
+        self._pos += len(data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema_id = len(self._schemas) + 1
+        record = _record(_OP_SCHEMA, struct.pack("<H", schema_id) + _mcap_string(name)
+                         + _mcap_string(encoding) + struct.pack("<I", len(data)) + data)
+        self._schemas.append(record)
+        self._add_record(record)
+        return schema_id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        channel_id = len(self._channels) + 1
+        record = _record(_OP_CHANNEL, struct.pack("<HH", channel_id, schema_id)
+                         + _mcap_string(topic) + _mcap_string(message_encoding)
+                         + _mcap_map({}))
+        self._channels.append(record)
+        self._add_record(record)
+        return channel_id
+
+    def _add_record(self, record: bytes) -> None:
+        self.chunk += record
+        if len(self.chunk) > self.chunk_size:
+            self.finish_chunk()
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, sequence: int) -> None:
+        """A message with publish time = log time (the caller checked the field ranges)."""
+        chunk = self.chunk
+        try:
+            entries = self.index[channel_id]
+        except KeyError:
+            entries = self.index[channel_id] = []
+        entries.append(log_time)
+        entries.append(len(chunk))
+        chunk += _PACK_MESSAGE(_OP_MESSAGE, 22 + len(data), channel_id, sequence, log_time,
+                               log_time)
+        chunk += data
+        if len(chunk) > self.chunk_size:
+            self.finish_chunk()
+
+    def add_metadata(self, name: str, values: dict[str, str]) -> None:
+        """A metadata record, written at once (after the chunks closed so far) and
+        indexed."""
+        self._drain()
+        record = _record(_OP_METADATA, _mcap_string(name) + _mcap_map(values))
+        offset = self._pos
+        self._write(record)
+        self._metadata_indexes.append(_record(
+            _OP_METADATA_INDEX, struct.pack("<QQ", offset, len(record)) + _mcap_string(name)))
+
+    def finish_chunk(self, *, last: bool = False) -> None:
+        """Close the chunk being built (if it has a message): compressed on the worker
+        thread while the next one is built, written when that one is closed (``last``:
+        compressed here and written at once, after the one before)."""
+        index = self.index
+        if not index:
+            return
+        data = self.chunk
+        self.chunk = bytearray()
+        self.index = {}
+        job = None if last else _submit(_compress_chunk, data)
+        if job is None:
+            job = Future()
+            job.set_result(_compress_chunk(data))
+        self._pending.append((len(data), index, job))
+        self._drain(keep=0 if last else 1)
+
+    def _drain(self, keep: int = 0) -> None:
+        """Write the chunks being compressed, oldest first, but the last ``keep``. A chunk
+        stays pending until written: a KeyboardInterrupt while waiting loses nothing."""
+        pending = self._pending
+        while len(pending) > keep:
+            size, index, job = pending[0]
+            result = job.result()
+            del pending[0]
+            self._write_chunk(size, index, result)
+
+    def _write_chunk(self, size: int, index: dict[int, list[int]],
+                     compressed_crc: tuple[bytes, int]) -> None:
+        """The chunk record, its message indexes, and its chunk index for the summary."""
+        compressed, crc = compressed_crc
+        start = min(min(entries[0::2]) for entries in index.values())
+        end = max(max(entries[0::2]) for entries in index.values())
+        head = (struct.pack("<QQQI", start, end, size, crc) + _ZSTD
+                + struct.pack("<Q", len(compressed)))
+        chunk_start = self._pos
+        chunk_length = 9 + len(head) + len(compressed)
+        self._write(_PACK_RECORD(_OP_CHUNK, len(head) + len(compressed)) + head + compressed)
+        indexes_start = self._pos
+        records: list[bytes] = []
+        offsets: list[bytes] = []
+        length = count = 0
+        counts = self._channel_counts
+        for channel_id, entries in index.items():
+            n = len(entries)
+            record = (struct.pack("<BQHI", _OP_MESSAGE_INDEX, 6 + 8 * n, channel_id, 8 * n)
+                      + struct.pack(f"<{n}Q", *entries))
+            offsets.append(_PACK_ID_U64(channel_id, indexes_start + length))
+            records.append(record)
+            length += len(record)
+            counts[channel_id] = counts.get(channel_id, 0) + n // 2
+            count += n // 2
+        self._write(b"".join(records))
+        offset_map = b"".join(offsets)
+        self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, struct.pack(
+            "<QQQQI", start, end, chunk_start, chunk_length, len(offset_map)) + offset_map
+            + struct.pack("<Q", length) + _ZSTD + struct.pack("<QQ", len(compressed), size)))
+        self._start_time = start if self._message_count == 0 else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+        self._message_count += count
+
+    def finish(self) -> None:
+        """The last chunk, the data end, the summary, its offsets, the footer; flushed."""
+        self.finish_chunk(last=True)
+        self._drain()
+        self._write(_record(_OP_DATA_END, struct.pack("<I", 0)))
+        counts = b"".join(_PACK_ID_U64(c, n) for c, n in self._channel_counts.items())
+        statistics = _record(_OP_STATISTICS, struct.pack(
+            "<QHIIIIQQI", self._message_count, len(self._schemas), len(self._channels), 0,
+            len(self._metadata_indexes), len(self._chunk_indexes), self._start_time,
+            self._end_time, len(counts)) + counts)
+        summary_start = self._pos
+        summary = bytearray()
+        offsets: list[bytes] = []
+        for opcode, records in ((_OP_SCHEMA, self._schemas), (_OP_CHANNEL, self._channels),
+                                (_OP_STATISTICS, [statistics]),
+                                (_OP_CHUNK_INDEX, self._chunk_indexes),
+                                (_OP_ATTACHMENT_INDEX, []),
+                                (_OP_METADATA_INDEX, self._metadata_indexes)):
+            group = b"".join(records)
+            offsets.append(_record(_OP_SUMMARY_OFFSET, struct.pack(
+                "<BQQ", opcode, summary_start + len(summary), len(group))))
+            summary += group
+        summary_offset_start = summary_start + len(summary)
+        summary += b"".join(offsets)
+        footer = struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, summary_offset_start)
+        self._write(bytes(summary))
+        self._write(footer + struct.pack("<I", zlib.crc32(footer, zlib.crc32(summary))))
+        self._write(MAGIC)
+        self._stream.flush()
+        if self._buffered is not None:
+            self._buffered.detach()  # the caller's stream stays open
+
+
+_ENCODE: Final = codec.encode
+_SESSION_START: Final = ev.SessionStart
+_get_ident: Final = threading.get_ident
+
+
 class RecordingWriter:
     """Writes events to a new MCAP recording (see the module doc for the layout and modes).
 
@@ -517,9 +1022,14 @@ class RecordingWriter:
         self._fsync = fsync
         self._validate = validate
         self._closed = False
-        self._channels: dict[type[ev.Event], int] = {}
+        self._kinds: dict[type[ev.Event], tuple[int, _Validator]] = {}
+        # for write()'s fast path: channel id, known-names decoder, the bulk writer
+        self._fast: dict[type[ev.Event], tuple[int, Callable[[bytes], object],
+                                               _BulkWriter]] = {}
         self._last_seq = -1
         self.messages_written = 0
+        self._mcap: Writer | None = None
+        self._bulk: _BulkWriter | None = None
         if isinstance(target, str | os.PathLike):
             try:
                 stream: IO[bytes] = open(target, "wb" if overwrite else "xb")  # noqa: SIM115
@@ -545,14 +1055,12 @@ class RecordingWriter:
                     self._mcap = Writer(stream, use_chunking=False,
                                         compression=CompressionType.NONE,
                                         index_types=IndexType.ALL)
-                else:
-                    self._mcap = Writer(stream, chunk_size=BULK_CHUNK_SIZE,
-                                        compression=CompressionType.ZSTD,
-                                        index_types=IndexType.ALL)
-                self._mcap.start(profile=PROFILE, library=LIBRARY)
-                started = True
-                if mode == "durable":
+                    self._mcap.start(profile=PROFILE, library=LIBRARY)
+                    started = True
                     self._sync()
+                else:
+                    self._bulk = _BulkWriter(stream, BULK_CHUNK_SIZE, PROFILE, LIBRARY)
+                    started = True
             finally:
                 self._leave(guarded)
         except BaseException:
@@ -580,25 +1088,76 @@ class RecordingWriter:
             _GUARD.leave()
 
     def _sync(self) -> None:
+        assert self._mcap is not None
         self._mcap.flush()  # type: ignore[no-untyped-call]
         if self._fsync:
             os.fsync(self._fileno)
 
     def _register(self, cls: type[ev.Event]) -> int:
-        schema_id: int = self._mcap.register_schema(
-            name=ev.schema_name(cls), encoding=SCHEMA_ENCODING, data=codec.schema_bytes(cls))
-        channel_id: int = self._mcap.register_channel(
-            topic=ev.TOPICS[cls], message_encoding=MESSAGE_ENCODING, schema_id=schema_id)
-        self._channels[cls] = channel_id
+        sink: Writer | _BulkWriter | None = self._bulk or self._mcap
+        assert sink is not None
+        schema_id: int = sink.register_schema(ev.schema_name(cls), SCHEMA_ENCODING,
+                                              codec.schema_bytes(cls))
+        channel_id: int = sink.register_channel(ev.TOPICS[cls], MESSAGE_ENCODING, schema_id)
         return channel_id
 
     def write(self, event: ev.Event, log_time_ns: int) -> None:
         """Append one event logged at ``log_time_ns`` (ns, 0 <= t < 2**64)."""
+        # The common case of a bulk file, inline: a type already written (so registered),
+        # not a SessionStart (no metadata), a valid seq and log time, and a message that
+        # the known-names decoder accepts. Anything else, errors included: _write.
+        fast = self._fast.get(type(event))
+        if fast is not None:
+            seq = event.seq
+            if (type(seq) is int and seq > self._last_seq and type(log_time_ns) is int
+                    and 0 <= log_time_ns < 2**64):
+                channel, known, bulk = fast
+                data = _ENCODE(event)
+                try:
+                    known(data)
+                except Exception:  # a new name, or invalid: _write decides
+                    pass
+                else:
+                    guarded = self._guarded and _get_ident() == _GUARD.main_ident
+                    if guarded:
+                        _GUARD.depth += 1
+                    try:  # bulk.add_message, inline
+                        chunk = bulk.chunk
+                        try:
+                            entries = bulk.index[channel]
+                        except KeyError:
+                            entries = bulk.index[channel] = []
+                        entries.append(log_time_ns)
+                        entries.append(len(chunk))
+                        chunk += _PACK_MESSAGE(_OP_MESSAGE, 22 + len(data), channel,
+                                               seq & 0xFFFFFFFF, log_time_ns, log_time_ns)
+                        chunk += data
+                        if len(chunk) > bulk.chunk_size:
+                            bulk.finish_chunk()
+                        self._last_seq = seq
+                        self.messages_written += 1
+                    finally:
+                        if guarded:  # _GUARD.leave(), inline
+                            depth = _GUARD.depth = _GUARD.depth - 1
+                            if depth == 0 and _GUARD.pending:
+                                _GUARD.pending = False
+                                raise KeyboardInterrupt
+                    return
+        self._write(event, log_time_ns)
+
+    def _write(self, event: ev.Event, log_time_ns: int) -> None:
+        """write(), every case."""
         if self._closed:
             raise WriterClosedError(f"{self.name}: write after the recording was closed")
         cls = type(event)
-        if cls not in ev.TOPICS:
-            raise EventValidationError(f"{self.name}: {cls.__name__} is not a dalog event type")
+        kind = self._kinds.get(cls)  # (channel id, check) of a type written before
+        if kind is None:
+            if cls not in ev.TOPICS:
+                raise EventValidationError(
+                    f"{self.name}: {cls.__name__} is not a dalog event type")
+            channel, check = 0, fast_validator(cls)
+        else:
+            channel, check = kind
         seq = event.seq
         if type(seq) is not int:
             raise EventValidationError(f"{self.name}: seq {seq!r} is not an int")
@@ -608,29 +1167,44 @@ class RecordingWriter:
         if type(log_time_ns) is not int or not 0 <= log_time_ns < 2**64:
             raise EventValidationError(
                 f"{self.name}: seq {seq}: log time {log_time_ns!r} is not an int in [0, 2**64)")
-        data = codec.encode(event)
+        data = _ENCODE(event)
         if self._validate:
             try:
-                fast_decoder(cls)(data)
+                check(data)
             except msgspec.DecodeError as exc:
                 raise EventValidationError(
                     f"{self.name}: seq {seq}: {ev.schema_name(cls)} fails its schema: {exc}"
                 ) from None
-        guarded = self._enter()
+        guarded = self._guarded and _get_ident() == _GUARD.main_ident
+        if guarded:
+            _GUARD.depth += 1
         try:
-            channel = self._channels.get(cls)
-            if channel is None:
+            if channel == 0:
                 channel = self._register(cls)
-            self._mcap.add_message(channel, log_time_ns, data, log_time_ns, seq & 0xFFFFFFFF)
-            if cls is ev.SessionStart:
-                assert isinstance(event, ev.SessionStart)
-                self._mcap.add_metadata(SESSION_METADATA, _session_metadata(event))
-            if self.mode == "durable":
+                self._kinds[cls] = (channel, check)
+            bulk = self._bulk
+            if bulk is not None:
+                bulk.add_message(channel, log_time_ns, data, seq & 0xFFFFFFFF)
+                if cls is _SESSION_START:
+                    bulk.add_metadata(SESSION_METADATA,
+                                      _session_metadata(cast(ev.SessionStart, event)))
+            else:
+                mcap = self._mcap
+                assert mcap is not None
+                mcap.add_message(channel, log_time_ns, data, log_time_ns, seq & 0xFFFFFFFF)
+                if cls is _SESSION_START:
+                    mcap.add_metadata(SESSION_METADATA,
+                                      _session_metadata(cast(ev.SessionStart, event)))
                 self._sync()
             self._last_seq = seq
             self.messages_written += 1
+            known = check.known  # (again: it may have been rebuilt)
+            if (bulk is not None and self._validate and cls is not _SESSION_START
+                    and known is not None):
+                self._fast[cls] = (channel, known, bulk)
         finally:
-            self._leave(guarded)
+            if guarded:
+                _GUARD.leave()
 
     @property
     def closed(self) -> bool:
@@ -641,11 +1215,16 @@ class RecordingWriter:
         if self._closed:
             return
         self._closed = True
+        self._fast.clear()
         guarded = self._enter()
         try:
-            self._mcap.finish()  # type: ignore[no-untyped-call]
-            # finish() does not flush a BufferedWriter that mcap wrapped around a raw stream
-            self._mcap.flush()  # type: ignore[no-untyped-call]
+            if self._bulk is not None:
+                self._bulk.finish()
+            elif self._mcap is not None:
+                self._mcap.finish()  # type: ignore[no-untyped-call]
+                # finish() does not flush a BufferedWriter that mcap wrapped around a raw
+                # stream
+                self._mcap.flush()  # type: ignore[no-untyped-call]
             if self._fsync:
                 os.fsync(self._fileno)
         finally:
@@ -683,17 +1262,6 @@ def write_recording(
 
 
 # ------------------------------------------------------------------------------ reading
-
-MAGIC: Final = b"\x89MCAP0\r\n"
-_OP_HEADER: Final = 0x01
-_OP_FOOTER: Final = 0x02
-_OP_SCHEMA: Final = 0x03
-_OP_CHANNEL: Final = 0x04
-_OP_MESSAGE: Final = 0x05
-_OP_CHUNK: Final = 0x06
-_OP_METADATA: Final = 0x0C
-_OP_DATA_END: Final = 0x0F
-_FOOTER_RECORD: Final = 9 + 20
 
 _REC: Final = struct.Struct("<BQ").unpack_from
 _MSG: Final = struct.Struct("<HIQ").unpack_from  # channel id, sequence, log time

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
-from mcap_crash_writer import crash_event
 
 from dalog import codec
 from dalog.mcap_io import UnfinishedRecordingWarning, open_recording, read_events, recover
+
+from mcap_crash_writer import crash_event
 
 SCRIPT = Path(__file__).with_name("mcap_crash_writer.py")
 RERUN = shutil.which("rerun") or (

@@ -15,22 +15,25 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
-from strategies import event_of, event_streams, events, timed_streams
 
-from dalog import codec
+from dalog import codec, mcap_io
 from dalog import events as ev
 from dalog.mcap_io import (
     LIBRARY,
     PROFILE,
     SESSION_METADATA,
     Message,
+    _known_names_decoder,
     fast_decoder,
+    fast_validator,
     open_recording,
     read_events,
     read_messages,
     session_start,
     write_recording,
 )
+
+from strategies import event_of, event_streams, events, timed_streams
 
 MODES = ("durable", "bulk")
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -202,6 +205,62 @@ def test_fast_decoder_agrees_with_msgspec_on_corrupted_messages(
     result or the same error message: it may never be more lenient."""
     cls, data = message
     assert _outcome(fast_decoder(cls), data) == _outcome(codec.decoder_for(cls).decode, data)
+
+
+@settings(max_examples=400, deadline=None)
+@given(mutated_messages())
+def test_fast_validator_agrees_with_msgspec_on_corrupted_messages(
+        message: tuple[type[ev.Event], bytes]) -> None:
+    """The writer's check refuses exactly what codec's validating decoder refuses, with
+    the same error message; it accepts (returns None) exactly what the decoder accepts."""
+    cls, data = message
+    got = _outcome(fast_validator(cls), data)
+    expected = _outcome(codec.decoder_for(cls).decode, data)
+    assert got == (("ok", None) if expected[0] == "ok" else expected)
+
+
+@settings(max_examples=400, deadline=None)
+@given(mutated_messages())
+def test_the_known_names_decoder_accepts_nothing_msgspec_refuses(
+        message: tuple[type[ev.Event], bytes]) -> None:
+    """The decoder of names already seen (the writer's first check) is never more lenient
+    than the real decoder, whatever names it knows."""
+    cls, data = message
+    fast_validator(cls)(codec.encode(_valid(cls)))  # some names are known
+    known = _known_names_decoder(cls)
+    assert known is not None
+    if _outcome(known, data)[0] == "ok":
+        assert _outcome(codec.decoder_for(cls).decode, data)[0] == "ok"
+
+
+def _valid(cls: type[ev.Event]) -> ev.Event:
+    return next(e for e, _ in _sample_stream() if type(e) is cls) if cls in {
+        type(e) for e, _ in _sample_stream()} else _OTHERS[cls]
+
+
+_OTHERS: dict[type[ev.Event], ev.Event] = {
+    ev.Correction: ev.Correction(seq=1, turn=1, target="perception", object="apple"),
+    ev.StateSplit: ev.StateSplit(seq=1, turn=1, block="motion", parent="ka",
+                                 children=("ka_yes", "ka_no"), action="nod", probability=0.5),
+    ev.PolicyChange: ev.PolicyChange(seq=1, turn=1, policy="memo", old="a", new="b"),
+}
+
+
+def test_a_new_name_is_learned_and_then_decoded_in_msgspec() -> None:
+    """A valid message with a name never seen is accepted through the pattern check, and
+    the known-names decoder is rebuilt with it (after a few such rejections at most)."""
+    validator = fast_validator(ev.PolicyChange)
+    validator(codec.encode(_OTHERS[ev.PolicyChange]))
+    assert validator.known is not None
+    fresh = ev.PolicyChange(seq=1, turn=1, policy="zzfreshname", old="a", new="b")
+    data = codec.encode(fresh)
+    assert _outcome(validator.known, data)[0] == "invalid"
+    for _ in range(mcap_io._REBUILD_EVERY):
+        validator(data)  # accepted: no exception
+    assert _outcome(validator.known, data)[0] == "ok"
+    bad = codec.encode(ev.PolicyChange(seq=1, turn=1, policy="Zz", old="a", new="b"))
+    with pytest.raises(msgspec.ValidationError, match="regex"):
+        validator(bad)
 
 
 @settings(max_examples=200, deadline=None)

@@ -15,12 +15,13 @@ from mcap.reader import make_reader
 from mcap.records import Chunk
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import breakup_chunk
-from strategies import timed_streams
 
 from dalog import events as ev
 from dalog import mcap_io
 from dalog.errors import FileFormatError
 from dalog.mcap_io import RecordingWriter, UnfinishedRecordingWarning, open_recording
+
+from strategies import timed_streams
 
 
 def _stream(n: int) -> list[tuple[ev.Event, int]]:
