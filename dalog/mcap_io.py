@@ -73,7 +73,7 @@ import types
 import typing
 import warnings
 import zlib
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Container, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -1253,9 +1253,14 @@ def write_recording(
     messages: Iterable[tuple[ev.Event, int]],
     mode: Mode = "bulk",
     overwrite: bool = False,
+    validate: bool = True,
 ) -> int:
-    """Write ``(event, log_time_ns)`` pairs to a new recording; returns how many."""
-    with RecordingWriter(path, mode=mode, overwrite=overwrite) as writer:
+    """Write ``(event, log_time_ns)`` pairs to a new recording; returns how many.
+
+    ``validate=False`` is for streams whose every event is already known valid (see
+    :class:`RecordingWriter`); ``seq`` order is checked either way.
+    """
+    with RecordingWriter(path, mode=mode, overwrite=overwrite, validate=validate) as writer:
         for event, log_time_ns in messages:
             writer.write(event, log_time_ns)
         return writer.messages_written
@@ -1278,6 +1283,27 @@ class Message(NamedTuple):
     event: ev.Event
     topic: str
     log_time_ns: int
+
+
+class RawMessage(NamedTuple):
+    """A message read but not decoded (see :meth:`Recording.messages_skipping`)."""
+
+    topic: str
+    log_time_ns: int
+    data: bytes
+    schema: str
+
+    def decode(self) -> Message:
+        """The message decoded and validated like any other; FileFormatError if it fails."""
+        cls = codec.TYPES_BY_SCHEMA.get(self.schema)
+        if cls is None:
+            raise FileFormatError(f"topic {self.topic}: unknown schema {self.schema}")
+        try:
+            event = fast_decoder(cls)(self.data)
+        except msgspec.DecodeError as exc:
+            raise FileFormatError(f"topic {self.topic}: message fails schema {self.schema}: "
+                                  f"{exc}") from None
+        return Message(event, self.topic, self.log_time_ns)
 
 
 class _Corrupt(Exception):
@@ -1420,6 +1446,15 @@ class Recording:
             self._warn_unfinished()
         return cast(Iterator[Message], self._messages(True))
 
+    def messages_skipping(self, skip: Container[str], *, warn: bool = True
+                          ) -> Iterator[Message | RawMessage]:
+        """:meth:`messages`, but those on a topic in ``skip`` are not decoded: they come as
+        :class:`RawMessage` (decode one with :meth:`RawMessage.decode`). For readers that
+        need few of a topic's messages, e.g. the last Q snapshots of a long session."""
+        if warn and not self.finished:
+            self._warn_unfinished()
+        return cast(Iterator[Message | RawMessage], self._messages(True, skip))
+
     def events(self, *, warn: bool = True) -> Iterator[ev.Event]:
         """Every event in write order (one warning first if the file is unfinished)."""
         if warn and not self.finished:
@@ -1511,8 +1546,10 @@ class Recording:
             raise _Corrupt("chunk CRC mismatch")
         return data
 
-    def _messages(self, full: bool) -> Iterator[Message | ev.Event]:
-        """Messages (``full``) or just their events, in file order."""
+    def _messages(self, full: bool, skip: Container[str] = ()
+                  ) -> Iterator[Message | ev.Event | RawMessage]:
+        """Messages (``full``) or just their events, in file order; messages on a topic in
+        ``skip`` come undecoded, as :class:`RawMessage` (and outside the seq check)."""
         buf, stop, pos = self._buf, self._end, 8
         schemas: dict[int, str] = {}
         channels: dict[int, _Channel] = {}
@@ -1534,6 +1571,10 @@ class Recording:
                 if ch is None:
                     raise self._error(f"message on undefined channel {cid}", pos)
                 topic, decode, schema = ch
+                if topic in skip:
+                    yield RawMessage(topic, log_time, buf[body + 22:end], schema)
+                    pos = end
+                    continue
                 try:
                     event = decode(buf[body + 22:end])
                 except decode_error as exc:
@@ -1567,6 +1608,10 @@ class Recording:
                             raise self._error(f"message on undefined channel {cid}", ipos,
                                               chunk=pos)
                         topic, decode, schema = ch
+                        if topic in skip:
+                            yield RawMessage(topic, log_time, data[ibody + 22:iend], schema)
+                            ipos = iend
+                            continue
                         try:
                             event = decode(data[ibody + 22:iend])
                         except decode_error as exc:

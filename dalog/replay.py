@@ -113,8 +113,13 @@ def replay_stream(
     timed: Sequence[Timed], *, source: str, source_sha256: str,
     overrides: Mapping[str, str] | None = None, learner: str | None = None,
     seed: int | None = None, cross_learner: bool = False,
+    old_last: dict[str, ev.QSnapshot] | None = None,
 ) -> tuple[list[Timed], ReplaySummary]:
-    """The replayed stream (with log times) and its summary."""
+    """The replayed stream (with log times) and its summary.
+
+    ``old_last``: the source's last QSnapshot of each block, when ``timed`` was read
+    without its snapshots (a replay re-derives them all, so it needs only these).
+    """
     old_start = _start_of([timed[0][0]] if timed else [], source)
     if learner is not None and learner != old_start.learner and not cross_learner:
         raise ParameterError(
@@ -150,6 +155,8 @@ def replay_stream(
                 elif isinstance(d, ev.StateSplit):
                     splits_new.append((d.turn, d.block, d.parent))
         old = _splits_and_last(map(_event, timed))
+        if old_last is not None:
+            old = (old[0], old_last)
     new_start = out[0][0]
     assert isinstance(new_start, ev.SessionStart)
     changed = changed_parameters(old_start, new_start)
@@ -324,6 +331,38 @@ def _read_timed(path: str | Path) -> tuple[list[Timed], bool]:
     return timed, rec.finished
 
 
+_Q_TOPIC = ev.TOPICS[ev.QSnapshot]
+
+
+def _read_for_replay(path: Path) -> tuple[list[Timed], dict[str, ev.QSnapshot]]:
+    """The recording without its Q snapshots, and the last snapshot of each block.
+
+    A replay re-derives every snapshot, so decoding the recorded ones (the bulk of a
+    file) would only serve the summary's "old" final probabilities: those come from the
+    last snapshot of each block, decoded from the end. Blocks keep the learner's order.
+    """
+    from dalog.mcap_io import Message, open_recording
+
+    timed: list[Timed] = []
+    raws = []
+    for m in open_recording(path).messages_skipping((_Q_TOPIC,)):
+        if isinstance(m, Message):
+            timed.append((m.event, m.log_time_ns))
+        else:
+            raws.append(m)
+    last: dict[str, ev.QSnapshot] = {}
+    start = timed[0][0] if timed else None
+    blocks = get_learner(start.learner).blocks if isinstance(start, ev.SessionStart) else ()
+    for raw in reversed(raws):
+        snap = raw.decode().event
+        assert isinstance(snap, ev.QSnapshot)
+        last.setdefault(snap.block, snap)
+        if blocks and len(last) == len(blocks):
+            break
+    order = {b: i for i, b in enumerate(blocks)}
+    return timed, dict(sorted(last.items(), key=lambda kv: order.get(kv[0], len(order))))
+
+
 def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str] | None = None,
                 learner: str | None = None, seed: int | None = None,
                 cross_learner: bool = False, overwrite: bool = False) -> ReplaySummary:
@@ -336,11 +375,14 @@ def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str
     if dst_p.exists() and not overwrite:
         raise OutputExistsError(f"{dst}: already exists (use --force to overwrite)")
     with _gc_paused():  # from reading to writing (see _gc_paused)
-        timed, _ = _read_timed(src_p)
+        timed, old_last = _read_for_replay(src_p)
         out, summary = replay_stream(timed, source=str(src_p), source_sha256=sha256_of(src_p),
                                      overrides=overrides, learner=learner, seed=seed,
-                                     cross_learner=cross_learner)
-        write_recording(dst_p, out, mode="bulk", overwrite=overwrite)
+                                     cross_learner=cross_learner, old_last=old_last)
+        # Not validated again: every input was validated as it was read, and every derived
+        # event is the learner's own output (validated by its property tests and by
+        # ``dalog verify``, which reads the file back through the validating reader).
+        write_recording(dst_p, out, mode="bulk", overwrite=overwrite, validate=False)
         del timed, out  # freed while paused: the collector never has to look at them
     return summary
 

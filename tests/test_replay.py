@@ -227,3 +227,24 @@ def test_replay_refuses_its_input_as_output_and_a_file_without_session_start(
     with pytest.raises(FileFormatError, match="session start"):
         replay_file(headless, tmp_path / "o.mcap")
     assert not (tmp_path / "o.mcap").exists()
+
+
+def test_replay_reads_the_source_without_decoding_its_q_snapshots_and_summarises_the_same(
+        stepwise_file: Path, tmp_path: Path) -> None:
+    from dalog.mcap_io import Message, RawMessage, open_recording
+    from dalog.replay import replay_stream, sha256_of
+
+    raw = [m for m in open_recording(stepwise_file).messages_skipping(("/learner/q",))
+           if isinstance(m, RawMessage)]
+    assert raw and all(r.topic == "/learner/q" for r in raw)
+    full = list(read_messages(stepwise_file))
+    snaps = [m for m in full if isinstance(m.event, ev.QSnapshot)]
+    assert [r.decode() for r in raw] == snaps
+    assert all(isinstance(m, Message) for m in open_recording(stepwise_file)
+               .messages_skipping(()))
+    from_file = replay_file(stepwise_file, tmp_path / "r.mcap", overrides={"tau": "0.2"})
+    _, from_stream = replay_stream([(m.event, m.log_time_ns) for m in full],
+                                   source=str(stepwise_file),
+                                   source_sha256=sha256_of(stepwise_file),
+                                   overrides={"tau": "0.2"})
+    assert from_file == from_stream
