@@ -32,6 +32,7 @@ def line_protocol_latency(turns: int) -> tuple[float, float, float]:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, bufsize=1,
             env={**os.environ, "CI": "1"})
         assert proc.stdin is not None and proc.stdout is not None
+        assert '"ready"' in proc.stdout.readline()  # start-up is not a decision's latency
         objects = ["apple", "banana"]
         texts = ["ringo da yo", "banana desu ka", "oishi sou da ne"]
         lat = []

@@ -20,6 +20,14 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 
+def _title(script: Path) -> str:
+    """The first line of a bench script's docstring (its heading in BENCHMARKS.md)."""
+    import ast
+
+    doc = ast.get_docstring(ast.parse(script.read_text())) or script.stem
+    return doc.splitlines()[0].rstrip(".")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("names", nargs="*", help="bench names (e.g. io learners); default all")
@@ -39,7 +47,10 @@ def main() -> None:
         if proc.returncode != 0:
             sections.append(f"## {script.stem}\n\nFAILED:\n\n```\n{proc.stderr[-2000:]}\n```\n")
         else:
-            sections.append(proc.stdout.strip() + f"\n\n_{script.name}: {took:.0f} s_\n")
+            body = proc.stdout.strip()
+            if not body.startswith("#"):
+                body = f"## {_title(script)}\n\n{body}"
+            sections.append(body + f"\n\n_{script.name}: {took:.0f} s_\n")
     head = (
         "# Benchmarks\n\n"
         "Measured by `make bench` (`benchmarks/run_all.py`). Every figure that matters is a\n"

@@ -221,18 +221,18 @@ def _latest(col: str) -> pl.Expr:
 
 def _turns_lazy(tables: Tables) -> pl.LazyFrame:
     key = ["file", "turn"]
+    # The turn protocol (dalog.protocol) allows one perception, one utterance and one
+    # reward per turn, so those join as they are; only decisions (one per correction)
+    # and corrections need their latest per turn.
     rewards = (_frame(tables, "reward", _session_cols({"seq": INT, "judged_turn": INT,
                                                        "value": INT}))
-               .rename({"judged_turn": "turn", "value": "reward"})
-               .group_by(key)
-               .agg(_latest("participant"), _latest("learner"), _latest("reward")))
+               .select("file", pl.col("judged_turn").alias("turn"), "participant", "learner",
+                       pl.col("value").alias("reward")))
     cols = {"file": STR, "turn": INT, "seq": INT, "object": STR, "word": STR,
             "particle": STR, "label": STR}
-    perception = (_frame(tables, "perception", cols).group_by(key)
-                  .agg(_latest("object")))
-    utterance = (_frame(tables, "utterance", cols).group_by(key)
-                 .agg(_latest("word"), _latest("particle"), _latest("label"),
-                      pl.col("seq").max().alias("_useq")))
+    perception = _frame(tables, "perception", cols).select(*key, "object")
+    utterance = (_frame(tables, "utterance", cols)
+                 .select(*key, "word", "particle", "label", pl.col("seq").alias("_useq")))
     correction = (_frame(tables, "correction", cols).group_by(key)
                   .agg(*[_latest(c).alias(f"_c{c}") for c in ("object", "word", "particle",
                                                              "label")],
@@ -241,8 +241,8 @@ def _turns_lazy(tables: Tables) -> pl.LazyFrame:
                        pl.lit(True).alias("corrected")))
     decisions = (_frame(tables, "decision", {"file": STR, "turn": INT, "seq": INT,
                                              "motion": STR, "speech": STR, "belief": STR})
-                 .group_by(key)
-                 .agg(_latest("motion"), _latest("speech"), _latest("belief")))
+                 .sort("seq").unique(subset=key, keep="last")
+                 .select(*key, "motion", "speech", "belief"))
     later_label = pl.col("_clabel").is_not_null() & (
         pl.col("_useq").is_null() | (pl.col("_clseq") > pl.col("_useq")))
     return (rewards

@@ -46,6 +46,8 @@ def test_line_protocol_end_to_end_with_malformed_lines(tmp_path: Path) -> None:
                           input=stdin, capture_output=True, text=True, env=ENV, timeout=60)
     assert proc.returncode == 0, proc.stderr
     out = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert out[0] == {"type": "ready", "file": str(f), "participant": "R1",
+                      "learner": "stepwise", "seed": 5}
     errors = {o["line"]: o["message"] for o in out if o["type"] == "error"}
     assert set(errors) == {1, 3, 6, 8, 11, 13}
     assert "decision" in errors[1] and "cherry" in errors[6] and "particle" in errors[8]
@@ -65,6 +67,7 @@ def test_line_protocol_survives_sigkill_after_k_answered_turns(tmp_path: Path) -
     proc = subprocess.Popen([*DALOG, "record", "--jsonl", "-o", str(f), "-p", "R2"],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=ENV)
     assert proc.stdin is not None and proc.stdout is not None
+    assert json.loads(proc.stdout.readline())["type"] == "ready"
     k = 4
     for turn in range(1, k + 1):
         proc.stdin.write(_lines({"type": "perception", "object": "banana"},

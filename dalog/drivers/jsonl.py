@@ -12,6 +12,9 @@ writing one JSON object per line to dalog's standard input::
 
 and read one JSON object per line from dalog's standard output, flushed at once:
 
+* ``{"type": "ready", "file": "S13.mcap", "participant": "S13", "learner": "stepwise",
+  "seed": 1}`` first, once the session is recorded and the learner is loaded: a robot
+  that waits for it never counts dalog's start-up against the first decision;
 * ``{"type": "decision", "turn": 1, "attempt": 0, "motion": "nod", "speech": "none",
   "belief": "yes", "seq": 3}`` for every utterance and every correction that makes the
   learner decide again (the robot acts on the last one);
@@ -104,14 +107,23 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
                     "correction, end)")
 
 
+def ready_message(session: Session) -> dict[str, Any]:
+    start = session.core.start
+    return {"type": "ready", "file": str(session.path), "participant": start.participant,
+            "learner": start.learner, "seed": start.seed}
+
+
 def run(session: Session, lines: Iterable[str], out: IO[str]) -> EndReason:
     """Drive ``session`` from ``lines`` until an ``end`` line or end of input.
 
-    Returns the end reason; the caller closes the session with it.
+    Writes the ``ready`` line first. Returns the end reason; the caller closes the session
+    with it.
     """
     def send(obj: dict[str, Any]) -> None:
         out.write(_encode(obj).decode() + "\n")
         out.flush()
+
+    send(ready_message(session))
 
     for number, raw in enumerate(lines, start=1):
         line = raw.strip()
