@@ -1557,6 +1557,31 @@ class Recording:
         # hot loop: locals instead of globals
         rec, unpack_msg, op_message, op_chunk = _REC, _MSG, _OP_MESSAGE, _OP_CHUNK
         decode_error = msgspec.DecodeError
+
+        def message(data: bytes, body: int, end: int, at: int, chunk: int | None
+                    ) -> Message | ev.Event | RawMessage:
+            """One message record (top level or in a chunk at byte ``chunk``)."""
+            nonlocal last_seq
+            if end - body < 22:
+                raise self._error("message record too short", at, chunk=chunk)
+            cid, _, log_time = unpack_msg(data, body)
+            ch = channels.get(cid)
+            if ch is None:
+                raise self._error(f"message on undefined channel {cid}", at, chunk=chunk)
+            topic, decode, schema = ch
+            if topic in skip:
+                return RawMessage(topic, log_time, data[body + 22:end], schema)
+            try:
+                event = decode(data[body + 22:end])
+            except decode_error as exc:
+                raise self._error(f"message fails schema {schema}: {exc}", at, topic,
+                                  chunk) from None
+            seq = event.seq
+            if seq <= last_seq:
+                raise self._error(f"seq {seq} after seq {last_seq}", at, topic, chunk)
+            last_seq = seq
+            return Message(event, topic, log_time) if full else event
+
         while pos + 9 <= stop:
             op, length = rec(buf, pos)
             body = pos + 9
@@ -1564,27 +1589,7 @@ class Recording:
             if end > stop:
                 raise self._error("record extends past the end of the data", pos)
             if op == op_message:
-                if length < 22:
-                    raise self._error("message record too short", pos)
-                cid, _, log_time = unpack_msg(buf, body)
-                ch = channels.get(cid)
-                if ch is None:
-                    raise self._error(f"message on undefined channel {cid}", pos)
-                topic, decode, schema = ch
-                if topic in skip:
-                    yield RawMessage(topic, log_time, buf[body + 22:end], schema)
-                    pos = end
-                    continue
-                try:
-                    event = decode(buf[body + 22:end])
-                except decode_error as exc:
-                    raise self._error(f"message fails schema {schema}: {exc}", pos,
-                                      topic) from None
-                seq = event.seq
-                if seq <= last_seq:
-                    raise self._error(f"seq {seq} after seq {last_seq}", pos, topic)
-                last_seq = seq
-                yield Message(event, topic, log_time) if full else event
+                yield message(buf, body, end, pos, None)
             elif op == op_chunk:
                 try:
                     data = self._chunk_data(buf, body, end)
@@ -1600,29 +1605,7 @@ class Recording:
                     if iend > istop:
                         raise self._error("record extends past its chunk", ipos, chunk=pos)
                     if iop == op_message:
-                        if ilength < 22:
-                            raise self._error("message record too short", ipos, chunk=pos)
-                        cid, _, log_time = unpack_msg(data, ibody)
-                        ch = channels.get(cid)
-                        if ch is None:
-                            raise self._error(f"message on undefined channel {cid}", ipos,
-                                              chunk=pos)
-                        topic, decode, schema = ch
-                        if topic in skip:
-                            yield RawMessage(topic, log_time, data[ibody + 22:iend], schema)
-                            ipos = iend
-                            continue
-                        try:
-                            event = decode(data[ibody + 22:iend])
-                        except decode_error as exc:
-                            raise self._error(f"message fails schema {schema}: {exc}", ipos,
-                                              topic, pos) from None
-                        seq = event.seq
-                        if seq <= last_seq:
-                            raise self._error(f"seq {seq} after seq {last_seq}", ipos, topic,
-                                              pos)
-                        last_seq = seq
-                        yield Message(event, topic, log_time) if full else event
+                        yield message(data, ibody, iend, ipos, pos)
                     elif iop == _OP_SCHEMA:
                         try:
                             self._schema(schemas, data, ibody, iend)
