@@ -27,11 +27,11 @@ import os
 import random
 import tempfile
 import time
-from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import polars as pl
+from _timing import best
 
 from dalog import analysis as an
 from dalog import events as ev
@@ -157,15 +157,6 @@ def export(out: Path, sessions: int, turns: int, source: str) -> None:
     with ProcessPoolExecutor(max_workers=os.cpu_count()) as pool:
         parts = list(pool.map(_chunk, jobs))
     write_tables(concat_tables(parts), out, "parquet", overwrite=True)
-
-
-def best(fn: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:
