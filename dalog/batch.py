@@ -79,7 +79,7 @@ from dalog.events import (
 from dalog.learners import get as get_learner
 from dalog.learners.base import check_forced, forced_action, missing_forced
 from dalog.learners.params import CommonParams, params_of
-from dalog.learners.stepwise import BELIEFS, CONSISTENCY, MOTION, pair_keys, state_keys
+from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, recorded_belief, state_keys
 from dalog.learners.switching import PROCESS, SPEECH
 from dalog.protocol import (
     DECIDE,
@@ -305,11 +305,9 @@ class _Compiler:
         check_forced(forced, event, world.objects[obj], world.words[word],
                      world.particles[particle])
         if self.learner == "stepwise":
-            if forced.belief is not None:
-                hidden = BELIEFS.index(forced.belief)
-            elif "memory" in forced.blocks:
-                hidden = forced_action(event, "memory", CONSISTENCY,
-                                       forced.blocks["memory"].action)
+            recorded = recorded_belief(forced, event)
+            if recorded is not None:
+                hidden = recorded
             else:
                 raise protocol_error(
                     event, "the recorded decision shows no consistency belief; the batch "

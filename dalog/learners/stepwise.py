@@ -53,6 +53,7 @@ from dalog.events import (
     Correction,
     Decision,
     DerivedEvent,
+    Event,
     PolicyChange,
     QSnapshot,
     Reward,
@@ -90,6 +91,17 @@ POLICY: Final = "memorization"
 POLICY_OLD: Final = "always_consistent"
 POLICY_NEW: Final = "reward_driven"
 _DRAWN: Final = (b"memory", b"motion", b"speech")  # the blocks drawn for, UTF-8
+
+
+def recorded_belief(forced: Decision, event: Event) -> int | None:
+    """The consistency belief a recorded decision shows (0 yes/consistent, 1 no), from
+    ``belief`` or else the memory block's action; None when it shows neither (a
+    recording of another learner)."""
+    if forced.belief is not None:
+        return BELIEFS.index(forced.belief)
+    if "memory" in forced.blocks:
+        return forced_action(event, "memory", CONSISTENCY, forced.blocks["memory"].action)
+    return None
 
 
 def state_keys(world: World) -> tuple[str, ...]:
@@ -202,11 +214,9 @@ class Stepwise(Learner[StepwiseState]):
             if (forced.turn != turn or forced.object != o_name or forced.word != w_name
                     or forced.particle != p_name):
                 check_forced(forced, event, o_name, w_name, p_name)  # raises
-            if forced.belief is not None:
-                belief = BELIEFS.index(forced.belief)
-            elif "memory" in forced.blocks:
-                belief = forced_action(event, "memory", CONSISTENCY,
-                                       forced.blocks["memory"].action)
+            recorded = recorded_belief(forced, event)
+            if recorded is not None:
+                belief = recorded
             else:
                 belief = (argmax(mem_p) if state.params.consistency == "greedy"
                           else sample(mem_p, d_mem))
