@@ -8,12 +8,10 @@ from __future__ import annotations
 import io
 import multiprocessing
 import shutil
-import signal
 import subprocess
 import sys
 import zlib
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +38,7 @@ from dalog.mcap_io import (
     write_recording,
 )
 
+from interrupting import InterruptingStream, default_sigint  # noqa: F401
 from strategies import timed_streams
 
 RERUN = shutil.which("rerun") or (
@@ -266,30 +265,6 @@ def test_a_forked_child_gets_its_own_worker(monkeypatch: pytest.MonkeyPatch) -> 
     assert child.exitcode == 0 and got == expected
 
 
-class _InterruptingStream(io.BytesIO):
-    """A target whose n-th write receives a SIGINT in the middle of the writer's work."""
-
-    def __init__(self, at_write: int) -> None:
-        super().__init__()
-        self.writes = 0
-        self.at_write = at_write
-
-    def write(self, data: Any) -> int:
-        self.writes += 1
-        if self.writes == self.at_write:
-            signal.raise_signal(signal.SIGINT)
-        return super().write(data)
-
-
-@pytest.fixture
-def default_sigint() -> Iterator[None]:
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 @pytest.mark.usefixtures("default_sigint")
 @pytest.mark.parametrize("at_write", [3, 4, 5, 8, 13, 21])
 def test_ctrl_c_with_chunks_in_flight_finishes_a_whole_file(
@@ -297,7 +272,7 @@ def test_ctrl_c_with_chunks_in_flight_finishes_a_whole_file(
     """Small chunks, so that one is being compressed when the SIGINT lands: the message is
     completed, the with block finishes the file, every message counted is there."""
     monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", 800)
-    target = _InterruptingStream(at_write)
+    target = InterruptingStream(at_write)
     stream = _session(300)
     written = []
     with pytest.raises(KeyboardInterrupt), RecordingWriter(target, mode="bulk") as w:

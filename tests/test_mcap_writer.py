@@ -6,7 +6,6 @@ import io
 import os
 import signal
 import warnings
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,8 @@ from dalog.mcap_io import (
     open_recording,
     read_events,
 )
+
+from interrupting import InterruptingStream, default_sigint  # noqa: F401
 
 MODES = ("durable", "bulk")
 
@@ -140,30 +141,6 @@ def test_the_file_is_finished_when_the_with_body_raises(
     assert _finished_events(path) == [_start(), _perception(1)]
 
 
-class _InterruptingStream(io.BytesIO):
-    """A target whose n-th write receives a SIGINT in the middle of mcap's writing."""
-
-    def __init__(self, at_write: int) -> None:
-        super().__init__()
-        self.writes = 0
-        self.at_write = at_write
-
-    def write(self, data: Any) -> int:
-        self.writes += 1
-        if self.writes == self.at_write:
-            signal.raise_signal(signal.SIGINT)  # the handler runs right here, mid-write
-        return super().write(data)
-
-
-@pytest.fixture
-def default_sigint() -> Iterator[None]:
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 @pytest.mark.usefixtures("default_sigint")
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("at_write", [3, 4, 5, 6, 7])
@@ -171,7 +148,7 @@ def test_ctrl_c_inside_a_write_is_deferred_until_the_message_is_complete(
         mode: str, at_write: int) -> None:
     """A SIGINT landing inside mcap's writer must not leave half a record: the message is
     completed, KeyboardInterrupt follows, and the with block finishes a consistent file."""
-    stream = _InterruptingStream(at_write)
+    stream = InterruptingStream(at_write)
     written: list[ev.Event] = []
     with pytest.raises(KeyboardInterrupt), RecordingWriter(stream, mode=mode) as w:  # type: ignore[arg-type]
         for i, event in enumerate([_start(), *(_perception(s) for s in range(1, 10))]):
