@@ -1,20 +1,22 @@
-"""The ``dalog`` command line. It only parses arguments and calls library functions.
+"""The ``dalog`` command line: it assembles the verbs of :mod:`dalog.commands`.
 
-Every user error is a :class:`dalog.errors.DalogError`: :func:`main` prints its one line
-to stderr as ``dalog: error: ...`` and exits non-zero, without a traceback.
+Every verb only parses arguments and calls library functions. Every user error is a
+:class:`dalog.errors.DalogError` or a usage error of the parser: :func:`main` prints it
+as one line on stderr, ``dalog: error: ...``, and exits non-zero, without a traceback.
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 import warnings
-from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 
 from dalog import __version__
+from dalog.commands import VERBS
 from dalog.errors import DalogError
 
 app = typer.Typer(
@@ -22,15 +24,11 @@ app = typer.Typer(
     help="Record, re-reduce, inspect and analyse sessions of a robot learning dialogue acts.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
-    add_completion=False,
+    add_completion=True,
     rich_markup_mode="rich",
 )
 
 console = Console()
-
-FilesArg = Annotated[
-    list[Path], typer.Argument(help="Recordings (.mcap).", show_default=False)]
-ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output.")]
 
 
 def _version(value: bool) -> None:
@@ -47,89 +45,8 @@ def _root(
     """dalog: experiment logger and analyser for robots learning dialogue acts."""
 
 
-@app.command()
-def info(files: FilesArg) -> None:
-    """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
-
-    Example: [bold]dalog info recordings/stepwise-tightening.mcap[/bold]
-    """
-    from dalog.recording import summarize_file
-    from dalog.render import print_info
-
-    print_info([summarize_file(f) for f in files], console)
-
-
-@app.command()
-def export(
-    files: FilesArg,
-    out: Annotated[Path, typer.Option("-o", "--out", help="Output directory.")],
-    fmt: Annotated[str, typer.Option("--format", "-f",
-                                     help="parquet, csv or ndjson.")] = "parquet",
-    force: ForceOpt = False,
-) -> None:
-    """Export recordings as one table per event kind (many sessions concatenate).
-
-    Example: [bold]dalog export recordings/*.mcap --format parquet -o tables/[/bold]
-    """
-    from dalog.recording import export_files
-
-    for path in export_files(files, out, fmt, overwrite=force):
-        console.print(str(path))
-
-
-@app.command()
-def schemas(
-    write: Annotated[bool, typer.Option("--write", help="Regenerate schemas/.")] = False,
-    check: Annotated[bool, typer.Option("--check",
-                                        help="Fail when schemas/ is out of date.")] = False,
-    directory: Annotated[Path | None, typer.Option(
-        "--dir", help="Schema directory (default: the source tree's schemas/).")] = None,
-) -> None:
-    """List, write (--write) or check (--check) the JSON Schemas of every event type.
-
-    Example: [bold]dalog schemas --check[/bold]
-    """
-    from dalog import schemas_io
-    from dalog.codec import expected_schema_files
-
-    d = directory or schemas_io.default_schema_dir()
-    if write:
-        for p in schemas_io.write(d):
-            console.print(str(p))
-    elif check:
-        schemas_io.check(d)
-        console.print(f"{d}: up to date ({len(expected_schema_files())} schemas)")
-    else:
-        for name in expected_schema_files():
-            console.print(name)
-
-
-@app.command()
-def recover(
-    src: Annotated[Path, typer.Argument(help="An unfinished (crashed) recording.")],
-    out: Annotated[Path, typer.Option("-o", "--out", help="The finished copy to write.")],
-    force: ForceOpt = False,
-) -> None:
-    """Write a finished, indexed copy of an unfinished recording; never touches the input.
-
-    Example: [bold]dalog recover crashed.mcap -o crashed-recovered.mcap[/bold]
-    """
-    from dalog.mcap_io import recover as recover_file
-
-    report = recover_file(src, out, overwrite=force)
-    console.print(f"{out}: {report.messages} messages kept, "
-                  f"{report.trailing_bytes} trailing bytes dropped")
-
-
-def _register_commands() -> None:
-    """Commands that live in ``dalog.commands`` (each module has ``register(app)``)."""
-    from dalog.commands import record, replay, simulate, sweep, table, view
-
-    for module in (record, simulate, replay, sweep, view, table):
-        module.register(app)
-
-
-_register_commands()
+for _verb in VERBS:
+    importlib.import_module(f"dalog.commands.{_verb}").register(app)
 
 
 def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
@@ -137,11 +54,32 @@ def _one_line_warning(message: Any, category: type[Warning], filename: str, line
     sys.stderr.write(f"dalog: warning: {message}\n")
 
 
+def _usage_line(exc: typer.TyperException) -> str:
+    """A parser error as one line: the message and the command it belongs to."""
+    message = " ".join(exc.format_message().split())
+    ctx = getattr(exc, "ctx", None)
+    where = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+    return f"{message}{where}"
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the app, turning dalog errors into one line and an exit code."""
+    """Entry point: run the app, turning every user error into one line and an exit code."""
     warnings.showwarning = _one_line_warning
+    command = typer.main.get_command(app)
     try:
-        app(args=argv)
+        code = command.main(args=argv, prog_name="dalog", standalone_mode=False)
     except DalogError as exc:
         sys.stderr.write(f"dalog: error: {exc}\n")
         sys.exit(exc.exit_code)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        sys.stderr.write("dalog: error: aborted\n")
+        sys.exit(130)
+    except typer.TyperException as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # ``dalog`` alone: the help
+            exc.show()  # type: ignore[attr-defined]
+            sys.exit(0)
+        sys.stderr.write(f"dalog: error: {_usage_line(exc)}\n")
+        sys.exit(exc.exit_code)
+    sys.exit(code if isinstance(code, int) else 0)

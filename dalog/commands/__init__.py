@@ -1,1 +1,14 @@
-"""CLI commands that live beside the core CLI, each with ``register(app)``."""
+"""The CLI verbs, one module each; every module has ``register(app)``.
+
+:data:`VERBS` lists them in the order ``dalog --help`` shows them; :mod:`dalog.cli`
+only assembles them. A new verb is a new module here and one name in :data:`VERBS`.
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+VERBS: Final[tuple[str, ...]] = (
+    "record", "simulate", "info", "verify", "replay", "diff", "sweep",
+    "view", "table", "export", "schemas", "recover",
+)

@@ -1,4 +1,4 @@
-"""``dalog replay``, ``dalog verify``, ``dalog diff``: re-reduction of recordings."""
+"""``dalog replay``: re-reduce a recording with other parameters into a new file."""
 
 from __future__ import annotations
 
@@ -13,8 +13,6 @@ console = Console()
 
 def register(app: typer.Typer) -> None:
     app.command()(replay)
-    app.command()(verify)
-    app.command()(diff)
 
 
 def replay(
@@ -45,43 +43,3 @@ def replay(
     summary = replay_file(src, out, overrides=parse_set(set_ or []), learner=learner,
                           seed=seed, cross_learner=cross_learner, overwrite=force)
     print_replay_summary(summary, str(out), console)
-
-
-def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verify.")]) -> None:
-    """Re-reduce each file with its recorded learner, parameters and seed and compare.
-
-    Example: [bold]dalog verify recordings/*.mcap[/bold]
-
-    Exits 0 when every derived event matches exactly; otherwise prints the first mismatch
-    (turn, topic, field, recorded, recomputed) and exits 1. Unfinished (crashed) files are
-    checked up to their last complete event.
-    """
-    from dalog.render import print_verify
-    from dalog.replay import verify_file
-
-    results = [verify_file(f) for f in files]
-    print_verify(results, console)
-    if not all(r.ok for r in results):
-        raise typer.Exit(1)
-
-
-def diff(
-    a: Annotated[Path, typer.Argument(help="First recording.")],
-    b: Annotated[Path, typer.Argument(help="Second recording of the same inputs.")],
-    fmt: Annotated[str, typer.Option("--format", "-f",
-                                     help="table, csv or markdown.")] = "table",
-) -> None:
-    """Compare two recordings of the same inputs (e.g. a file and its replay).
-
-    Example: [bold]dalog diff S13.mcap S13-a02.mcap --format markdown[/bold]
-
-    Shows the first turn where the choices or the learners' own draws diverge, the split
-    turns and the final probability of every block, state and action in both.
-    """
-    from dalog.errors import DalogError
-    from dalog.render import print_diff
-    from dalog.replay import diff_files
-
-    if fmt not in ("table", "csv", "markdown"):
-        raise DalogError(f"unknown format '{fmt}' (choose from table, csv, markdown)")
-    print_diff(diff_files(a, b), fmt, console)

@@ -1,0 +1,25 @@
+"""``dalog info``: who, which learner, turns, events, splits, final probabilities."""
+
+from __future__ import annotations
+
+import typer
+from rich.console import Console
+
+from dalog.commands._common import FilesArg
+
+console = Console()
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(info)
+
+
+def info(files: FilesArg) -> None:
+    """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
+
+    Example: [bold]dalog info recordings/stepwise-tightening.mcap[/bold]
+    """
+    from dalog.recording import summarize_file
+    from dalog.render import print_info
+
+    print_info([summarize_file(f) for f in files], console)

@@ -1,0 +1,33 @@
+"""``dalog recover``: a finished, indexed copy of an unfinished recording."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from dalog.commands._common import ForceOpt
+
+console = Console()
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(recover)
+
+
+def recover(
+    src: Annotated[Path, typer.Argument(help="An unfinished (crashed) recording.")],
+    out: Annotated[Path, typer.Option("-o", "--out", help="The finished copy to write.")],
+    force: ForceOpt = False,
+) -> None:
+    """Write a finished, indexed copy of an unfinished recording; never touches the input.
+
+    Example: [bold]dalog recover crashed.mcap -o crashed-recovered.mcap[/bold]
+    """
+    from dalog.mcap_io import recover as recover_file
+
+    report = recover_file(src, out, overwrite=force)
+    console.print(f"{out}: {report.messages} messages kept, "
+                  f"{report.trailing_bytes} trailing bytes dropped")
