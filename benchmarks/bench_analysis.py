@@ -67,7 +67,8 @@ def synthetic(i: int, turns: int) -> list[tuple[ev.Event, int]]:
     def add(e: ev.Event) -> None:
         out.append((e, clock))
 
-    add(ev.SessionStart(seq=0, turn=0, learner="stepwise", params={"alpha": 0.1, "tau": 0.16},
+    add(ev.SessionStart(rng="dalog.rng.v2",
+        seq=0, turn=0, learner="stepwise", params={"alpha": 0.1, "tau": 0.16},
                         seed=i, world=world, participant=f"syn{i:05d}", dalog_version="bench"))
     no_ratio = rnd.choice([0.0, 0.2, 0.5])
     for t in range(1, turns + 1):

@@ -54,7 +54,7 @@ def make_events(n: int) -> list[tuple[ev.Event, int]]:
         out.append((event, t))
         seq += 1
 
-    add(ev.SessionStart(seq=seq, turn=0, learner="stepwise",
+    add(ev.SessionStart(rng="dalog.rng.v2", seq=seq, turn=0, learner="stepwise",
                         params={"alpha": 0.1, "temperature": 0.5, "split": True, "n": 3},
                         seed=42, world=world, participant="p07", dalog_version="0.1.0",
                         experiment="bench", operator="op"))

@@ -90,7 +90,7 @@ from dalog.protocol import (
     protocol_error,
     require_start,
 )
-from dalog.rng import uniform
+from dalog.rng import V1, uniforms_array
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -253,6 +253,7 @@ class Program:
     world: World
     params: dict[str, ParamValue]
     participant: str
+    rng: str
     turn: I64
     attempt: I64
     obj: I64
@@ -355,7 +356,7 @@ def compile_recording(events: Iterable[Event]) -> Program:
     r = comp.rewards
     return Program(
         learner=first.learner, seed=first.seed, world=first.world,
-        params=params.to_dict(), participant=first.participant,
+        params=params.to_dict(), participant=first.participant, rng=first.rng,
         turn=d[:, 0].copy(), attempt=d[:, 1].copy(), obj=d[:, 2].copy(),
         word=d[:, 3].copy(), particle=d[:, 4].copy(), hidden=d[:, 5].copy(),
         motion=d[:, 6].copy(), speech=d[:, 7].copy(),
@@ -368,15 +369,20 @@ def compile_recording(events: Iterable[Event]) -> Program:
 def draws(program: Program, seeds: Sequence[int]) -> F64:
     """The draws of every decision and draw block, shape ``(D, blocks, len(seeds))``."""
     blocks = DRAW_BLOCKS[program.learner]
-    out = np.empty((program.decisions, len(blocks), len(seeds)))
-    cache: dict[int, F64] = {}
-    for d, t in enumerate(program.turn.tolist()):
-        row = cache.get(t)
-        if row is None:
-            row = np.array([[uniform(s, t, b) for s in seeds] for b in blocks])
-            cache[t] = row
-        out[d] = row
-    return out
+    turns = program.turn.astype(np.uint64)
+    if program.rng == V1:  # no vectorised form: one hash per distinct (turn, seed)
+        out = np.empty((program.decisions, len(blocks), len(seeds)))
+        cache: dict[int, F64] = {}
+        for d, t in enumerate(program.turn.tolist()):
+            row = cache.get(t)
+            if row is None:
+                row = cache[t] = uniforms_array(np.asarray(seeds, dtype=np.uint64),
+                                                np.uint64(t), blocks, V1)
+            out[d] = row
+        return out
+    got = uniforms_array(np.asarray(seeds, dtype=np.uint64)[None, :], turns[:, None],
+                         blocks, program.rng)  # (blocks, D, seeds)
+    return np.ascontiguousarray(got.transpose(1, 0, 2))
 
 
 # --------------------------------------------------------------------------- results

@@ -24,6 +24,14 @@ Conventions (decided here, relied upon everywhere):
 * Time lives in the MCAP log time of each message, not in the events. Derived events take
   the log time of the input that caused them, so re-reduction never reads a clock.
 * Floats are finite; probabilities and Q values are float64.
+* Integers (seeds, turns, seq) stay below 2**53, which JSON readers in JavaScript
+  (Foxglove) hold exactly; strings have documented maximum lengths (:data:`LIMITS`), so
+  a schema-checked message is bounded.
+
+Schema history: v1 (dalog 0.1) had SessionStart and SessionEnd on one topic ``/session``,
+no ``rng`` field (its draws were ``dalog.rng.v1``) and seeds up to 2**63 - 1; v2 puts them
+on ``/session/start`` and ``/session/end``, adds :class:`Undo` and ``SessionStart.rng``.
+:mod:`dalog.upcast` reads v1 messages as v2 events.
 """
 
 from __future__ import annotations
@@ -32,12 +40,29 @@ from typing import Annotated, Any, Final, Literal
 
 import msgspec
 
-SCHEMA_VERSION: Final = 1
+SCHEMA_VERSION: Final = 2
 
-Name = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9]*$")]
-StateKey = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9]*(_[a-z][a-z0-9]*)*$")]
+#: Largest integer a JSON reader in JavaScript holds exactly (2**53 - 1).
+MAX_SAFE_INT: Final = 2**53 - 1
+
+#: Maximum lengths (characters) of the strings of an event.
+LIMITS: Final[dict[str, int]] = {
+    "name": 64,          # object, word, particle, block, action, learner names
+    "state_key": 200,    # ka_yes, apple_banana, ...
+    "id": 200,           # participant, operator, experiment, lexicon, world name
+    "text": 1000,        # an utterance, a correction's text, a reason
+}
+
+Name = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9]*$", max_length=LIMITS["name"])]
+StateKey = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9]*(_[a-z][a-z0-9]*)*$",
+                                       max_length=LIMITS["state_key"])]
+Id = Annotated[str, msgspec.Meta(max_length=LIMITS["id"])]
+ParamName = Annotated[str, msgspec.Meta(pattern=r"^[a-z][a-z0-9_]*$", max_length=LIMITS["name"])]
+Text = Annotated[str, msgspec.Meta(max_length=LIMITS["text"])]
 Probability = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
-Count = Annotated[int, msgspec.Meta(ge=0)]
+Count = Annotated[int, msgspec.Meta(ge=0, le=MAX_SAFE_INT)]
+#: The version of the counter-based draws (:mod:`dalog.rng`) a session's learner uses.
+RngVersion = Literal["dalog.rng.v1", "dalog.rng.v2"]
 ParamValue = bool | int | float | str
 Label = Literal["yes", "no"]
 
@@ -56,7 +81,7 @@ class World(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     never looks at it.
     """
 
-    name: str
+    name: Id
     objects: tuple[Name, ...]
     words: tuple[Name, ...]
     particles: tuple[Name, ...]
@@ -78,14 +103,16 @@ class SessionStart(Event, tag="session_start", frozen=True):
     """Opens a recording: who, which learner with which parameters, and the world."""
 
     learner: Name
-    params: dict[str, ParamValue]
-    seed: Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)]
+    params: dict[ParamName, ParamValue]
+    seed: Count
+    #: How the learner draws its random numbers (``dalog.rng.v2`` for every new session).
+    rng: RngVersion
     world: World
-    participant: str
-    dalog_version: str
-    experiment: str = ""
-    operator: str = ""
-    lexicon: str = ""
+    participant: Id
+    dalog_version: Id
+    experiment: Id = ""
+    operator: Id = ""
+    lexicon: Id = ""
     metadata: dict[str, Any] = {}
     schema_version: int = SCHEMA_VERSION
 
@@ -101,7 +128,7 @@ class Perception(Event, tag="perception", frozen=True):
 class Utterance(Event, tag="utterance", frozen=True):
     """What the person said, its parse, and its ground-truth label under the world."""
 
-    text: str
+    text: Text
     word: Name
     particle: Name
     label: Label
@@ -126,11 +153,26 @@ class Correction(Event, tag="correction", frozen=True):
 
     target: Literal["perception", "utterance"]
     object: Name | None = None
-    text: str | None = None
+    text: Text | None = None
     word: Name | None = None
     particle: Name | None = None
     label: Label | None = None
-    reason: str = ""
+    reason: Text = ""
+
+
+class Undo(Event, tag="undo", frozen=True):
+    """The person takes back the reward of ``turn`` (seq ``undone_seq``) before the next
+    turn began: a mis-keyed + or -.
+
+    Nothing is deleted: the undone Reward and the events derived from it stay in the
+    file. The learner returns to its state before that reward (its derived events: one
+    QSnapshot per block, the tables as restored) and the turn awaits a new Reward.
+    Analyses count only rewards that were not undone.
+    """
+
+    undone_seq: Count
+    target: Literal["reward"] = "reward"
+    reason: Text = ""
 
 
 class SessionEnd(Event, tag="session_end", frozen=True):
@@ -202,25 +244,25 @@ class PolicyChange(Event, tag="policy_change", frozen=True):
     """A one-way change of how the learner works (e.g. the memorization policy)."""
 
     policy: Name
-    old: str
-    new: str
-    reason: str = ""
+    old: Id
+    new: Id
+    reason: Text = ""
 
 
-InputEvent = SessionStart | Perception | Utterance | Reward | Correction | SessionEnd
+InputEvent = SessionStart | Perception | Utterance | Reward | Correction | Undo | SessionEnd
 DerivedEvent = Decision | QSnapshot | StateSplit | PolicyChange
-AnyEvent = (SessionStart | Perception | Utterance | Reward | Correction | SessionEnd
+AnyEvent = (SessionStart | Perception | Utterance | Reward | Correction | Undo | SessionEnd
             | Decision | QSnapshot | StateSplit | PolicyChange)
 
 INPUT_TYPES: Final[tuple[type[Event], ...]] = (
-    SessionStart, Perception, Utterance, Reward, Correction, SessionEnd)
+    SessionStart, Perception, Utterance, Reward, Correction, Undo, SessionEnd)
 DERIVED_TYPES: Final[tuple[type[Event], ...]] = (Decision, QSnapshot, StateSplit, PolicyChange)
 EVENT_TYPES: Final[tuple[type[Event], ...]] = INPUT_TYPES + DERIVED_TYPES
 
-#: The MCAP topic of each event type (session start and end share ``/session``).
+#: The MCAP topic of each event type: one schema per topic.
 TOPICS: Final[dict[type[Event], str]] = {
-    SessionStart: "/session",
-    SessionEnd: "/session",
+    SessionStart: "/session/start",
+    SessionEnd: "/session/end",
     Perception: "/perception",
     Utterance: "/utterance",
     Decision: "/decision",
@@ -229,7 +271,11 @@ TOPICS: Final[dict[type[Event], str]] = {
     StateSplit: "/learner/split",
     PolicyChange: "/learner/policy",
     Correction: "/correction",
+    Undo: "/undo",
 }
+
+#: The topics of schema v1 files where they differ (read by :mod:`dalog.upcast`).
+V1_TOPICS: Final[dict[type[Event], str]] = {SessionStart: "/session", SessionEnd: "/session"}
 
 
 def kind_of(cls: type[Event]) -> str:

@@ -95,7 +95,7 @@ import msgspec
 import zstandard
 from mcap.writer import CompressionType, IndexType, Writer
 
-from dalog import __version__, codec
+from dalog import __version__, codec, upcast
 from dalog import events as ev
 from dalog.errors import (
     DalogError,
@@ -272,10 +272,12 @@ class _Pattern:
                 self.one(value)
 
 
-def _without_pattern(meta: msgspec.Meta) -> msgspec.Meta | None:
+def _without_pattern(meta: msgspec.Meta, *also: str) -> msgspec.Meta | None:
+    """``meta`` without its pattern (and the constraints named in ``also``)."""
     kwargs = {k: getattr(meta, k) for k in (
         "gt", "ge", "lt", "le", "multiple_of", "min_length", "max_length", "tz", "title",
-        "description", "examples", "extra_json_schema", "extra") if getattr(meta, k) is not None}
+        "description", "examples", "extra_json_schema", "extra")
+        if getattr(meta, k) is not None and k not in also}
     return msgspec.Meta(**kwargs) if kwargs else None
 
 
@@ -603,15 +605,21 @@ class _KnownNames:
                          if isinstance(m, msgspec.Meta) and m.pattern is not None)
         if not patterns:
             return None
+        limit = min((m.max_length for m in metas
+                     if isinstance(m, msgspec.Meta) and m.max_length is not None),
+                    default=None)
         if base is not str or any(
-                not isinstance(m, msgspec.Meta) or _without_pattern(m) is not None
+                not isinstance(m, msgspec.Meta) or _without_pattern(m, "max_length") is not None
                 for m in metas):
             raise _NotLiteral(tp)  # other constraints on a name: not in dalog
         pattern = _MIRROR.patterns.get(patterns)
         if pattern is None or not pattern.ok:
             raise _NotLiteral(tp)  # no name known yet
         # first seen first: msgspec matches a key fastest when it is the next field
-        return tuple(pattern.order)
+        names = tuple(n for n in pattern.order if limit is None or len(n) <= limit)
+        if not names:
+            raise _NotLiteral(tp)
+        return names
 
     def relax(self, tp: Any) -> Any:
         origin, args = get_origin(tp), get_args(tp)
@@ -726,6 +734,7 @@ def _session_metadata(event: ev.SessionStart) -> dict[str, str]:
         "learner": event.learner,
         "participant": event.participant,
         "seed": str(event.seed),
+        "rng": event.rng,
         "experiment": event.experiment,
         "operator": event.operator,
         "lexicon": event.lexicon,
@@ -1512,16 +1521,20 @@ class Recording:
         cls = codec.TYPES_BY_SCHEMA.get(schema)
         if cls is None:
             raise self._error(f"unknown schema {schema!r}", at, topic, chunk)
+        decode = fast_decoder(cls)
         if ev.TOPICS[cls] != topic:
-            raise self._error(f"schema {schema} belongs on topic {ev.TOPICS[cls]}", at, topic,
-                              chunk)
+            v1 = upcast.decoder_v1(cls) if upcast.is_v1_topic(cls, topic) else None
+            if v1 is None:
+                raise self._error(f"schema {schema} belongs on topic {ev.TOPICS[cls]}", at,
+                                  topic, chunk)
+            decode = v1
         if encoding != MESSAGE_ENCODING:
             raise self._error(f"message encoding {encoding!r}, not {MESSAGE_ENCODING}", at,
                               topic, chunk)
         known = channels.get(cid)
         if known is not None and (known.topic, known.schema) != (topic, schema):
             raise self._error(f"channel id {cid} redefined", at, topic, chunk)
-        channels[cid] = _Channel(topic, fast_decoder(cls), schema)
+        channels[cid] = _Channel(topic, decode, schema)
 
     def _chunk_data(self, buf: bytes, body: int, end: int) -> bytes:
         if body + 32 > end:

@@ -44,7 +44,7 @@ from dalog.events import (
     SessionStart,
     is_input,
 )
-from dalog.learners import get
+from dalog.learners import check_seed, get
 from dalog.learners.base import Learner, missing_forced
 from dalog.learners.params import params_of
 from dalog.protocol import require_start
@@ -97,7 +97,7 @@ def _new_start(start: SessionStart, learner: str | None, params: Mapping[str, An
         new_params = params_of(ptype, base).to_dict()
     return msgspec.structs.replace(
         start, seq=0, learner=name, params=new_params,
-        seed=start.seed if seed is None else seed)
+        seed=start.seed if seed is None else check_seed(seed, "--seed"))
 
 
 #: One input of the re-reduced stream: the (renumbered) input, its freshly derived events,

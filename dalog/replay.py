@@ -130,6 +130,11 @@ def replay_stream(
         base = dict(old_start.params) if new_learner == old_start.learner else {}
         validate_overrides(new_learner, {**{k: str(v) for k, v in base.items()}, **overrides})
     same_learner = new_learner == old_start.learner
+    if seed is None and old_start.seed > ev.MAX_SAFE_INT:
+        raise ParameterError(
+            f"{source}: its seed {old_start.seed} (a schema v1 recording) is above 2**53 - 1, "
+            "which a v2 recording cannot hold (JSON readers such as Foxglove round it); "
+            "give --seed to replay it with another seed ('dalog verify' still checks it)")
     with _gc_paused():
         # Teacher-forced in both cases: the new learner takes from each recorded decision
         # what it has (another learner's hidden choices are absent, so it draws its own).
@@ -168,7 +173,8 @@ def replay_stream(
     if "replay" in old_start.metadata:
         provenance["previous"] = old_start.metadata["replay"]
     new_start = msgspec.structs.replace(
-        new_start, metadata={**old_start.metadata, "replay": provenance})
+        new_start, metadata={**old_start.metadata, "replay": provenance},
+        schema_version=ev.SCHEMA_VERSION)
     out[0] = (new_start, out[0][1])
     return out, _summary(source, new_start.learner, rewards, changed, tally.report(),
                          old, (tuple(splits_new), last_new))

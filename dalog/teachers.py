@@ -40,7 +40,6 @@ learned for yo and ka) imply; the Experiment 1 persona (``staged``) uses it.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -54,6 +53,7 @@ import msgspec
 from dalog.errors import ParameterError
 from dalog.events import Label, Name, World
 from dalog.lexicon import STYLES, Lexicon, Style, default_lexicon, surface, surfaces
+from dalog.rng import Domain
 from dalog.world import default_world, label
 
 PERSONAS_FILE: Final = "personas.json"
@@ -72,20 +72,26 @@ Turn = Annotated[int, msgspec.Meta(ge=1)]
 UTTERANCE_OFFSET_S: Final = 1.0
 CORRECTION_DELAY_S: Final = 0.8
 
-_DRAW_KEY: Final = b"dalog/teacher"
 
 
 # --------------------------------------------------------------------------- randomness
 
 
+#: The teacher's draws: a domain of their own, its frequent purposes four to a Philox call.
+TEACHER_DRAWS: Final = Domain("teacher", 2, (
+    "particle", "no", "object", "word",
+    "text.style", "text.variant", "latency", "duration",
+    "misrecognise.perception", "misrecognise.utterance", "reward.noise", "misrecognise.object",
+    "misrecognise.combo", "misrecognise.text.variant", "epoch",
+))
+
+
 def draw(seed: int, turn: int, purpose: str) -> float:
     """A uniform float in [0, 1), a pure function of (seed, turn, purpose).
 
-    blake2b (keyed with the teacher domain) of ``"{seed}/{turn}/{purpose}"``, top 53 bits.
+    :data:`TEACHER_DRAWS` (:mod:`dalog.rng` v2, the teacher's own domain).
     """
-    digest = hashlib.blake2b(f"{seed}/{turn}/{purpose}".encode(), digest_size=8,
-                             key=_DRAW_KEY).digest()
-    return (int.from_bytes(digest, "big") >> 11) / float(1 << 53)
+    return TEACHER_DRAWS.uniform(seed, turn, purpose)
 
 
 def _pick(u: float, weights: Mapping[Any, float], order: tuple[str, ...]) -> str:

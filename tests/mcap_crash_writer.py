@@ -25,7 +25,8 @@ def crash_event(i: int) -> tuple[ev.Event, int]:
     """The i-th (event, log time) of the deterministic stream."""
     t = T0 + i * 1_000_000
     if i == 0:
-        return ev.SessionStart(seq=0, turn=0, learner="stepwise", params={"alpha": 0.5},
+        return ev.SessionStart(rng="dalog.rng.v2",
+            seq=0, turn=0, learner="stepwise", params={"alpha": 0.5},
                                seed=3, world=_WORLD, participant="crash",
                                dalog_version="test"), t
     turn = (i - 1) // 3 + 1

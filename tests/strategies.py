@@ -2,7 +2,8 @@
 
 Each strategy builds only *valid* events: names match ``[a-z][a-z0-9]*``, state keys join
 names with ``_``, probabilities lie in [0, 1], draws in [0, 1), floats are finite, counts
-are non-negative, ``seed`` < 2**63. Integers stay within int64 (JSON and MCAP tooling).
+are non-negative and below 2**53 (seeds, turns, seq), strings within their limits.
+Other integers stay within int64 (JSON and MCAP tooling).
 
 * :func:`events` - any single event of any type;
 * :func:`event_of` - any event of one given type (``event_of(ev.Decision)``);
@@ -28,7 +29,7 @@ state_keys = st.lists(names, min_size=1, max_size=3).map("_".join)
 probabilities = st.floats(min_value=0.0, max_value=1.0, allow_nan=False)
 draws = st.floats(min_value=0.0, max_value=1.0, exclude_max=True, allow_nan=False)
 finite_floats = st.floats(allow_nan=False, allow_infinity=False)
-counts = st.integers(min_value=0, max_value=INT64)
+counts = st.integers(min_value=0, max_value=ev.MAX_SAFE_INT)
 small_counts = st.integers(min_value=0, max_value=10_000)
 labels: st.SearchStrategy[ev.Label] = st.sampled_from(["yes", "no"])
 texts = st.text(max_size=20)
@@ -62,8 +63,11 @@ def _event(cls: type[ev.Event], **fields: st.SearchStrategy[Any]) -> st.SearchSt
 
 _STRATEGIES: dict[type[ev.Event], st.SearchStrategy[Any]] = {
     ev.SessionStart: _event(
-        ev.SessionStart, learner=names, params=st.dictionaries(texts, param_values, max_size=4),
-        seed=st.integers(min_value=0, max_value=2**63 - 1), world=worlds, participant=texts,
+        ev.SessionStart, learner=names,
+        params=st.dictionaries(st.from_regex(r"\A[a-z][a-z0-9_]{0,8}\Z"), param_values,
+                               max_size=4),
+        seed=counts, rng=st.sampled_from(["dalog.rng.v1", "dalog.rng.v2"]), world=worlds,
+        participant=texts,
         dalog_version=texts, experiment=texts, operator=texts, lexicon=texts,
         metadata=st.dictionaries(texts, json_values, max_size=3),
         schema_version=st.integers(min_value=0, max_value=1000)),
@@ -78,6 +82,7 @@ _STRATEGIES: dict[type[ev.Event], st.SearchStrategy[Any]] = {
         ev.Correction, target=st.sampled_from(["perception", "utterance"]),
         object=st.none() | names, text=st.none() | texts, word=st.none() | names,
         particle=st.none() | names, label=st.none() | labels, reason=texts),
+    ev.Undo: _event(ev.Undo, undone_seq=counts, reason=texts),
     ev.SessionEnd: _event(
         ev.SessionEnd, reason=st.sampled_from(["completed", "operator_quit", "interrupted"]),
         turns=counts),

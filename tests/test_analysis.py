@@ -43,7 +43,8 @@ class Stream:
             for b, acts in ACTIONS.items()}
         self.frozen: dict[str, set[str]] = {"motion": set(), "speech": set()}
         self.split: dict[str, set[str]] = {"motion": set(), "speech": set()}
-        self.add(ev.SessionStart(seq=0, turn=0, learner=learner, params={"alpha": ALPHA},
+        self.add(ev.SessionStart(rng="dalog.rng.v2",
+            seq=0, turn=0, learner=learner, params={"alpha": ALPHA},
                                  seed=7, world=default_world(), participant=participant,
                                  dalog_version="test"))
 

@@ -43,13 +43,14 @@ from sessions import record_session
 TOL = 1e-12
 WORLD = default_world()
 
+# Each grid holds the recorded parameters (the defaults), so one set never diverges.
 STEPWISE_GRID: dict[str, list[Any]] = {
-    "alpha": [0.05, 0.3], "tau": [0.08, 0.32], "split_threshold": [0.6, 0.8, 0.95],
+    "alpha": [0.05, 0.1, 0.3], "tau": [0.08, 0.16, 0.32], "split_threshold": [0.6, 0.8, 0.95],
     "split_init": ["copy", "zero"], "consistency": ["sample", "greedy"],
     "memory_update": ["target", "both"]}
 SWITCHING_GRID: dict[str, list[Any]] = {
-    "alpha": [0.05, 0.3], "tau": [0.08, 0.32], "q_init": [0.0, -0.4],
-    "recall_threshold": [0.3, 1 / 3, 0.45],  # 1/3: an untouched memory row, exactly
+    "alpha": [0.05, 0.1, 0.3], "tau": [0.08, 0.16, 0.32], "q_init": [0.0, -0.4],
+    "recall_threshold": [0.3, 1 / 3, 0.4, 0.45],  # 1/3: an untouched memory row, exactly
     "memory_update": ["always", "memorize_only"]}
 
 
@@ -227,7 +228,7 @@ def recordings(draw: st.DrawFn) -> tuple[list[Event], list[dict[str, Any]]]:
     """A random valid session (random inputs, corrections, rewards; sometimes an end or an
     unrewarded last turn) recorded unforced under random parameters, and parameter sets."""
     learner = draw(st.sampled_from(["switching", "stepwise"]))
-    seed = draw(st.integers(0, 2**63 - 1))
+    seed = draw(st.integers(0, 2**53 - 1))
     rec_params = draw(param_rows(learner))[0]
     events: list[Event] = [make_start(learner, rec_params, seed, None, "hyp")]
     objects, words, particles = WORLD.objects, WORLD.words, WORLD.particles

@@ -51,7 +51,7 @@ def input_streams(draw: st.DrawFn, learner: str | None = None) -> list[Event]:
     """A SessionStart and a valid sequence of turns (random objects, words, particles,
     rewards, occasional corrections, sometimes a SessionEnd). Seqs are placeholders."""
     name = learner or draw(st.sampled_from(["switching", "stepwise"]))
-    seed = draw(st.integers(0, 2**63 - 1))
+    seed = draw(st.integers(0, 2**53 - 1))
     events: list[Event] = [make_start(name, draw(params_for(name)), seed, None, "hyp")]
     objects, words, particles = WORLD.objects, WORLD.words, WORLD.particles
     n = draw(st.integers(0, 40))

@@ -152,7 +152,7 @@ def test_session_start_must_be_the_first_event(tmp_path: Path) -> None:
 def _valid_file(mode: str) -> bytes:
     world = ev.World(name="w", objects=("apple",), words=("apple",), particles=("ka",),
                      true_pairs=())
-    stream: list[tuple[ev.Event, int]] = [(ev.SessionStart(
+    stream: list[tuple[ev.Event, int]] = [(ev.SessionStart(rng="dalog.rng.v2",
         seq=0, turn=0, learner="switching", params={"x": 1.5}, seed=2, world=world,
         participant="p", dalog_version="0"), 0)]
     for i in range(1, 6):

@@ -55,7 +55,8 @@ def _world() -> ev.World:
 
 
 def _start(seq: int = 0) -> ev.SessionStart:
-    return ev.SessionStart(seq=seq, turn=0, learner="stepwise", params={"alpha": 0.5, "n": 2},
+    return ev.SessionStart(rng="dalog.rng.v2",
+        seq=seq, turn=0, learner="stepwise", params={"alpha": 0.5, "n": 2},
                            seed=3, world=_world(), participant="p", dalog_version="test")
 
 

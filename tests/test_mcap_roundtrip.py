@@ -107,9 +107,11 @@ def test_a_file_on_disk_is_ordinary_typed_mcap(tmp_path: Path, mode: str) -> Non
         assert got == stream
         summary = reader.get_summary()
         assert summary is not None
-        session_channels = [c for c in summary.channels.values() if c.topic == "/session"]
-        assert sorted(summary.schemas[c.schema_id].name for c in session_channels) == [
-            "dalog.SessionEnd", "dalog.SessionStart"]
+        by_topic = {c.topic: summary.schemas[c.schema_id].name
+                     for c in summary.channels.values()}
+        assert len(by_topic) == len(summary.channels)  # one schema per topic
+        assert by_topic["/session/start"] == "dalog.SessionStart"
+        assert by_topic["/session/end"] == "dalog.SessionEnd"
         if mode == "bulk":
             assert summary.chunk_indexes and all(
                 c.compression == "zstd" for c in summary.chunk_indexes)
@@ -138,7 +140,8 @@ def _sample_stream() -> list[tuple[ev.Event, int]]:
     block = ev.BlockChoice(state="ka_yes", action="nod", probabilities={"nod": 0.7, "shake": 0.3},
                            draw=0.25)
     events_: list[ev.Event] = [
-        ev.SessionStart(seq=0, turn=0, learner="stepwise", params={"alpha": 0.1, "n": 2},
+        ev.SessionStart(rng="dalog.rng.v2",
+            seq=0, turn=0, learner="stepwise", params={"alpha": 0.1, "n": 2},
                         seed=7, world=world, participant="p1", dalog_version="0.1.0"),
         ev.Perception(seq=1, turn=1, object="apple", source="camera", confidence=0.9),
         ev.Utterance(seq=2, turn=1, text="ringo ka", word="apple", particle="ka", label="yes"),
@@ -243,6 +246,7 @@ _OTHERS: dict[type[ev.Event], ev.Event] = {
     ev.StateSplit: ev.StateSplit(seq=1, turn=1, block="motion", parent="ka",
                                  children=("ka_yes", "ka_no"), action="nod", probability=0.5),
     ev.PolicyChange: ev.PolicyChange(seq=1, turn=1, policy="memo", old="a", new="b"),
+    ev.Undo: ev.Undo(seq=1, turn=1, undone_seq=0),
 }
 
 

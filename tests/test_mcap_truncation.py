@@ -27,7 +27,7 @@ from strategies import timed_streams
 def _stream(n: int) -> list[tuple[ev.Event, int]]:
     world = ev.World(name="w", objects=("apple",), words=("apple", "tasty"), particles=("ka",),
                      true_pairs=(ev.Pair("apple", "tasty"),))
-    out: list[tuple[ev.Event, int]] = [(ev.SessionStart(
+    out: list[tuple[ev.Event, int]] = [(ev.SessionStart(rng="dalog.rng.v2",
         seq=0, turn=0, learner="stepwise", params={"a": 1}, seed=1, world=world,
         participant="p", dalog_version="0"), 1)]
     for i in range(1, n):

@@ -32,7 +32,8 @@ MODES = ("durable", "bulk")
 def _start(seq: int = 0) -> ev.SessionStart:
     world = ev.World(name="w", objects=("apple",), words=("apple",), particles=("ka",),
                      true_pairs=())
-    return ev.SessionStart(seq=seq, turn=0, learner="switching", params={}, seed=1,
+    return ev.SessionStart(rng="dalog.rng.v2",
+        seq=seq, turn=0, learner="switching", params={}, seed=1,
                            world=world, participant="p", dalog_version="0")
 
 

@@ -91,7 +91,7 @@ def test_replay_file_restores_the_garbage_collector(tmp_path: Path) -> None:
 def test_uniforms_equal_uniform_per_block() -> None:
     blocks = ("memory", "motion", "speech", "process", "x")
     for seed, turn in ((0, 0), (1, 2), (2**63 - 1, 10**6), (2**64 - 1, 2**64 - 1)):
-        assert uniforms(seed, turn, tuple(b.encode() for b in blocks)) == [
+        assert uniforms(seed, turn, blocks) == [
             uniform(seed, turn, b) for b in blocks]
     with pytest.raises(DalogError, match="seed"):
-        uniforms(-1, 0, (b"motion",))
+        uniforms(-1, 0, ("motion",))

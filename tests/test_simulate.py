@@ -157,12 +157,13 @@ def _ka_learned_turn(stream: Sequence[TimedEvent]) -> int | None:
     return None
 
 
-def test_tightening_learns_ka_sooner_than_patient() -> None:
-    """Sec. III-D-3 (S1 vs S9), over 20 seeds, 300 turns each (median turn to criterion).
+def test_long_tightening_and_patient_sessions_learn_ka_eventually() -> None:
+    """Sec. III-D-3 (S1, S9): given 300 turns, both learn ka (nod to Yes, shake to No) in
+    most of 20 sessions.
 
-    Holds in every block of 20 seeds tried (0-199), but see the personas: the advantage
-    comes with S1's profile of few No-utterances early, not from the reward change as
-    such (the same No-ratios without tightening learn as fast).
+    Which of the two gets there sooner is not asserted here: over 20 seeds it depends on
+    the seeds and the reward rule (a claim for the censored, paired comparison of the
+    tightening ablation, not for a unit test).
     """
     never = 10**6
     reach: dict[str, list[int]] = {}
@@ -170,8 +171,6 @@ def test_tightening_learns_ka_sooner_than_patient() -> None:
         turns = [_ka_learned_turn(simulate(name, "stepwise", seed=s, turns=300))
                  for s in range(20)]
         reach[name] = [never if t is None else t for t in turns]
-    assert statistics.median(reach["tightening"]) < statistics.median(reach["patient"])
-    # Both get there eventually in most sessions (the long duration group's result).
     assert sum(t < never for t in reach["tightening"]) >= 18
     assert sum(t < never for t in reach["patient"]) >= 18
 

@@ -45,10 +45,10 @@ def record(
     With [bold]--jsonl[/bold] the robot's processes write one JSON object per line on stdin
     (perception, utterance, reward, correction, end) and read decisions on stdout.
     """
-    import os
 
     from dalog.learners import parse_set
     from dalog.lexicon import load_lexicon
+    from dalog.rng import fresh_seed
     from dalog.session import EndReason, Session
     from dalog.world import load_world
 
@@ -56,7 +56,7 @@ def record(
     w = load_world(world)
     lex = load_lexicon(lexicon, world=w)
     if seed is None:
-        seed = int.from_bytes(os.urandom(8), "big") >> 1
+        seed = fresh_seed()
     session = Session(out, participant=participant, learner=learner, params=params,
                       seed=seed, experiment=experiment, operator=operator, world=w,
                       lexicon=lex, lexicon_name=str(lexicon or "dalog"), overwrite=force,

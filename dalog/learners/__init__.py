@@ -14,8 +14,9 @@ from collections.abc import Mapping
 from typing import Any, Final
 
 import dalog
+from dalog import rng
 from dalog.errors import ParameterError
-from dalog.events import SessionStart, World
+from dalog.events import MAX_SAFE_INT, SessionStart, World
 from dalog.learners.base import Learner
 from dalog.learners.params import (
     CommonParams,
@@ -51,6 +52,19 @@ def get(name: str) -> Learner[Any]:
         ) from None
 
 
+def check_seed(seed: object, what: str = "seed") -> int:
+    """``seed`` if it is an integer in [0, 2**53), else a ParameterError saying why.
+
+    2**53 is where JSON readers in JavaScript (Foxglove) start to round integers, so a
+    larger seed would be shown as another number than the one that reproduces the session.
+    """
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SAFE_INT:
+        raise ParameterError(
+            f"{what} = {seed!r} is out of range: allowed integers in [0, 2**53) (JSON readers "
+            "such as Foxglove round larger integers)")
+    return seed
+
+
 def make_start(learner: str, params: CommonParams | Mapping[str, object] | None, seed: int,
                world: World | None, participant: str, **kw: Any) -> SessionStart:
     """The SessionStart of a session: seq 0, turn 0, every parameter of ``learner``.
@@ -70,8 +84,8 @@ def make_start(learner: str, params: CommonParams | Mapping[str, object] | None,
         p = params
     else:
         p = params_of(ptype, params)
-    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63:
-        raise ParameterError(f"seed = {seed!r} is out of range: allowed integers in [0, 2**63)")
+    check_seed(seed)
+    kw.setdefault("rng", rng.DEFAULT)
     return SessionStart(
         seq=0, turn=0, learner=learner, params=p.to_dict(), seed=seed,
         world=default_world() if world is None else world, participant=participant,
@@ -89,6 +103,7 @@ __all__ = [
     "Switching",
     "SwitchingParams",
     "SwitchingState",
+    "check_seed",
     "get",
     "make_start",
     "names",

@@ -197,6 +197,8 @@ class TurnState(msgspec.Struct, frozen=True, kw_only=True):
     seed: int
     world: World
     cursor: TurnCursor = START
+    #: The version of the draws (``SessionStart.rng``; :mod:`dalog.rng`).
+    rng: str = "dalog.rng.v2"
 
 
 S = TypeVar("S", bound=TurnState)

@@ -90,7 +90,7 @@ BELIEFS: Final = ("yes", "no")
 POLICY: Final = "memorization"
 POLICY_OLD: Final = "always_consistent"
 POLICY_NEW: Final = "reward_driven"
-_DRAWN: Final = (b"memory", b"motion", b"speech")  # the blocks drawn for, UTF-8
+_DRAWN: Final = ("memory", "motion", "speech")  # the blocks drawn for
 
 
 def recorded_belief(forced: Decision, event: Event) -> int | None:
@@ -182,7 +182,7 @@ class Stepwise(Learner[StepwiseState]):
         n = len(world.particles)
         unsplit = (False,) * n
         return StepwiseState(
-            seed=start.seed, world=world, params=params,
+            seed=start.seed, rng=start.rng, world=world, params=params,
             keys=state_keys(world), pairs=pair_keys(world),
             memory=QTable.filled(len(world.objects) * len(world.words), CONSISTENCY,
                                  q0, tau),
@@ -206,7 +206,7 @@ class Stepwise(Learner[StepwiseState]):
         o_name, w_name, p_name = world.objects[obj], world.words[word], world.particles[particle]
         pair = obj * len(world.words) + word
         mem_p = state.memory.p[pair]
-        d_mem, d_motion, d_speech = uniforms(state.seed, turn, _DRAWN)
+        d_mem, d_motion, d_speech = uniforms(state.seed, turn, _DRAWN, state.rng)
         if forced is None:
             belief = (argmax(mem_p) if state.params.consistency == "greedy"
                       else sample(mem_p, d_mem))

@@ -65,7 +65,7 @@ RECALL: Final = 1
 NOD: Final = "nod"
 SHAKE: Final = "shake"
 BLOCKS: Final = ("process", "speech", "memory")
-_DRAWN: Final = (b"process", b"speech")  # the blocks drawn for, UTF-8
+_DRAWN: Final = ("process", "speech")  # the blocks drawn for
 
 
 class SwitchingState(TurnState, frozen=True, kw_only=True):
@@ -104,7 +104,7 @@ class Switching(Learner[SwitchingState]):
         q0, tau = params.q_init, params.tau
         n = len(world.particles)
         return SwitchingState(
-            seed=start.seed, world=world, params=params,
+            seed=start.seed, rng=start.rng, world=world, params=params,
             process=QTable.filled(n, PROCESS, q0, tau),
             speech=QTable.filled(n, SPEECH, q0, tau),
             memory=QTable.filled(len(world.objects), world.words, q0, tau),
@@ -125,7 +125,7 @@ class Switching(Learner[SwitchingState]):
         pname = world.particles[particle]
         proc_p = state.process.p[particle]
         speech_p = state.speech.p[particle]
-        d_proc, d_speech = uniforms(seed, turn, _DRAWN)
+        d_proc, d_speech = uniforms(seed, turn, _DRAWN, state.rng)
         recall_probability: float | None = None
         verified: bool | None = None
         if forced is None:

@@ -1,0 +1,113 @@
+"""The signals that end a dalog process, and critical sections they cannot cut.
+
+* :class:`Terminated` is what SIGTERM raises once :func:`terminate_like_interrupt` is in
+  force: a subclass of :class:`KeyboardInterrupt`, so every ``except KeyboardInterrupt``
+  that closes a session cleanly on Ctrl-C closes it the same way on SIGTERM (``kill``,
+  systemd, a container stop).
+* :func:`deferred` is a critical section: a SIGINT or SIGTERM that arrives inside it is
+  held and raised when the outermost section ends. A writer puts "a reward and the events
+  derived from it" or "one record" inside one, so a signal never leaves half of a unit in
+  a file. Sections nest; outside the main thread (where Python delivers no signals) they
+  cost nothing.
+
+Only the main thread installs handlers; a handler that is not Python's default (a test
+harness, an embedding program) is left alone by :func:`deferred` when it is not one of
+ours or the default.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any, ClassVar, Final
+
+SIGNALS: Final = (signal.SIGINT, signal.SIGTERM)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that the same clean-up runs."""
+
+
+def _raise_for(signum: int) -> None:
+    if signum == signal.SIGTERM:
+        raise Terminated(f"terminated by signal {signum}")
+    raise KeyboardInterrupt
+
+
+def _on_terminate(signum: int, frame: FrameType | None) -> None:
+    _raise_for(signum)
+
+
+@contextmanager
+def terminate_like_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _on_terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class _State:
+    depth: ClassVar[int] = 0
+    pending: ClassVar[int | None] = None
+    saved: ClassVar[dict[int, Any]] = {}
+
+
+def _hold(signum: int, frame: FrameType | None) -> None:
+    if _State.pending is None:
+        _State.pending = int(signum)
+
+
+def _ours_or_default(handler: Any) -> bool:
+    return handler in (signal.default_int_handler, _on_terminate, signal.SIG_DFL)
+
+
+@contextmanager
+def deferred() -> Iterator[None]:
+    """A critical section: SIGINT/SIGTERM inside it are raised when it ends."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if _State.depth == 0:
+        _State.saved = {}
+        for sig in SIGNALS:
+            current = signal.getsignal(sig)
+            if _ours_or_default(current):
+                _State.saved[sig] = current
+                signal.signal(sig, _hold)
+    _State.depth += 1
+    try:
+        yield
+    finally:
+        _State.depth -= 1
+        if _State.depth == 0:
+            for signum, saved in _State.saved.items():
+                signal.signal(signum, saved)
+            pending, _State.pending = _State.pending, None
+            handlers, _State.saved = _State.saved, {}
+            if pending is not None:
+                _deliver(pending, handlers.get(pending))
+
+
+def _deliver(signum: int, handler: Callable[..., Any] | int | None) -> None:
+    """Act on a held signal as its handler would have."""
+    if handler is signal.SIG_DFL and signum == signal.SIGTERM:
+        signal.raise_signal(signum)  # the default action: the process ends
+        return
+    _raise_for(signum)
+
+
+def in_critical_section() -> bool:
+    """True inside :func:`deferred` (for assertions in tests)."""
+    return _State.depth > 0
+
+
+__all__ = ["SIGNALS", "Terminated", "deferred", "in_critical_section",
+           "terminate_like_interrupt"]

@@ -1,0 +1,73 @@
+"""dalog.parallel: every executor gives the same results in task order; dalog.progress."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from dalog.errors import ParameterError
+from dalog.parallel import Processes, Serial, available_cores, make_executor, run_all
+from dalog.progress import describe_files, progress
+
+
+def _square_with_pid(x: int) -> tuple[int, int]:
+    # later tasks finish first, so an executor that yields in completion order fails
+    import time
+
+    time.sleep(0.002 * (10 - x % 10))
+    return x * x, os.getpid()
+
+
+def test_process_pool_yields_in_task_order_and_uses_several_processes() -> None:
+    ex = make_executor(jobs=2)
+    assert isinstance(ex, Processes) and ex.workers == 2
+    try:
+        got = list(ex.map(_square_with_pid, range(40)))
+    finally:
+        ex.close()
+    assert [v for v, _ in got] == [x * x for x in range(40)]
+    assert len({pid for _, pid in got}) >= 2 and os.getpid() not in {pid for _, pid in got}
+
+
+def test_serial_and_pool_agree() -> None:
+    serial = run_all(_square_with_pid, range(25), jobs=1)
+    pooled = run_all(_square_with_pid, range(25), jobs=2)
+    assert [v for v, _ in serial] == [v for v, _ in pooled]
+    assert {pid for _, pid in serial} == {os.getpid()}
+
+
+def test_jobs_default_to_the_available_cores() -> None:
+    ex = make_executor()
+    expected = available_cores()
+    assert ex.workers == expected
+    assert isinstance(ex, Serial) == (expected == 1)
+    ex.close()
+
+
+@pytest.mark.parametrize("bad", [0, -3])
+def test_bad_jobs_are_one_line_errors(bad: int) -> None:
+    with pytest.raises(ParameterError, match="--jobs must be"):
+        make_executor(jobs=bad)
+
+
+def test_jobs_and_cluster_exclude_each_other() -> None:
+    with pytest.raises(ParameterError, match="exclude"):
+        make_executor(jobs=2, cluster="local")
+
+
+def test_file_lists_are_summarised() -> None:
+    assert describe_files(["a.mcap", "b.mcap"]) == "a.mcap, b.mcap"
+    many = [Path("sims") / f"s{i}.mcap" for i in range(1000)]
+    assert describe_files(many) == "1,000 files in sims/"
+    mixed = [*many[:5], Path("other/x.mcap")]
+    assert describe_files(mixed) == "6 files in 2 folders"
+
+
+def test_progress_is_silent_when_stderr_is_not_a_terminal(capsys: pytest.CaptureFixture[str]
+                                                          ) -> None:
+    with progress(10, "reading") as advance:
+        for _ in range(10):
+            advance(1)
+    assert capsys.readouterr().err == ""
