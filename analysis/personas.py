@@ -52,7 +52,7 @@ def simulate_all(seeds: int, turns: int, learner: str, save: Path | None = None
                               participant=f"{name}-{seed:03d}")
             file = f"persona-{name}-{seed:03d}.mcap"
             if save is not None:
-                from dalog.mcap_io import write_recording
+                from dalog.mcap import write_recording
 
                 save.mkdir(parents=True, exist_ok=True)
                 write_recording(save / file, stream, overwrite=True)

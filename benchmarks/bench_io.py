@@ -2,7 +2,7 @@
 
 Writes and reads a realistic recording of 200,000 events (per turn: perception, utterance,
 decision, reward and three Q snapshots; a session start and end) with
-:mod:`dalog.mcap_io`, and the same pre-encoded messages with raw ``mcap`` (no dalog types):
+:mod:`dalog.mcap`, and the same pre-encoded messages with raw ``mcap`` (no dalog types):
 
 * bulk write:    RecordingWriter(mode="bulk").write  vs  Writer.add_message (zstd chunks)
 * durable write: RecordingWriter(mode="durable")     vs  unchunked add_message + flush()
@@ -32,7 +32,7 @@ from mcap.writer import CompressionType, IndexType, Writer
 
 from dalog import codec
 from dalog import events as ev
-from dalog.mcap_io import BULK_CHUNK_SIZE, RecordingWriter, read_events
+from dalog.mcap import BULK_CHUNK_SIZE, RecordingWriter, read_events
 
 OBJECTS = ("apple", "banana")
 WORDS = ("apple", "banana", "tasty")

@@ -47,7 +47,7 @@ def raw_copy(src: Path, dst: Path) -> int:
 
 
 def main() -> None:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
     from dalog.replay import replay_file
     from dalog.simulate import simulate
 

@@ -1,9 +1,9 @@
 """Benchmark of ``dalog view --save``: building the .rrd against reading the MCAP file.
 
 A simulated 10,000-turn stepwise session (``dalog.simulate``, persona ``tightening``, the
-real learner) is written once with ``dalog.mcap_io``; then, in the same run:
+real learner) is written once with ``dalog.mcap``; then, in the same run:
 
-* read:  ``list(dalog.mcap_io.read_messages(path))`` (typed, validated events)
+* read:  ``list(dalog.mcap.read_messages(path))`` (typed, validated events)
 * build: ``dalog.view.save`` of those messages (fold, columns, ``send_columns``, the
   blueprint, the .rrd written and closed)
 
@@ -23,7 +23,7 @@ os.environ.setdefault("CI", "1")
 from _timing import best
 
 from dalog import view
-from dalog.mcap_io import read_messages, write_recording
+from dalog.mcap import read_messages, write_recording
 from dalog.simulate import simulate
 
 
@@ -55,7 +55,7 @@ def main() -> None:
           f".rrd {rrd_mb:.1f} MB; best of {repeat}.\n")
     print("| step | seconds | x read |")
     print("| --- | ---: | ---: |")
-    print(f"| read MCAP (mcap_io.read_messages) | {read_s:.3f} | 1.00 |")
+    print(f"| read MCAP (dalog.mcap.read_messages) | {read_s:.3f} | 1.00 |")
     print(f"| build .rrd (view.save) | {build_s:.3f} | {ratio:.2f} |")
     print(f"\ntarget: build <= 3 x read: {'met' if ratio <= 3 else 'NOT met'}")
 

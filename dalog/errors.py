@@ -47,3 +47,11 @@ class VerificationError(DalogError):
     """A recording's derived events differ from a re-reduction."""
 
     exit_code = 1
+
+
+class OutputError(DalogError):
+    """A file cannot be written: no such folder, no space left, file too large, I/O error."""
+
+
+class LockedError(OutputExistsError):
+    """A recording is being written by another process (it holds the file's lock)."""

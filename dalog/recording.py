@@ -10,7 +10,7 @@ import msgspec
 from dalog import export as ex
 from dalog.errors import DalogError
 from dalog.info import RecordingInfo, summarize
-from dalog.mcap_io import open_recording
+from dalog.mcap import open_recording
 
 
 def summarize_file(path: str | Path) -> RecordingInfo:

@@ -1,7 +1,7 @@
 """Re-reduction of recordings: replay with other parameters, verify, diff.
 
 The pure part (:func:`replay_stream`, :func:`first_mismatch`, :func:`compare`) works on
-event lists; the ``*_file`` functions read and write MCAP through :mod:`dalog.mcap_io`.
+event lists; the ``*_file`` functions read and write MCAP through :mod:`dalog.mcap`.
 
 Decisions (where the issue is silent):
 
@@ -330,7 +330,7 @@ def first_mismatch(recorded: Sequence[ev.Event], recomputed: Sequence[ev.Event],
 
 
 def _read_timed(path: str | Path) -> tuple[list[Timed], bool]:
-    from dalog.mcap_io import open_recording
+    from dalog.mcap import open_recording
 
     rec = open_recording(path)
     timed = [(m.event, m.log_time_ns) for m in rec.messages()]
@@ -347,7 +347,7 @@ def _read_for_replay(path: Path) -> tuple[list[Timed], dict[str, ev.QSnapshot]]:
     file) would only serve the summary's "old" final probabilities: those come from the
     last snapshot of each block, decoded from the end. Blocks keep the learner's order.
     """
-    from dalog.mcap_io import Message, open_recording
+    from dalog.mcap import Message, open_recording
 
     timed: list[Timed] = []
     raws = []
@@ -373,7 +373,7 @@ def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str
                 learner: str | None = None, seed: int | None = None,
                 cross_learner: bool = False, overwrite: bool = False) -> ReplaySummary:
     """Replay ``src`` into ``dst`` (bulk mode); nothing is written on any error."""
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     src_p, dst_p = Path(src), Path(dst)
     if dst_p.resolve() == src_p.resolve() or (dst_p.exists() and dst_p.samefile(src_p)):

@@ -221,7 +221,7 @@ class Session:
         lexicon_name: str = "", overwrite: bool = False, fsync: bool = False,
         clock: Callable[[], int] = time.time_ns, listeners: Sequence[Listener] = (),
     ) -> None:
-        from dalog.mcap_io import RecordingWriter
+        from dalog.mcap import RecordingWriter
 
         start = make_session_start(
             learner=learner, participant=participant, params=params, seed=seed,

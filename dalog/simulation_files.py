@@ -41,7 +41,7 @@ def simulate_files(
     overwrite: bool = False, progress: bool = False,
 ) -> list[Path]:
     """Simulate one session into ``out``, or ``runs`` sessions into the directory ``out``."""
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     overrides = parse_persona_overrides(persona_overrides)
     per = load_persona(persona, overrides or None)  # validates the persona and overrides

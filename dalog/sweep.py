@@ -387,7 +387,7 @@ def sweep_files(files: Sequence[str | Path], grid_items: Sequence[str], out: str
     """``dalog sweep``: validate everything, reduce every file with every combination,
     write the rows to ``out`` (Parquet, or CSV for ``*.csv``). Nothing is written on an
     error."""
-    from dalog.mcap_io import read_events, session_start
+    from dalog.mcap import read_events, session_start
 
     axes = parse_grid(grid_items)
     check_axes(axes)

@@ -843,8 +843,8 @@ class SessionInput:
 
 
 def read_session(path: str | Path) -> SessionInput:
-    """A recording's messages (``dalog.mcap_io``); DalogError on a bad file."""
-    from dalog.mcap_io import open_recording
+    """A recording's messages (``dalog.mcap``); DalogError on a bad file."""
+    from dalog.mcap import open_recording
 
     p = Path(path)
     if not p.is_file():

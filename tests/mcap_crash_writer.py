@@ -13,7 +13,7 @@ import sys
 import time
 
 from dalog import events as ev
-from dalog.mcap_io import RecordingWriter
+from dalog.mcap import RecordingWriter
 
 LIMIT = 2_000_000
 T0 = 1_700_000_000_000_000_000

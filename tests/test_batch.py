@@ -33,7 +33,7 @@ from dalog.events import (
     Utterance,
 )
 from dalog.learners import make_start
-from dalog.mcap_io import read_events
+from dalog.mcap import read_events
 from dalog.reduce import derive, derive_with_report
 from dalog.simulate import events_of, simulate
 from dalog.world import default_world, label

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from dalog.cli import app
-from dalog.mcap_io import open_recording, read_events
+from dalog.mcap import open_recording, read_events
 
 from sessions import record_session
 
@@ -55,7 +55,7 @@ def test_info_reports_learner_turns_counts_splits_and_final_probabilities(rec: P
     assert ("no state splits" in out) == (not splits)
 
 
-@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
+@pytest.mark.filterwarnings("ignore::dalog.mcap.UnfinishedRecordingWarning")
 def test_info_and_recover_on_an_unfinished_file(rec: Path, tmp_path: Path) -> None:
     cut = tmp_path / "cut.mcap"
     data = rec.read_bytes()

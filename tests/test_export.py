@@ -13,7 +13,7 @@ import pytest
 from dalog import events as ev
 from dalog.errors import OutputExistsError
 from dalog.export import concat_tables, tables
-from dalog.mcap_io import read_events, read_messages
+from dalog.mcap import read_events, read_messages
 from dalog.recording import export_files
 
 from sessions import record_session

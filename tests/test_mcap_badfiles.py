@@ -17,7 +17,7 @@ from mcap.writer import CompressionType, Writer
 from dalog import codec
 from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError, OutputExistsError
-from dalog.mcap_io import (
+from dalog.mcap import (
     MAGIC,
     open_recording,
     read_events,
@@ -98,7 +98,8 @@ def test_text_file_is_not_mcap(tmp_path: Path) -> None:
 def test_unknown_schema(tmp_path: Path, chunked: bool) -> None:
     path = _raw(tmp_path / "x.mcap", [("/perception", "foo.Perception", PERCEPTION % 1)],
                 chunked=chunked)
-    _refused(path, "topic /perception", "unknown schema 'foo.Perception'", "byte ")
+    _refused(path, "not a dalog recording: schema 'foo.Perception' on topic /perception",
+             "byte ")
 
 
 @pytest.mark.parametrize("chunked", [False, True])
@@ -243,7 +244,7 @@ def test_recover_of_a_finished_file_copies_it(tmp_path: Path) -> None:
 def test_recover_leaves_nothing_when_writing_fails(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fail: type[BaseException]) -> None:
     src = _crashed(tmp_path)
-    from dalog import mcap_io
+    from dalog.mcap import writer as mcap_io
 
     real: Callable[..., object] = mcap_io.RecordingWriter.write
 

@@ -1,4 +1,4 @@
-"""dalog's own bulk writer (mcap_io._BulkWriter) against mcap's Writer: the same bytes for
+"""dalog's own bulk writer (dalog.mcap.chunks.ChunkWriter) against mcap's Writer: the same bytes for
 the same calls, and files that mcap's readers, rerun and dalog read the same; its worker
 thread (compression while the next chunk is built) changes nothing of that, nor of Ctrl-C.
 Also: the writer's fast path refuses what the general path refuses."""
@@ -24,9 +24,9 @@ from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
-from dalog import codec, mcap_io
+from dalog import codec
 from dalog import events as ev
-from dalog.mcap_io import (
+from dalog.mcap import (
     LIBRARY,
     PROFILE,
     SESSION_METADATA,
@@ -37,6 +37,8 @@ from dalog.mcap_io import (
     read_messages,
     write_recording,
 )
+from dalog.mcap import writer as writer_module
+from dalog.mcap.writer import session_metadata
 
 from interrupting import InterruptingStream, default_sigint  # noqa: F401
 from strategies import timed_streams
@@ -103,7 +105,7 @@ def _mcap_bytes(stream: list[tuple[ev.Event, int]], chunk_size: int,
     """The same calls as RecordingWriter's bulk mode, made on mcap's own Writer."""
     buf = target if target is not None else io.BytesIO()
     w = Writer(buf, chunk_size=chunk_size, compression=CompressionType.ZSTD,
-               index_types=IndexType.ALL)
+               index_types=IndexType.ALL, enable_data_crcs=True)
     w.start(profile=PROFILE, library=LIBRARY)
     channels: dict[type[ev.Event], int] = {}
     for event, t in stream:
@@ -113,15 +115,15 @@ def _mcap_bytes(stream: list[tuple[ev.Event, int]], chunk_size: int,
             channels[cls] = w.register_channel(ev.TOPICS[cls], "json", sid)
         w.add_message(channels[cls], t, codec.encode(event), t, event.seq & 0xFFFFFFFF)
         if isinstance(event, ev.SessionStart):
-            w.add_metadata(SESSION_METADATA, mcap_io._session_metadata(event))
+            w.add_metadata(SESSION_METADATA, session_metadata(event))
     w.finish()  # type: ignore[no-untyped-call]
     return buf.getvalue()
 
 
-@pytest.fixture(params=[mcap_io.BULK_CHUNK_SIZE, 4096, 700, 1], ids=lambda n: f"chunk{n}")
+@pytest.fixture(params=[writer_module.BULK_CHUNK_SIZE, 4096, 700, 1], ids=lambda n: f"chunk{n}")
 def chunk_size(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> int:
     size: int = request.param
-    monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", size)
+    monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", size)
     return size
 
 
@@ -148,15 +150,21 @@ def test_offsets_count_from_where_the_stream_was() -> None:
     for buf in (ours, theirs):
         buf.write(b"prefix bytes")
     _dalog_bytes(stream, ours)
-    _mcap_bytes(stream, mcap_io.BULK_CHUNK_SIZE, theirs)
+    _mcap_bytes(stream, writer_module.BULK_CHUNK_SIZE, theirs)
     assert ours.getvalue() == theirs.getvalue()
 
 
 def test_the_same_events_give_the_same_bytes(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", 2000)
+    monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", 2000)
     stream = _session(3000)
     first = _dalog_bytes(stream)
     assert all(_dalog_bytes(stream) == first for _ in range(3))
+
+
+def footer_at(data: bytes) -> int:
+    """Where the summary starts (the footer's summary_start field), i.e. after DataEnd."""
+    start = int.from_bytes(data[-8 - 20:-8 - 12], "little")
+    return start if start else len(data) - 8 - 29
 
 
 def _records(data: bytes, emit_chunks: bool = False) -> list[Any]:
@@ -198,7 +206,9 @@ def test_records_and_summary_field_by_field(chunk_size: int) -> None:
         assert zlib.crc32(data) == chunk.uncompressed_crc != 0
         assert ours[index.chunk_start_offset] == 0x06  # a chunk record starts there
     [data_end] = [r for r in records if isinstance(r, DataEnd)]
-    assert data_end.data_section_crc == 0  # as mcap's Writer: not computed
+    # as mcap's Writer(enable_data_crcs=True): every byte before the data end
+    data_end_at = ours.rindex(b"\x0f\x04\x00\x00\x00\x00\x00\x00\x00", 0, footer_at(ours))
+    assert data_end.data_section_crc == zlib.crc32(ours[:data_end_at]) != 0
     footer = records[-1]
     assert isinstance(footer, Footer) and footer.summary_crc != 0
     assert footer.summary_offset_start > footer.summary_start > 0
@@ -210,7 +220,7 @@ def test_mcaps_readers_and_dalogs_see_the_messages_in_write_order(tmp_path: Path
     stream = _session(2000, 11)
     path = tmp_path / "bulk.mcap"
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(mcap_io, "BULK_CHUNK_SIZE", 5000)
+        mp.setattr(writer_module, "BULK_CHUNK_SIZE", 5000)
         write_recording(path, stream)
     expected = [(codec.encode(e), t) for e, t in stream]
     with open(path, "rb") as f:
@@ -244,7 +254,7 @@ def test_a_raw_stream_target_is_left_open(tmp_path: Path) -> None:
                 w.write(event, t)
         assert not raw.closed
         raw.write(b"")
-    assert path.read_bytes() == _mcap_bytes(stream, mcap_io.BULK_CHUNK_SIZE)
+    assert path.read_bytes() == _mcap_bytes(stream, writer_module.BULK_CHUNK_SIZE)
 
 
 def _write_in_child(queue: Any) -> None:
@@ -255,7 +265,7 @@ def _write_in_child(queue: Any) -> None:
 def test_a_forked_child_gets_its_own_worker(monkeypatch: pytest.MonkeyPatch) -> None:
     """The worker thread does not survive a fork: the child starts one of its own (and
     inherits the small chunk size)."""
-    monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", 3000)
+    monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", 3000)
     expected = _dalog_bytes(_session(2000))  # the parent's worker is running now
     ctx = multiprocessing.get_context("fork")
     queue = ctx.Queue()
@@ -272,7 +282,7 @@ def test_ctrl_c_with_chunks_in_flight_finishes_a_whole_file(
         monkeypatch: pytest.MonkeyPatch, at_write: int) -> None:
     """Small chunks, so that one is being compressed when the SIGINT lands: the message is
     completed, the with block finishes the file, every message counted is there."""
-    monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", 800)
+    monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", 800)
     target = InterruptingStream(at_write)
     stream = _session(300)
     written = []
@@ -300,7 +310,7 @@ def test_the_fast_path_is_what_writes_most_events(monkeypatch: pytest.MonkeyPatc
 
     monkeypatch.setattr(RecordingWriter, "_write", counting)
     stream = _session(2000)
-    assert _dalog_bytes(stream) == _mcap_bytes(stream, mcap_io.BULK_CHUNK_SIZE)
+    assert _dalog_bytes(stream) == _mcap_bytes(stream, writer_module.BULK_CHUNK_SIZE)
     assert sum(calls.values()) < 100, calls
 
 

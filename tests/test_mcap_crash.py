@@ -15,7 +15,7 @@ import pytest
 from mcap.reader import make_reader
 
 from dalog import codec
-from dalog.mcap_io import UnfinishedRecordingWarning, open_recording, read_events, recover
+from dalog.mcap import UnfinishedRecordingWarning, open_recording, read_events, recover
 
 from mcap_crash_writer import crash_event
 

@@ -1,4 +1,4 @@
-"""Round trips through dalog.mcap_io: every valid event comes back equal, in order.
+"""Round trips through dalog.mcap: every valid event comes back equal, in order.
 
 Also: the files are ordinary typed MCAP (mcap's own reader sees the same messages,
 schemas, metadata), and the fast decoder agrees with msgspec's validating decoder.
@@ -16,22 +16,22 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from dalog import codec, mcap_io
+from dalog import codec
 from dalog import events as ev
-from dalog.mcap_io import (
+from dalog.mcap import (
     LIBRARY,
     PROFILE,
     SESSION_METADATA,
     Message,
-    _known_names_decoder,
-    fast_decoder,
-    fast_validator,
     open_recording,
     read_events,
     read_messages,
     session_start,
     write_recording,
 )
+from dalog.mcap.decode import fast_decoder
+from dalog.mcap.validate import REBUILD_EVERY, fast_validator
+from dalog.mcap.validate import known_names_decoder as _known_names_decoder
 
 from strategies import event_of, event_streams, events, timed_streams
 
@@ -87,8 +87,8 @@ def test_log_time_order_is_not_imposed(stream: list[ev.Event]) -> None:
 
 @pytest.mark.parametrize("mode", MODES)
 def test_a_file_on_disk_is_ordinary_typed_mcap(tmp_path: Path, mode: str) -> None:
-    """mcap's own reader sees the same messages, one schema per channel, two on /session,
-    the header profile and the dalog.session metadata; dalog reads it back the same."""
+    """mcap's own (indexed) reader sees the same messages, one schema per topic, the
+    header profile and the dalog.session metadata; dalog reads it back the same."""
     stream = _sample_stream()
     path = tmp_path / "s.mcap"
     write_recording(path, stream, mode=mode)  # type: ignore[arg-type]
@@ -112,11 +112,12 @@ def test_a_file_on_disk_is_ordinary_typed_mcap(tmp_path: Path, mode: str) -> Non
         assert len(by_topic) == len(summary.channels)  # one schema per topic
         assert by_topic["/session/start"] == "dalog.SessionStart"
         assert by_topic["/session/end"] == "dalog.SessionEnd"
-        if mode == "bulk":
-            assert summary.chunk_indexes and all(
-                c.compression == "zstd" for c in summary.chunk_indexes)
-        else:
-            assert not summary.chunk_indexes
+        # both modes have zstd chunks with an index; a live file has one per group
+        # (write_recording writes each event alone: a group of one)
+        assert summary.chunk_indexes and all(
+            c.compression == "zstd" for c in summary.chunk_indexes)
+        if mode == "durable":
+            assert len(summary.chunk_indexes) == len(stream)
         [metadata] = list(reader.iter_metadata())
     start = stream[0][0]
     assert isinstance(start, ev.SessionStart)
@@ -259,7 +260,7 @@ def test_a_new_name_is_learned_and_then_decoded_in_msgspec() -> None:
     fresh = ev.PolicyChange(seq=1, turn=1, policy="zzfreshname", old="a", new="b")
     data = codec.encode(fresh)
     assert _outcome(validator.known, data)[0] == "invalid"
-    for _ in range(mcap_io._REBUILD_EVERY):
+    for _ in range(REBUILD_EVERY):
         validator(data)  # accepted: no exception
     assert _outcome(validator.known, data)[0] == "ok"
     bad = codec.encode(ev.PolicyChange(seq=1, turn=1, policy="Zz", old="a", new="b"))

@@ -17,9 +17,10 @@ from mcap.records import Message as McapMessage
 from mcap.stream_reader import breakup_chunk
 
 from dalog import events as ev
-from dalog import mcap_io
+from dalog import mcap as mcap_io
 from dalog.errors import FileFormatError
-from dalog.mcap_io import RecordingWriter, UnfinishedRecordingWarning, open_recording
+from dalog.mcap import RecordingWriter, UnfinishedRecordingWarning, open_recording
+from dalog.mcap import writer as writer_module
 
 from strategies import timed_streams
 
@@ -91,7 +92,7 @@ def test_durable_file_cut_at_every_byte() -> None:
 def test_bulk_file_cut_at_every_byte(monkeypatch: pytest.MonkeyPatch) -> None:
     """Small chunks: each cut keeps exactly the messages of the complete chunks (mcap's
     chunk index of the whole file is the oracle); cuts in the summary keep everything."""
-    monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", 600)
+    monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", 600)
     stream = _stream(12)
     buf = io.BytesIO()
     mcap_io.write_recording(buf, stream, mode="bulk")

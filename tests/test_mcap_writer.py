@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 
 from dalog import events as ev
 from dalog.errors import DalogError, OutputExistsError, ParameterError, ProtocolError
-from dalog.mcap_io import (
+from dalog.mcap import (
     EventValidationError,
     RecordingWriter,
     SeqOrderError,
@@ -129,17 +129,35 @@ def test_close_twice_is_fine_and_write_after_close_fails(tmp_path: Path, mode: s
     assert _finished_events(path) == [_start()]
 
 
-@pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("exc", [RuntimeError, KeyboardInterrupt])
-def test_the_file_is_finished_when_the_with_body_raises(
-        tmp_path: Path, mode: str, exc: type[BaseException]) -> None:
-    """An exception, or Ctrl-C, in the body still closes the file with summary and index."""
+def test_a_live_file_is_finished_when_the_with_body_raises(
+        tmp_path: Path, exc: type[BaseException]) -> None:
+    """An exception, or Ctrl-C, in the body still closes a live file with summary and
+    index: every event written is kept."""
     path = tmp_path / "x.mcap"
-    with pytest.raises(exc), RecordingWriter(path, mode=mode) as w:  # type: ignore[arg-type]
+    with pytest.raises(exc), RecordingWriter(path, mode="durable") as w:
         w.write(_start(), 1)
         w.write(_perception(1), 2)
         raise exc
     assert _finished_events(path) == [_start(), _perception(1)]
+
+
+@pytest.mark.parametrize("exc", [RuntimeError, KeyboardInterrupt])
+def test_an_interrupted_bulk_file_never_appears_and_the_old_one_stays(
+        tmp_path: Path, exc: type[BaseException]) -> None:
+    """A bulk output (a replay, a simulation) appears only when complete: an exception or
+    Ctrl-C in the body leaves no file, or the old one as it was, and no temporary file."""
+    path = tmp_path / "x.mcap"
+    with pytest.raises(exc), RecordingWriter(path, mode="bulk") as w:
+        w.write(_start(), 1)
+        raise exc
+    assert os.listdir(tmp_path) == []
+    path.write_bytes(b"old output")
+    with pytest.raises(exc), RecordingWriter(path, mode="bulk", overwrite=True) as w:
+        w.write(_start(), 1)
+        raise exc
+    assert path.read_bytes() == b"old output"
+    assert os.listdir(tmp_path) == ["x.mcap"]
 
 
 @pytest.mark.usefixtures("default_sigint")
@@ -167,29 +185,32 @@ def test_ctrl_c_inside_a_write_is_deferred_until_the_message_is_complete(
     assert got[: len(written)] == written and len(got) in (len(written), len(written) + 1)
 
 
-def test_durable_mode_flushes_and_fsyncs_every_message(
+def test_durable_mode_flushes_every_group_and_fsyncs_it_once(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """fsync=True syncs after the header and after every message; the bytes of each message
-    are in the file (visible to another reader) as soon as write() returns."""
+    """fsync=True syncs after the header and once per group (not per message); the bytes
+    of each group are in the file (visible to another reader) as soon as it returns."""
     synced: list[int] = []
-    real_fsync = os.fsync
+    real_fdatasync = os.fdatasync
 
-    def counting_fsync(fd: int) -> None:
+    def counting_fdatasync(fd: int) -> None:
         synced.append(fd)
-        real_fsync(fd)
+        real_fdatasync(fd)
 
-    monkeypatch.setattr(os, "fsync", counting_fsync)
+    monkeypatch.setattr(os, "fdatasync", counting_fdatasync)
     path = tmp_path / "x.mcap"
+    groups: list[list[ev.Event]] = [[_start()], [_perception(1), _perception(2)],
+                                    [_perception(3), _perception(4), _perception(5)]]
+    written: list[ev.Event] = []
     with RecordingWriter(path, mode="durable", fsync=True) as w:
         assert len(synced) == 1  # header
-        for i, event in enumerate([_start(), _perception(1), _perception(2)]):
-            w.write(event, i)
+        for i, group in enumerate(groups):
+            w.write_group([(e, j) for j, e in enumerate(group)])
+            written.extend(group)
             assert len(synced) == i + 2
             rec = open_recording(path)
             assert not rec.finished
-            assert list(rec.events(warn=False)) == [_start(), _perception(1),
-                                                    _perception(2)][: i + 1]
-    assert _finished_events(path)[-1] == _perception(2)
+            assert list(rec.events(warn=False)) == written
+    assert _finished_events(path) == written
 
 
 def test_a_stream_target_is_left_open(tmp_path: Path) -> None:

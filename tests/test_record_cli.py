@@ -14,7 +14,7 @@ import pexpect
 import pytest
 
 from dalog import events as ev
-from dalog.mcap_io import open_recording, read_events, recover
+from dalog.mcap import open_recording, read_events, recover
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
@@ -61,7 +61,7 @@ def test_line_protocol_end_to_end_with_malformed_lines(tmp_path: Path) -> None:
     assert open_recording(f).finished
 
 
-@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
+@pytest.mark.filterwarnings("ignore::dalog.mcap.UnfinishedRecordingWarning")
 def test_line_protocol_survives_sigkill_after_k_answered_turns(tmp_path: Path) -> None:
     f = tmp_path / "killed.mcap"
     proc = subprocess.Popen([*DALOG, "record", "--jsonl", "-o", str(f), "-p", "R2"],

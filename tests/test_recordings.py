@@ -8,7 +8,7 @@ import pytest
 
 from dalog import events as ev
 from dalog.learners import names as learner_names
-from dalog.mcap_io import open_recording, read_events
+from dalog.mcap import open_recording, read_events
 from dalog.replay import verify_file
 from dalog.simulate import simulate
 from dalog.teachers import persona_names

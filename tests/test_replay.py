@@ -13,7 +13,7 @@ import pytest
 
 from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
-from dalog.mcap_io import read_events, read_messages, write_recording
+from dalog.mcap import read_events, read_messages, write_recording
 from dalog.replay import diff_files, replay_file, verify_file
 
 from sessions import record_session
@@ -150,7 +150,7 @@ def test_verify_catches_a_tampered_file_and_names_the_field(
     assert "OK" in proc.stdout and "MISMATCH" in proc.stdout and field.rstrip(".") in proc.stdout
 
 
-@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
+@pytest.mark.filterwarnings("ignore::dalog.mcap.UnfinishedRecordingWarning")
 def test_verify_works_on_an_unfinished_file(stepwise_file: Path, tmp_path: Path) -> None:
     data = stepwise_file.read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -231,7 +231,7 @@ def test_replay_refuses_its_input_as_output_and_a_file_without_session_start(
 
 def test_replay_reads_the_source_without_decoding_its_q_snapshots_and_summarises_the_same(
         stepwise_file: Path, tmp_path: Path) -> None:
-    from dalog.mcap_io import Message, RawMessage, open_recording
+    from dalog.mcap import Message, RawMessage, open_recording
     from dalog.replay import replay_stream, sha256_of
 
     raw = [m for m in open_recording(stepwise_file).messages_skipping(("/learner/q",))

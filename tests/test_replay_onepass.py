@@ -16,7 +16,7 @@ import pytest
 
 from dalog import events as ev
 from dalog.errors import DalogError
-from dalog.mcap_io import write_recording
+from dalog.mcap import write_recording
 from dalog.reduce import derive_groups, derive_with_report
 from dalog.replay import Timed, replay_file, replay_stream, summarize_replay
 from dalog.rng import uniform, uniforms

@@ -10,7 +10,7 @@ import pytest
 from dalog import Session
 from dalog import events as ev
 from dalog.errors import OutputExistsError, ParseError, ProtocolError, WorldError
-from dalog.mcap_io import read_events
+from dalog.mcap import read_events
 from dalog.reduce import derive
 
 
@@ -55,7 +55,7 @@ def test_the_recorded_session_verifies_against_a_fresh_fold(tmp_path: Path) -> N
     assert list(derive(recorded)) == recorded
 
 
-@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
+@pytest.mark.filterwarnings("ignore::dalog.mcap.UnfinishedRecordingWarning")
 @pytest.mark.parametrize("steps, error", [
     (["reward"], ProtocolError),
     (["hear"], ProtocolError),

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from dalog import events as ev
-from dalog.mcap_io import open_recording, read_events
+from dalog.mcap import open_recording, read_events
 from dalog.replay import verify_file
 
 DALOG = [sys.executable, "-m", "dalog"]

@@ -13,7 +13,7 @@ import pytest
 
 from dalog.errors import ParameterError
 from dalog.events import Decision, Perception, Reward, SessionStart, StateSplit
-from dalog.mcap_io import read_events, write_recording
+from dalog.mcap import read_events, write_recording
 from dalog.reduce import derive_with_report
 from dalog.replay import final_probabilities
 from dalog.sweep import columns, parse_grid, sweep_files

@@ -13,7 +13,7 @@ from dalog import analysis as an
 from dalog.commands import table
 from dalog.errors import DalogError, OutputExistsError, ParameterError
 from dalog.export import concat_tables, tables
-from dalog.mcap_io import write_recording
+from dalog.mcap import write_recording
 from dalog.simulate import simulate
 
 SESSIONS = [("tightening", "stepwise", 3, "zoe"), ("yes-only", "switching", 4, "amy"),

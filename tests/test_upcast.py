@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 
 from dalog import events as ev
 from dalog.errors import ParameterError
-from dalog.mcap_io import read_events, read_messages
+from dalog.mcap import read_events, read_messages
 from dalog.replay import replay_file, verify_file
 
 FIXTURES = Path(__file__).parent / "fixtures"

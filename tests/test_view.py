@@ -299,7 +299,7 @@ def test_kana_utterances_show_in_the_log_as_the_romaji_of_their_parse() -> None:
 @pytest.fixture()
 def cli(tmp_path: Path) -> tuple[typer.Typer, Path]:
     from dalog.commands import view as view_cmd
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     app = typer.Typer()
     view_cmd.register(app)

@@ -26,7 +26,7 @@ def recover(
 
     Example: [bold]dalog recover crashed.mcap -o crashed-recovered.mcap[/bold]
     """
-    from dalog.mcap_io import recover as recover_file
+    from dalog.mcap import recover as recover_file
 
     report = recover_file(src, out, overwrite=force)
     console.print(f"{out}: {report.messages} messages kept, "

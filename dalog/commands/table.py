@@ -1,6 +1,6 @@
 """``dalog table``: the paper's tables of many recordings (Table I, Table II, curves, ...).
 
-Reads recordings through :mod:`dalog.mcap_io`, builds the export tables
+Reads recordings through :mod:`dalog.mcap`, builds the export tables
 (:func:`dalog.export.tables`) and computes one :mod:`dalog.analysis` table, shown as a
 rich table (default, one per learner for ``outcomes``) or written as markdown, csv or
 parquet. Rows are sorted by participant, then file.
@@ -45,7 +45,7 @@ def read_tables(files: Sequence[Path]) -> dict[str, pl.DataFrame]:
     """The export tables of ``files`` concatenated (``file`` = the file name, or the path
     as given when two files share a name)."""
     from dalog import export
-    from dalog.mcap_io import open_recording
+    from dalog.mcap import open_recording
 
     seen: set[Path] = set()
     for f in files:

@@ -1,0 +1,249 @@
+"""Atomic outputs and the lock of a live recording: every writer of dalog uses these.
+
+* :func:`atomic_output` (a file object) and :func:`atomic_path` (a path, for libraries
+  that write by name) write to a temporary file in the output's folder, with an
+  unpredictable name, created exclusively and not through a symlink
+  (``O_CREAT | O_EXCL | O_NOFOLLOW``); when the block ends normally the file is flushed,
+  synced and renamed into place (then the folder is synced). Anything else (an error,
+  Ctrl-C, SIGTERM) removes the temporary file: the old output, if any, is intact, and
+  nothing that looks finished is ever left half-written. SIGKILL leaves at most a
+  ``.NAME.*.part`` file beside the old output.
+* :func:`check_output`, done first: the folder exists; the output is not a directory; it
+  is none of the command's ``inputs`` (same file: same device and inode, so hard links
+  and symlinks count, not only the same path); it exists only if ``overwrite``
+  (``--force``); it is not a recording being written (locked).
+* :func:`lock_recording`: an exclusive ``flock`` on the recording's own file, held by a
+  live writer for its whole life. A second writer is refused, with or without
+  ``--force``, naming the holder's pid (from ``/proc/locks``). The lock dies with its
+  process, so a crash leaves no stale lock.
+
+Every failure is one line (:class:`~dalog.errors.OutputError`,
+:class:`~dalog.errors.OutputExistsError`, :class:`~dalog.errors.LockedError`): a missing
+folder, no space left (ENOSPC), a file too large (EFBIG), an I/O error (EIO).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import os
+import secrets
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import IO
+
+from dalog.errors import LockedError, OutputError, OutputExistsError
+
+PathLike = str | os.PathLike[str]
+
+
+def output_error(path: PathLike, exc: OSError) -> OutputError:
+    """The one-line error of an OSError while writing ``path``."""
+    reason = exc.strerror or str(exc)
+    if exc.errno == errno.ENOSPC:
+        reason = "no space left on the device"
+    elif exc.errno == errno.EFBIG:
+        reason = "file too large (a file size limit of this process or file system)"
+    return OutputError(f"{os.fspath(path)}: cannot write: {reason}")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        sa, sb = a.stat(), b.stat()
+    except OSError:
+        return a.absolute() == b.absolute()
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def check_output(path: PathLike, *, overwrite: bool = False,
+                 inputs: Sequence[PathLike] = ()) -> None:
+    """Refuse, in one line, an output that cannot or must not be written (module doc)."""
+    out = Path(path)
+    folder = out.parent
+    if not folder.is_dir():
+        raise OutputError(f"{out}: the folder {folder} does not exist" if not folder.exists()
+                          else f"{out}: {folder} is not a folder")
+    if out.is_dir():
+        raise OutputExistsError(f"{out}: is a directory")
+    for source in inputs:
+        if _same_file(out, Path(source)) or out.absolute() == Path(source).absolute():
+            raise OutputExistsError(f"{out}: is the input {source}; refusing to write over it")
+    if out.exists() or out.is_symlink():
+        if not overwrite:
+            raise OutputExistsError(f"{out}: file exists; refusing to overwrite it "
+                                    "(use --force)")
+        holder = locked_by(out)
+        if holder is not None:
+            raise _locked(out, holder)
+
+
+def _locked(path: Path, holder: int) -> LockedError:
+    who = f"pid {holder}" if holder > 0 else "another process"
+    return LockedError(f"{path}: is being recorded by {who}; refusing to write to it "
+                       "(with or without --force)")
+
+
+def holder_pid(path: PathLike) -> int:
+    """The pid holding an flock on ``path`` (from ``/proc/locks``), or -1 if unknown."""
+    try:
+        st = os.stat(path)
+        with open("/proc/locks") as f:
+            lines = f.read().splitlines()
+    except OSError:
+        return -1
+    inode = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    for line in lines:
+        fields = line.split()
+        if "FLOCK" in fields and inode in fields:
+            try:
+                return int(fields[fields.index(inode) - 1])
+            except ValueError:
+                return -1
+    return -1
+
+
+def locked_by(path: PathLike) -> int | None:
+    """None if no process holds ``path``'s lock; else its pid (-1 if unknown)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC | os.O_NONBLOCK)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return holder_pid(path)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+    return None
+
+
+def lock_recording(fd: int, path: PathLike) -> None:
+    """Take the exclusive lock of the recording open on ``fd``, or refuse (LockedError)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise _locked(Path(path), holder_pid(path)) from None
+
+
+def _temporary(out: Path) -> tuple[Path, int]:
+    """A new, exclusive temporary file beside ``out`` (name unpredictable, no symlink)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+    for _ in range(16):
+        tmp = out.with_name(f".{out.name}.{secrets.token_hex(8)}.part")
+        try:
+            return tmp, os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise output_error(out, exc) from None
+    raise OutputError(f"{out}: cannot create a temporary file beside it")  # pragma: no cover
+
+
+def _sync_folder(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY | os.O_CLOEXEC)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _commit(tmp: Path, out: Path, overwrite: bool, inputs: Sequence[PathLike]) -> None:
+    """Rename ``tmp`` into place (checked again: an input or a lock may have appeared)."""
+    check_output(out, overwrite=True, inputs=inputs)
+    if overwrite:
+        os.replace(tmp, out)
+    else:
+        try:
+            os.link(tmp, out)  # fails if the output appeared meanwhile: never clobbered
+        except FileExistsError:
+            raise OutputExistsError(f"{out}: file exists; refusing to overwrite it "
+                                    "(use --force)") from None
+        os.unlink(tmp)
+    _sync_folder(out.parent)
+
+
+@contextlib.contextmanager
+def atomic_output(path: PathLike, *, overwrite: bool = False,
+                  inputs: Sequence[PathLike] = ()) -> Iterator[IO[bytes]]:
+    """A binary file that becomes ``path`` only when the block ends normally."""
+    out = Path(path)
+    check_output(out, overwrite=overwrite, inputs=inputs)
+    tmp, fd = _temporary(out)
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            yield stream
+            stream.flush()
+            os.fsync(stream.fileno())
+        _commit(tmp, out, overwrite, inputs)
+    except OSError as exc:
+        raise output_error(out, exc) from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def atomic_path(path: PathLike, *, overwrite: bool = False,
+                inputs: Sequence[PathLike] = ()) -> Iterator[Path]:
+    """A temporary path (an empty file, created as :func:`atomic_output` does) for a
+    library that writes by name; it becomes ``path`` when the block ends normally."""
+    out = Path(path)
+    check_output(out, overwrite=overwrite, inputs=inputs)
+    tmp, fd = _temporary(out)
+    os.close(fd)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as written:
+            os.fsync(written.fileno())
+        _commit(tmp, out, overwrite, inputs)
+    except OSError as exc:
+        raise output_error(out, exc) from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+class AtomicFile:
+    """:func:`atomic_output` as an object, for writers that outlive one block: write to
+    :attr:`stream`, then :meth:`commit` or :meth:`abort` (removes the temporary file)."""
+
+    def __init__(self, path: PathLike, *, overwrite: bool = False,
+                 inputs: Sequence[PathLike] = ()) -> None:
+        self.path = Path(path)
+        self._overwrite, self._inputs = overwrite, tuple(inputs)
+        check_output(self.path, overwrite=overwrite, inputs=self._inputs)
+        self.tmp, fd = _temporary(self.path)
+        self.stream: IO[bytes] = os.fdopen(fd, "wb")
+        self.done = False
+
+    def commit(self) -> None:
+        """Flush, sync, rename into place."""
+        if self.done:
+            return
+        self.done = True
+        try:
+            try:
+                self.stream.flush()
+                os.fsync(self.stream.fileno())
+            finally:
+                self.stream.close()
+            _commit(self.tmp, self.path, self._overwrite, self._inputs)
+        except OSError as exc:
+            raise output_error(self.path, exc) from None
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(self.tmp)
+
+    def abort(self) -> None:
+        """Discard what was written (the old output, if any, stays as it was)."""
+        if self.done:
+            return
+        self.done = True
+        with contextlib.suppress(OSError):
+            self.stream.close()
+        with contextlib.suppress(OSError):
+            os.unlink(self.tmp)
