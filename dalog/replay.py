@@ -26,25 +26,45 @@ Decisions (where the issue is silent):
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import gc
 import hashlib
-import operator
+import itertools
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import msgspec
 
 import dalog
 from dalog import events as ev
-from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
+from dalog import fsio
+from dalog.compare import (
+    DiffResult,
+    Mismatch,
+    compare_final,
+    compare_last,
+    diff_streams,
+    event_mismatch,
+    final_probabilities,
+    first_mismatch,
+    start_of,
+)
+from dalog.errors import DalogError, ParameterError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
 from dalog.reduce import DivergenceReport, derive_groups
 
+if TYPE_CHECKING:
+    from dalog.mcap import RawMessage
+
+__all__ = ["DiffResult", "Mismatch", "Replay", "ReplaySummary", "VerifyResult",
+           "compare_final", "diff_files", "diff_streams", "event_mismatch",
+           "final_probabilities", "first_mismatch", "replay_file", "replay_stream",
+           "sha256_of", "summarize_replay", "verify_file"]
+
 Timed = tuple[ev.Event, int]
-_event = operator.itemgetter(0)
 
 
 class ReplaySummary(msgspec.Struct, frozen=True):
@@ -61,19 +81,6 @@ class ReplaySummary(msgspec.Struct, frozen=True):
     final: tuple[tuple[str, str, str, float | None, float | None], ...]
 
 
-class Mismatch(msgspec.Struct, frozen=True):
-    index: int
-    turn: int
-    topic: str
-    field: str
-    recorded: str
-    recomputed: str
-
-    def line(self) -> str:
-        return (f"turn {self.turn}, {self.topic}, field '{self.field}': recorded "
-                f"{self.recorded}, recomputed {self.recomputed}")
-
-
 # ---------------------------------------------------------------------------- pure
 
 
@@ -83,12 +90,6 @@ def sha256_of(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
-
-
-def _start_of(events: Sequence[ev.Event], where: str) -> ev.SessionStart:
-    if not events or not isinstance(events[0], ev.SessionStart):
-        raise FileFormatError(f"{where}: no session start at the beginning of the recording")
-    return events[0]
 
 
 def changed_parameters(old: ev.SessionStart, new: ev.SessionStart) -> dict[str, dict[str, Any]]:
@@ -120,64 +121,121 @@ def replay_stream(
     ``old_last``: the source's last QSnapshot of each block, when ``timed`` was read
     without its snapshots (a replay re-derives them all, so it needs only these).
     """
-    old_start = _start_of([timed[0][0]] if timed else [], source)
-    if learner is not None and learner != old_start.learner and not cross_learner:
-        raise ParameterError(
-            f"{source} was recorded with learner '{old_start.learner}'; replaying it with "
-            f"'{learner}' keeps only the observable response: add --cross-learner to confirm")
-    new_learner = learner or old_start.learner
-    if overrides:
-        base = dict(old_start.params) if new_learner == old_start.learner else {}
-        validate_overrides(new_learner, {**{k: str(v) for k, v in base.items()}, **overrides})
-    same_learner = new_learner == old_start.learner
-    if seed is None and old_start.seed > ev.MAX_SAFE_INT:
-        raise ParameterError(
-            f"{source}: its seed {old_start.seed} (a schema v1 recording) is above 2**53 - 1, "
-            "which a v2 recording cannot hold (JSON readers such as Foxglove round it); "
-            "give --seed to replay it with another seed ('dalog verify' still checks it)")
+    replay = Replay(timed, source=source, source_sha256=source_sha256,
+                    overrides=overrides, learner=learner, seed=seed,
+                    cross_learner=cross_learner)
     with _gc_paused():
+        out = list(replay)
+    return out, replay.summary(old_last)
+
+
+class Replay:
+    """A replay as a stream: iterate it once for the replayed ``(event, log time)`` pairs,
+    in order, as they are derived (nothing of the session is held), then ask for its
+    :meth:`summary`. Inputs keep their log times; derived events take their input's."""
+
+    def __init__(self, timed: Iterable[Timed], *, source: str, source_sha256: str,
+                 overrides: Mapping[str, str] | None = None, learner: str | None = None,
+                 seed: int | None = None, cross_learner: bool = False) -> None:
+        self._timed = timed
+        self._source, self._sha = source, source_sha256
+        self._overrides, self._learner, self._seed = overrides, learner, seed
+        self._cross = cross_learner
+        self._done: tuple[Any, ...] | None = None
+
+    def _check(self, old_start: ev.SessionStart) -> None:
+        learner, source = self._learner, self._source
+        if learner is not None and learner != old_start.learner and not self._cross:
+            raise ParameterError(
+                f"{source} was recorded with learner '{old_start.learner}'; replaying it "
+                f"with '{learner}' keeps only the observable response: add --cross-learner "
+                "to confirm")
+        new_learner = learner or old_start.learner
+        if self._overrides:
+            base = dict(old_start.params) if new_learner == old_start.learner else {}
+            validate_overrides(new_learner,
+                               {**{k: str(v) for k, v in base.items()}, **self._overrides})
+        if self._seed is None and old_start.seed > ev.MAX_SAFE_INT:
+            raise ParameterError(
+                f"{source}: its seed {old_start.seed} (a schema v1 recording) is above "
+                "2**53 - 1, which a v2 recording cannot hold (JSON readers such as Foxglove "
+                "round it); give --seed to replay it with another seed ('dalog verify' "
+                "still checks it)")
+
+    def __iter__(self) -> Iterator[Timed]:
+        it = iter(self._timed)
+        first = next(it, None)
+        old_start = start_of([first[0]] if first is not None else [], self._source)
+        self._check(old_start)
+        times: dict[int, int] = {}  # log times of the inputs read but not yet replayed
+        old_splits: list[tuple[int, str, str]] = []
+        old_last: dict[str, ev.QSnapshot] = {}
+        is_input = ev.is_input
+
+        def recorded() -> Iterator[ev.Event]:
+            assert first is not None
+            times[0] = first[1]
+            yield first[0]
+            for i, (e, t) in enumerate(it, 1):
+                if is_input(e):
+                    times[i] = t
+                elif isinstance(e, ev.QSnapshot):
+                    old_last[e.block] = e
+                elif isinstance(e, ev.StateSplit):
+                    old_splits.append((e.turn, e.block, e.parent))
+                yield e
+
         # Teacher-forced in both cases: the new learner takes from each recorded decision
         # what it has (another learner's hidden choices are absent, so it draws its own).
         groups, tally = derive_groups(
-            map(_event, timed), learner=learner, params=dict(overrides or {}) or None,
-            seed=seed, forced=True)
-        # The output with log times (inputs keep theirs, derived events take their
-        # input's), and what the summary needs of it, in one pass.
-        out: list[Timed] = []
-        append = out.append
+            recorded(), learner=self._learner, params=dict(self._overrides or {}) or None,
+            seed=self._seed, forced=True)
         rewards = 0
         splits_new: list[tuple[int, str, str]] = []
         last_new: dict[str, ev.QSnapshot] = {}
+        new_start: ev.SessionStart | None = None
+        changed: dict[str, dict[str, Any]] = {}
         for e, derived, pos in groups:
-            t = timed[pos][1]
-            append((e, t))
+            t = times.pop(pos)
+            if new_start is None:
+                assert isinstance(e, ev.SessionStart)
+                changed = changed_parameters(old_start, e)
+                new_start = e = self._provenance(old_start, e, changed)
+            yield e, t
             if isinstance(e, ev.Reward):
                 rewards += 1
             for d in derived:
-                append((d, t))
+                yield d, t
                 if isinstance(d, ev.QSnapshot):
                     last_new[d.block] = d
                 elif isinstance(d, ev.StateSplit):
                     splits_new.append((d.turn, d.block, d.parent))
-        old = _splits_and_last(map(_event, timed))
+        assert new_start is not None
+        self._done = (new_start.learner, rewards, changed, tally.report(),
+                      (tuple(old_splits), old_last), (tuple(splits_new), last_new))
+
+    def _provenance(self, old_start: ev.SessionStart, new_start: ev.SessionStart,
+                    changed: dict[str, dict[str, Any]]) -> ev.SessionStart:
+        same_learner = new_start.learner == old_start.learner
+        provenance: dict[str, Any] = {
+            "source": Path(self._source).name, "source_sha256": self._sha,
+            "changed": changed, "dalog_version": dalog.__version__,
+            "kept": "every recorded choice" if same_learner else "the observable response",
+        }
+        if "replay" in old_start.metadata:
+            provenance["previous"] = old_start.metadata["replay"]
+        return msgspec.structs.replace(
+            new_start, metadata={**old_start.metadata, "replay": provenance},
+            schema_version=ev.SCHEMA_VERSION)
+
+    def summary(self, old_last: dict[str, ev.QSnapshot] | None = None) -> ReplaySummary:
+        """What the replay changed (once iterated); ``old_last``: the source's last
+        snapshots, when its stream came without them."""
+        assert self._done is not None, "iterate the replay first"
+        learner, rewards, changed, report, old, new = self._done
         if old_last is not None:
             old = (old[0], old_last)
-    new_start = out[0][0]
-    assert isinstance(new_start, ev.SessionStart)
-    changed = changed_parameters(old_start, new_start)
-    provenance: dict[str, Any] = {
-        "source": Path(source).name, "source_sha256": source_sha256, "changed": changed,
-        "dalog_version": dalog.__version__,
-        "kept": "every recorded choice" if same_learner else "the observable response",
-    }
-    if "replay" in old_start.metadata:
-        provenance["previous"] = old_start.metadata["replay"]
-    new_start = msgspec.structs.replace(
-        new_start, metadata={**old_start.metadata, "replay": provenance},
-        schema_version=ev.SCHEMA_VERSION)
-    out[0] = (new_start, out[0][1])
-    return out, _summary(source, new_start.learner, rewards, changed, tally.report(),
-                         old, (tuple(splits_new), last_new))
+        return _summary(self._source, learner, rewards, changed, report, old, new)
 
 
 @contextlib.contextmanager
@@ -200,10 +258,6 @@ def _gc_paused() -> Iterator[None]:
         gc.enable()
 
 
-def _splits(events: Iterable[ev.Event]) -> tuple[tuple[int, str, str], ...]:
-    return tuple((e.turn, e.block, e.parent) for e in events if isinstance(e, ev.StateSplit))
-
-
 def _splits_and_last(events: Iterable[ev.Event]) -> _SplitsAndLast:
     """:func:`_splits` and the last QSnapshot of each block (in order of first appearance)
     in one pass."""
@@ -215,35 +269,6 @@ def _splits_and_last(events: Iterable[ev.Event]) -> _SplitsAndLast:
         elif isinstance(e, ev.StateSplit):
             splits.append((e.turn, e.block, e.parent))
     return tuple(splits), last
-
-
-def _last_snapshots(events: Iterable[ev.Event]) -> dict[str, ev.QSnapshot]:
-    last: dict[str, ev.QSnapshot] = {}
-    for e in events:
-        if isinstance(e, ev.QSnapshot):
-            last[e.block] = e
-    return last
-
-
-def _probabilities(last: dict[str, ev.QSnapshot]) -> dict[tuple[str, str, str], float]:
-    return {(b, s, a): av.p for b, snap in last.items() for s, acts in snap.states.items()
-            for a, av in acts.items()}
-
-
-def final_probabilities(events: Iterable[ev.Event]) -> dict[tuple[str, str, str], float]:
-    return _probabilities(_last_snapshots(events))
-
-
-def _compare_last(a: dict[str, ev.QSnapshot], b: dict[str, ev.QSnapshot]
-                  ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
-    fa, fb = _probabilities(a), _probabilities(b)
-    keys = list(fa) + [k for k in fb if k not in fa]
-    return tuple((*k, fa.get(k), fb.get(k)) for k in keys)
-
-
-def compare_final(a: Iterable[ev.Event], b: Iterable[ev.Event]
-                  ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
-    return _compare_last(_last_snapshots(a), _last_snapshots(b))
 
 
 def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Event],
@@ -265,132 +290,75 @@ def _summary(source: str, learner: str, turns: int, changed: dict[str, dict[str,
         source=source, learner=learner, turns=turns, changed=changed,
         divergences=report.count, first_divergence=report.first_turn,
         divergent_blocks=report.by_block(), splits_old=old[0], splits_new=new[0],
-        final=_compare_last(old[1], new[1]))
-
-
-def _first_field(a: Any, b: Any, path: str) -> tuple[str, Any, Any] | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(a) + [k for k in b if k not in a]:
-            if k not in a or k not in b:
-                return (f"{path}.{k}".lstrip("."), a.get(k, "<absent>"), b.get(k, "<absent>"))
-            found = _first_field(a[k], b[k], f"{path}.{k}")
-            if found:
-                return found
-        return None
-    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            found = _first_field(x, y, f"{path}[{i}]")
-            if found:
-                return found
-        return None
-    return None if a == b else (path.lstrip(".") or "<event>", a, b)
-
-
-def event_mismatch(index: int, recorded: ev.Event | None,
-                   recomputed: ev.Event | None) -> Mismatch | None:
-    """Where two events differ (None when equal); either may be missing."""
-    if recorded == recomputed:
-        return None
-    some = recorded if recorded is not None else recomputed
-    assert some is not None
-    topic = ev.TOPICS[type(some)]
-    if recorded is None or recomputed is None or type(recorded) is not type(recomputed):
-        return Mismatch(index=index, turn=some.turn, topic=topic, field="<event>",
-                        recorded=_kind(recorded), recomputed=_kind(recomputed))
-    found = _first_field(msgspec.to_builtins(recorded), msgspec.to_builtins(recomputed), "")
-    assert found is not None
-    field, a, b = found
-    return Mismatch(index=index, turn=recorded.turn, topic=topic, field=field,
-                    recorded=repr(a), recomputed=repr(b))
-
-
-def _kind(e: ev.Event | None) -> str:
-    return "nothing" if e is None else f"a {ev.kind_of(type(e))} event"
-
-
-def first_mismatch(recorded: Sequence[ev.Event], recomputed: Sequence[ev.Event], *,
-                   finished: bool) -> Mismatch | None:
-    """The first difference between a recording and its re-reduction (None: identical).
-
-    An unfinished recording must be a prefix of the re-reduction.
-    """
-    n = max(len(recorded), len(recomputed))
-    for i in range(n):
-        a = recorded[i] if i < len(recorded) else None
-        b = recomputed[i] if i < len(recomputed) else None
-        if a is None and not finished:
-            return None
-        m = event_mismatch(i, a, b)
-        if m is not None:
-            return m
-    return None
+        final=compare_last(old[1], new[1]))
 
 
 # ---------------------------------------------------------------------------- files
 
 
-def _read_timed(path: str | Path) -> tuple[list[Timed], bool]:
-    from dalog.mcap import open_recording
-
-    rec = open_recording(path)
-    timed = [(m.event, m.log_time_ns) for m in rec.messages()]
-    return timed, rec.finished
-
-
 _Q_TOPIC = ev.TOPICS[ev.QSnapshot]
 
 
-def _read_for_replay(path: Path) -> tuple[list[Timed], dict[str, ev.QSnapshot]]:
-    """The recording without its Q snapshots, and the last snapshot of each block.
+class _Source:
+    """A recording read as a stream of ``(event, log time)`` without decoding its Q
+    snapshots (the bulk of a file, which a replay re-derives): only the last snapshot of
+    each block is decoded at the end, for the summary's old final probabilities."""
 
-    A replay re-derives every snapshot, so decoding the recorded ones (the bulk of a
-    file) would only serve the summary's "old" final probabilities: those come from the
-    last snapshot of each block, decoded from the end. Blocks keep the learner's order.
-    """
-    from dalog.mcap import Message, open_recording
+    def __init__(self, path: Path) -> None:
+        from dalog.mcap import open_recording
 
-    timed: list[Timed] = []
-    raws = []
-    for m in open_recording(path).messages_skipping((_Q_TOPIC,)):
-        if isinstance(m, Message):
-            timed.append((m.event, m.log_time_ns))
-        else:
-            raws.append(m)
-    last: dict[str, ev.QSnapshot] = {}
-    start = timed[0][0] if timed else None
-    blocks = get_learner(start.learner).blocks if isinstance(start, ev.SessionStart) else ()
-    for raw in reversed(raws):
-        snap = raw.decode().event
-        assert isinstance(snap, ev.QSnapshot)
-        last.setdefault(snap.block, snap)
-        if blocks and len(last) == len(blocks):
-            break
-    order = {b: i for i, b in enumerate(blocks)}
-    return timed, dict(sorted(last.items(), key=lambda kv: order.get(kv[0], len(order))))
+        self._recording = open_recording(path)
+        self._raw: collections.deque[RawMessage] = collections.deque(maxlen=64)
+        self._blocks: tuple[str, ...] = ()
+
+    def __iter__(self) -> Iterator[Timed]:
+        from dalog.mcap import Message
+
+        first = True
+        for m in self._recording.messages_skipping((_Q_TOPIC,)):
+            if isinstance(m, Message):
+                if first and isinstance(m.event, ev.SessionStart):
+                    with contextlib.suppress(DalogError):
+                        self._blocks = get_learner(m.event.learner).blocks
+                    # a reward gives one snapshot per block: the last len(blocks) suffice
+                    self._raw = collections.deque(maxlen=max(len(self._blocks), 1))
+                first = False
+                yield m.event, m.log_time_ns
+            else:
+                self._raw.append(m)
+
+    def last_snapshots(self) -> dict[str, ev.QSnapshot]:
+        last: dict[str, ev.QSnapshot] = {}
+        for raw in reversed(self._raw):
+            snap = raw.decode().event
+            assert isinstance(snap, ev.QSnapshot)
+            last.setdefault(snap.block, snap)
+        order = {b: i for i, b in enumerate(self._blocks)}
+        return dict(sorted(last.items(), key=lambda kv: order.get(kv[0], len(order))))
 
 
 def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str] | None = None,
                 learner: str | None = None, seed: int | None = None,
                 cross_learner: bool = False, overwrite: bool = False) -> ReplaySummary:
-    """Replay ``src`` into ``dst`` (bulk mode); nothing is written on any error."""
-    from dalog.mcap import write_recording
+    """Replay ``src`` into ``dst`` (bulk mode), reading and writing as streams (bounded
+    memory). ``dst`` appears only when complete; on any error or interruption nothing is
+    written (an old ``dst`` stays as it was), and never over ``src`` (by inode)."""
+    from dalog.mcap import RecordingWriter
 
     src_p, dst_p = Path(src), Path(dst)
-    if dst_p.resolve() == src_p.resolve() or (dst_p.exists() and dst_p.samefile(src_p)):
-        raise OutputExistsError(f"{dst}: is the input itself; choose another output")
-    if dst_p.exists() and not overwrite:
-        raise OutputExistsError(f"{dst}: already exists (use --force to overwrite)")
-    with _gc_paused():  # from reading to writing (see _gc_paused)
-        timed, old_last = _read_for_replay(src_p)
-        out, summary = replay_stream(timed, source=str(src_p), source_sha256=sha256_of(src_p),
-                                     overrides=overrides, learner=learner, seed=seed,
-                                     cross_learner=cross_learner, old_last=old_last)
+    fsio.check_output(dst_p, overwrite=overwrite, inputs=[src_p])
+    source = _Source(src_p)
+    replay = Replay(source, source=str(src_p), source_sha256=sha256_of(src_p),
+                    overrides=overrides, learner=learner, seed=seed,
+                    cross_learner=cross_learner)
+    with _gc_paused(), RecordingWriter(dst_p, mode="bulk", overwrite=overwrite,
+                                       validate=False, inputs=[src_p]) as writer:
         # Not validated again: every input was validated as it was read, and every derived
         # event is the learner's own output (validated by its property tests and by
         # ``dalog verify``, which reads the file back through the validating reader).
-        write_recording(dst_p, out, mode="bulk", overwrite=overwrite, validate=False)
-        del timed, out  # freed while paused: the collector never has to look at them
-    return summary
+        for e, t in replay:
+            writer.write(e, t)
+    return replay.summary(source.last_snapshots())
 
 
 class VerifyResult(msgspec.Struct, frozen=True):
@@ -402,83 +370,53 @@ class VerifyResult(msgspec.Struct, frozen=True):
 
 
 def verify_file(path: str | Path) -> VerifyResult:
-    """Re-reduce ``path`` with its own learner, parameters and seed and compare."""
+    """Re-reduce ``path`` with its own learner, parameters and seed and compare, as
+    streams: the recording is read once, side by side with its re-reduction (the events
+    between them are at most one group), so memory does not grow with the file."""
+    from dalog.mcap import open_recording
     from dalog.reduce import derive
 
-    timed, finished = _read_timed(path)
-    recorded = [e for e, _ in timed]
-    _start_of(recorded, str(path))
-    start = recorded[0]
-    assert isinstance(start, ev.SessionStart)
+    recording = open_recording(path)
+    pending: collections.deque[ev.Event] = collections.deque()
+    count = 0
+
+    def recorded() -> Iterator[ev.Event]:
+        nonlocal count
+        for e in recording.events():
+            count += 1
+            pending.append(e)
+            yield e
+
+    stream = recorded()
+    first = next(stream, None)
+    start = start_of([first] if first is not None else [], str(path))
+    finished = recording.finished
+    mismatch: Mismatch | None = None
+    i = 0
     try:
-        recomputed = list(derive(recorded, forced="replay" in start.metadata))
+        for i, b in enumerate(derive(itertools.chain([start], stream),
+                                     forced="replay" in start.metadata)):
+            a = pending.popleft() if pending else None
+            if a is None and not finished:
+                break  # an unfinished recording is a prefix of its re-reduction
+            mismatch = event_mismatch(i, a, b)
+            if mismatch is not None:
+                break
+        else:
+            i += 1
+            if pending:  # recorded events the re-reduction does not have
+                mismatch = event_mismatch(i, pending[0], None)
     except DalogError as exc:
         raise DalogError(f"{path}: cannot re-reduce: {exc}") from None
-    m = first_mismatch(recorded, recomputed, finished=finished)
-    return VerifyResult(file=str(path), ok=m is None, events=len(recorded), finished=finished,
-                        mismatch=m)
-
-
-class DiffResult(msgspec.Struct, frozen=True):
-    a: str
-    b: str
-    turns: int
-    #: first turn where the two recordings' decisions chose differently (closed loop)
-    first_choice_difference: int | None
-    #: first turn where a learner's own draw would have chosen otherwise than recorded
-    first_divergence_a: int | None
-    first_divergence_b: int | None
-    divergences_a: int
-    divergences_b: int
-    splits_a: tuple[tuple[int, str, str], ...]
-    splits_b: tuple[tuple[int, str, str], ...]
-    final: tuple[tuple[str, str, str, float | None, float | None], ...]
-
-
-def _inputs(events: Iterable[ev.Event]) -> list[ev.Event]:
-    return [ev.without_seq(e) for e in events if ev.is_input(e)
-            and not isinstance(e, ev.SessionStart)]
-
-
-def _divergent_turns(events: Sequence[ev.Event]) -> list[int]:
-    start = events[0]
-    assert isinstance(start, ev.SessionStart)
-    learner = get_learner(start.learner)
-    params = params_of(learner.params_type, dict(start.params))
-    return [d.turn for d in events if isinstance(d, ev.Decision)
-            and learner.divergences(d, params)]
-
-
-def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = "A",
-                 name_b: str = "B") -> DiffResult:
-    """Compare two recordings of the same inputs (e.g. a file and its replay)."""
-    _start_of(a, name_a)
-    _start_of(b, name_b)
-    ia, ib = _inputs(a), _inputs(b)
-    for x, y in zip(ia, ib, strict=False):
-        if x != y:
-            raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: they differ "
-                             f"at turn {x.turn} ({ev.kind_of(type(x))} vs "
-                             f"{ev.kind_of(type(y))})")
-    if len(ia) != len(ib):
-        raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: {len(ia)} vs "
-                         f"{len(ib)} input events")
-    da = [d for d in a if isinstance(d, ev.Decision)]
-    db = [d for d in b if isinstance(d, ev.Decision)]
-    first_choice = next((x.turn for x, y in zip(da, db, strict=False)
-                         if {k: c.action for k, c in x.blocks.items()}
-                         != {k: c.action for k, c in y.blocks.items()}
-                         or (x.motion, x.speech) != (y.motion, y.speech)), None)
-    va, vb = _divergent_turns(a), _divergent_turns(b)
-    return DiffResult(
-        a=name_a, b=name_b, turns=sum(isinstance(e, ev.Reward) for e in a),
-        first_choice_difference=first_choice,
-        first_divergence_a=va[0] if va else None, first_divergence_b=vb[0] if vb else None,
-        divergences_a=len(va), divergences_b=len(vb),
-        splits_a=_splits(a), splits_b=_splits(b), final=compare_final(a, b))
+    for _ in stream:  # the rest is still read: counted, and checked to the end
+        pass
+    return VerifyResult(file=str(path), ok=mismatch is None, events=count,
+                        finished=recording.finished, mismatch=mismatch)
 
 
 def diff_files(a: str | Path, b: str | Path) -> DiffResult:
-    ta, _ = _read_timed(a)
-    tb, _ = _read_timed(b)
-    return diff_streams([e for e, _ in ta], [e for e, _ in tb], name_a=str(a), name_b=str(b))
+    """Compare two recordings (read whole: a diff compares them in several passes)."""
+    from dalog.mcap import read_events
+
+    return diff_streams(list(read_events(a)), list(read_events(b)), name_a=str(a),
+                        name_b=str(b))

@@ -17,6 +17,7 @@ ours or the default.
 
 from __future__ import annotations
 
+import _signal  # type: ignore[import-not-found]  # the C module under signal
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -54,6 +55,13 @@ def terminate_like_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+# The C functions under signal.getsignal/signal.signal: the same effect without the
+# conversions to enums, which cost ~10 us a call (a writer enters a section per group).
+# Handlers come back as the C module gives them (SIG_DFL as 0, compared with ==).
+_getsignal: Final[Callable[[int], Any]] = _signal.getsignal
+_setsignal: Final[Callable[[int, Any], Any]] = _signal.signal
+
+
 class _State:
     depth: ClassVar[int] = 0
     pending: ClassVar[int | None] = None
@@ -78,10 +86,10 @@ def deferred() -> Iterator[None]:
     if _State.depth == 0:
         _State.saved = {}
         for sig in SIGNALS:
-            current = signal.getsignal(sig)
+            current = _getsignal(sig)
             if _ours_or_default(current):
                 _State.saved[sig] = current
-                signal.signal(sig, _hold)
+                _setsignal(sig, _hold)
     _State.depth += 1
     try:
         yield
@@ -89,7 +97,7 @@ def deferred() -> Iterator[None]:
         _State.depth -= 1
         if _State.depth == 0:
             for signum, saved in _State.saved.items():
-                signal.signal(signum, saved)
+                _setsignal(signum, saved)
             pending, _State.pending = _State.pending, None
             handlers, _State.saved = _State.saved, {}
             if pending is not None:
@@ -98,7 +106,7 @@ def deferred() -> Iterator[None]:
 
 def _deliver(signum: int, handler: Callable[..., Any] | int | None) -> None:
     """Act on a held signal as its handler would have."""
-    if handler is signal.SIG_DFL and signum == signal.SIGTERM:
+    if handler == signal.SIG_DFL and signum == signal.SIGTERM:
         signal.raise_signal(signum)  # the default action: the process ends
         return
     _raise_for(signum)

@@ -47,6 +47,7 @@ from dalog.mcap import records as r
 from dalog.signals import deferred
 
 _ZSTD: Final = r.mcap_string("zstd")
+_NONE: Final = r.mcap_string("")
 #: Bytes of chunk indexes kept in memory before they go to a temporary file.
 SPILL_AFTER: Final = 4 * 1024 * 1024
 
@@ -134,7 +135,8 @@ class ChunkWriter:
     """Writes an MCAP file of chunks (see the module doc)."""
 
     def __init__(self, stream: IO[bytes], chunk_size: int, profile: str, library: str,
-                 *, threaded: bool = True, live: bool = False) -> None:
+                 *, threaded: bool = True, live: bool = False,
+                 live_compression: str = "zstd") -> None:
         self._buffered: io.BufferedWriter | None = None
         self._out: Callable[[bytes], object] = stream.write
         if isinstance(stream, io.RawIOBase):  # a raw stream may write partially
@@ -152,6 +154,7 @@ class ChunkWriter:
         self.chunk_size = chunk_size
         self._threaded = threaded
         self._compressor = zstandard.ZstdCompressor(level=3)
+        self._live_zstd = live_compression == "zstd"
         self._pending: list[tuple[int, dict[int, list[int]], Future[tuple[bytes, int]]]] = []
         self._schemas: list[bytes] = []
         self._channels: list[bytes] = []
@@ -276,8 +279,9 @@ class ChunkWriter:
         self._repair()
         if self.index:
             data, index = self.chunk, self.index
-            compressed = self._compressor.compress(data), zlib.crc32(data)
-            out, commit = self._chunk_bytes(len(data), index, compressed)
+            stored = self._compressor.compress(data) if self._live_zstd else bytes(data)
+            out, commit = self._chunk_bytes(len(data), index, (stored, zlib.crc32(data)),
+                                            zstd=self._live_zstd)
         else:
             out, commit = b"", None
         meta = b"" if metadata is None else self.metadata_record(*metadata)
@@ -305,13 +309,15 @@ class ChunkWriter:
             commit()
 
     def _chunk_bytes(self, size: int, index: dict[int, list[int]],
-                     compressed_crc: tuple[bytes, int]) -> tuple[bytes, Callable[[], None]]:
+                     compressed_crc: tuple[bytes, int], zstd: bool = True
+                     ) -> tuple[bytes, Callable[[], None]]:
         """The chunk record and its message indexes, to be written at :attr:`pos`, and
         what to do once they are (its chunk index for the summary, the statistics)."""
         compressed, crc = compressed_crc
+        compression = _ZSTD if zstd else _NONE
         start = min(min(entries[0::2]) for entries in index.values())
         end = max(max(entries[0::2]) for entries in index.values())
-        head = (struct.pack("<QQQI", start, end, size, crc) + _ZSTD
+        head = (struct.pack("<QQQI", start, end, size, crc) + compression
                 + struct.pack("<Q", len(compressed)))
         chunk_start = self.pos
         chunk_record = r.PACK_RECORD(r.OP_CHUNK, len(head) + len(compressed)) + head
@@ -333,7 +339,8 @@ class ChunkWriter:
         offset_map = b"".join(offsets)
         chunk_index = r.record(r.OP_CHUNK_INDEX, struct.pack(
             "<QQQQI", start, end, chunk_start, chunk_length, len(offset_map)) + offset_map
-            + struct.pack("<Q", length) + _ZSTD + struct.pack("<QQ", len(compressed), size))
+            + struct.pack("<Q", length) + compression
+            + struct.pack("<QQ", len(compressed), size))
 
         def commit() -> None:
             self._chunk_indexes.append(chunk_index)

@@ -291,7 +291,10 @@ class _Reading:
         self.channels: dict[int, _Channel] = {}
         self.count = 0
         self.last_seq = -1
-        scanner.channels = self.channels
+        #: channels defined by top-level records (old unchunked files): where a damaged
+        #: file may resynchronise on a message record
+        self.top_channels: set[int] = set()
+        scanner.channels = self.top_channels
 
     def define(self, op: int, buf: bytes, body: int, end: int, at: int, chunk: int | None
                ) -> None:
@@ -347,6 +350,8 @@ class _Reading:
         if known is not None and (known.topic, known.schema) != (topic, schema):
             raise error(f"channel id {cid} redefined", at, topic, chunk)
         self.channels[cid] = _Channel(topic, decode, schema)
+        if chunk is None:
+            self.top_channels.add(cid)
 
     def run(self) -> Iterator[Message | ev.Event | RawMessage]:
         rec, scanner, full, skip = self.rec, self.scanner, self.full, self.skip

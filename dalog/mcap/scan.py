@@ -58,7 +58,13 @@ class Chunks:
     than decompressing a small chunk)."""
 
     def __init__(self) -> None:
-        self._zstd = zstandard.ZstdDecompressor()
+        self._zstd_decompressor: zstandard.ZstdDecompressor | None = None
+
+    @property
+    def _zstd(self) -> zstandard.ZstdDecompressor:
+        if self._zstd_decompressor is None:
+            self._zstd_decompressor = zstandard.ZstdDecompressor()
+        return self._zstd_decompressor
 
     def decompress(self, compression: str, data: bytes, size: int) -> bytes:
         """A chunk's records: at most ``size`` (its declared size) bytes are decompressed."""
@@ -131,8 +137,9 @@ class Scanner:
         #: Only the opcodes of the specification are valid (set for dalog's own files,
         #: whose writer writes no other): another one is damage, not an extension.
         self.known_only = False
-        #: Channel ids on which a top-level message may resynchronise (set by the reader;
-        #: only in files without chunks, whose messages are top-level records).
+        #: Channel ids on which a top-level message may resynchronise (set by the reader:
+        #: the channels of top-level records, as in old unchunked files; never the
+        #: channels of chunks, whose messages must not be read outside a valid chunk).
         self.channels: Container[int] = ()
         #: The chunk just yielded (its records as stored).
         self.chunk: r.Chunk | None = None
@@ -143,7 +150,6 @@ class Scanner:
         #: End of the last complete record, once the stream is exhausted.
         self.end = 0
         self._chunks = Chunks()
-        self._seen_chunk = False
         self._buf = b""
         self._pos = 0
         self._base = 0  # file offset of _buf[0]
@@ -210,7 +216,6 @@ class Scanner:
                     if self._resync(at, f"bad chunk: {exc}"):
                         continue
                     return
-                self._seen_chunk = True
                 self._pos = end
                 yield op, data, 0, len(data), at
                 continue
@@ -249,7 +254,7 @@ class Scanner:
         while True:
             buf = self._buf
             hits = [h for h in (buf.find(b"\x06", self._pos),
-                                -1 if self._seen_chunk else buf.find(b"\x05", self._pos))
+                                buf.find(b"\x05", self._pos) if self.channels else -1)
                     if h >= 0]
             if not hits:  # nothing in the buffer: read on (or the end: trailing bytes)
                 self._pos = len(buf)

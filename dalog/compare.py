@@ -1,0 +1,185 @@
+"""Comparing recordings: where a recording and its re-reduction first differ (``dalog
+verify``), and what differs between two recordings of the same inputs (``dalog diff``).
+Pure: event streams in, results out."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+import msgspec
+
+from dalog import events as ev
+from dalog.errors import DalogError, FileFormatError
+from dalog.learners import get as get_learner
+from dalog.learners.params import params_of
+
+
+def start_of(events: Sequence[ev.Event], where: str) -> ev.SessionStart:
+    """The SessionStart that must open a recording's events."""
+    if not events or not isinstance(events[0], ev.SessionStart):
+        raise FileFormatError(f"{where}: no session start at the beginning of the recording")
+    return events[0]
+
+
+class Mismatch(msgspec.Struct, frozen=True):
+    index: int
+    turn: int
+    topic: str
+    field: str
+    recorded: str
+    recomputed: str
+
+    def line(self) -> str:
+        return (f"turn {self.turn}, {self.topic}, field '{self.field}': recorded "
+                f"{self.recorded}, recomputed {self.recomputed}")
+
+
+def _splits(events: Iterable[ev.Event]) -> tuple[tuple[int, str, str], ...]:
+    return tuple((e.turn, e.block, e.parent) for e in events if isinstance(e, ev.StateSplit))
+
+
+def _last_snapshots(events: Iterable[ev.Event]) -> dict[str, ev.QSnapshot]:
+    last: dict[str, ev.QSnapshot] = {}
+    for e in events:
+        if isinstance(e, ev.QSnapshot):
+            last[e.block] = e
+    return last
+
+
+def _probabilities(last: dict[str, ev.QSnapshot]) -> dict[tuple[str, str, str], float]:
+    return {(b, s, a): av.p for b, snap in last.items() for s, acts in snap.states.items()
+            for a, av in acts.items()}
+
+
+def final_probabilities(events: Iterable[ev.Event]) -> dict[tuple[str, str, str], float]:
+    return _probabilities(_last_snapshots(events))
+
+
+def compare_last(a: dict[str, ev.QSnapshot], b: dict[str, ev.QSnapshot]
+                 ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
+    fa, fb = _probabilities(a), _probabilities(b)
+    keys = list(fa) + [k for k in fb if k not in fa]
+    return tuple((*k, fa.get(k), fb.get(k)) for k in keys)
+
+
+def compare_final(a: Iterable[ev.Event], b: Iterable[ev.Event]
+                 ) -> tuple[tuple[str, str, str, float | None, float | None], ...]:
+    return compare_last(_last_snapshots(a), _last_snapshots(b))
+
+
+def _first_field(a: Any, b: Any, path: str) -> tuple[str, Any, Any] | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if k not in a or k not in b:
+                return (f"{path}.{k}".lstrip("."), a.get(k, "<absent>"), b.get(k, "<absent>"))
+            found = _first_field(a[k], b[k], f"{path}.{k}")
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            found = _first_field(x, y, f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else (path.lstrip(".") or "<event>", a, b)
+
+
+def event_mismatch(index: int, recorded: ev.Event | None,
+                   recomputed: ev.Event | None) -> Mismatch | None:
+    """Where two events differ (None when equal); either may be missing."""
+    if recorded == recomputed:
+        return None
+    some = recorded if recorded is not None else recomputed
+    assert some is not None
+    topic = ev.TOPICS[type(some)]
+    if recorded is None or recomputed is None or type(recorded) is not type(recomputed):
+        return Mismatch(index=index, turn=some.turn, topic=topic, field="<event>",
+                        recorded=_kind(recorded), recomputed=_kind(recomputed))
+    found = _first_field(msgspec.to_builtins(recorded), msgspec.to_builtins(recomputed), "")
+    assert found is not None
+    field, a, b = found
+    return Mismatch(index=index, turn=recorded.turn, topic=topic, field=field,
+                    recorded=repr(a), recomputed=repr(b))
+
+
+def _kind(e: ev.Event | None) -> str:
+    return "nothing" if e is None else f"a {ev.kind_of(type(e))} event"
+
+
+def first_mismatch(recorded: Sequence[ev.Event], recomputed: Sequence[ev.Event], *,
+                   finished: bool) -> Mismatch | None:
+    """The first difference between a recording and its re-reduction (None: identical).
+
+    An unfinished recording must be a prefix of the re-reduction.
+    """
+    n = max(len(recorded), len(recomputed))
+    for i in range(n):
+        a = recorded[i] if i < len(recorded) else None
+        b = recomputed[i] if i < len(recomputed) else None
+        if a is None and not finished:
+            return None
+        m = event_mismatch(i, a, b)
+        if m is not None:
+            return m
+    return None
+
+
+class DiffResult(msgspec.Struct, frozen=True):
+    a: str
+    b: str
+    turns: int
+    #: first turn where the two recordings' decisions chose differently (closed loop)
+    first_choice_difference: int | None
+    #: first turn where a learner's own draw would have chosen otherwise than recorded
+    first_divergence_a: int | None
+    first_divergence_b: int | None
+    divergences_a: int
+    divergences_b: int
+    splits_a: tuple[tuple[int, str, str], ...]
+    splits_b: tuple[tuple[int, str, str], ...]
+    final: tuple[tuple[str, str, str, float | None, float | None], ...]
+
+
+def _inputs(events: Iterable[ev.Event]) -> list[ev.Event]:
+    return [ev.without_seq(e) for e in events if ev.is_input(e)
+            and not isinstance(e, ev.SessionStart)]
+
+
+def _divergent_turns(events: Sequence[ev.Event]) -> list[int]:
+    start = events[0]
+    assert isinstance(start, ev.SessionStart)
+    learner = get_learner(start.learner)
+    params = params_of(learner.params_type, dict(start.params))
+    return [d.turn for d in events if isinstance(d, ev.Decision)
+            and learner.divergences(d, params)]
+
+
+def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = "A",
+                 name_b: str = "B") -> DiffResult:
+    """Compare two recordings of the same inputs (e.g. a file and its replay)."""
+    start_of(a, name_a)
+    start_of(b, name_b)
+    ia, ib = _inputs(a), _inputs(b)
+    for x, y in zip(ia, ib, strict=False):
+        if x != y:
+            raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: they differ "
+                             f"at turn {x.turn} ({ev.kind_of(type(x))} vs "
+                             f"{ev.kind_of(type(y))})")
+    if len(ia) != len(ib):
+        raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: {len(ia)} vs "
+                         f"{len(ib)} input events")
+    da = [d for d in a if isinstance(d, ev.Decision)]
+    db = [d for d in b if isinstance(d, ev.Decision)]
+    first_choice = next((x.turn for x, y in zip(da, db, strict=False)
+                         if {k: c.action for k, c in x.blocks.items()}
+                         != {k: c.action for k, c in y.blocks.items()}
+                         or (x.motion, x.speech) != (y.motion, y.speech)), None)
+    va, vb = _divergent_turns(a), _divergent_turns(b)
+    return DiffResult(
+        a=name_a, b=name_b, turns=sum(isinstance(e, ev.Reward) for e in a),
+        first_choice_difference=first_choice,
+        first_divergence_a=va[0] if va else None, first_divergence_b=vb[0] if vb else None,
+        divergences_a=len(va), divergences_b=len(vb),
+        splits_a=_splits(a), splits_b=_splits(b), final=compare_final(a, b))
