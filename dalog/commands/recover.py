@@ -25,9 +25,11 @@ def recover(
     """Write a finished, indexed copy of an unfinished recording; never touches the input.
 
     Example: [bold]dalog recover crashed.mcap -o crashed-recovered.mcap[/bold]
+
+    Prints what was not copied: the trailing bytes of an incomplete last group, and the
+    byte ranges of damaged records that were skipped.
     """
     from dalog.mcap import recover as recover_file
 
     report = recover_file(src, out, overwrite=force)
-    console.print(f"{out}: {report.messages} messages kept, "
-                  f"{report.trailing_bytes} trailing bytes dropped")
+    console.print(report.line(), soft_wrap=True, markup=False, highlight=False)

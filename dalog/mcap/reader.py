@@ -287,7 +287,7 @@ class _Reading:
     def __init__(self, rec: Recording, scanner: Scanner, full: bool,
                  skip: Container[str]) -> None:
         self.rec, self.scanner, self.full, self.skip = rec, scanner, full, skip
-        self.schemas: dict[int, str] = {}
+        self.schemas: dict[int, tuple[str, str]] = {}  # id -> name, encoding
         self.channels: dict[int, _Channel] = {}
         self.count = 0
         self.last_seq = -1
@@ -315,11 +315,9 @@ class _Reading:
         encoding, pos = r.string_at(buf, pos, end)
         if sid == 0:
             raise r.Corrupt("schema id 0")
-        if encoding != SCHEMA_ENCODING:
-            raise r.Corrupt(f"schema {name!r} has encoding {encoding!r}, not {SCHEMA_ENCODING}")
-        if self.schemas.get(sid, name) != name:
+        if self.schemas.get(sid, (name, encoding)) != (name, encoding):
             raise r.Corrupt(f"schema id {sid} redefined")
-        self.schemas[sid] = name
+        self.schemas[sid] = name, encoding
 
     def channel(self, buf: bytes, body: int, end: int, at: int, chunk: int | None) -> None:
         error = self.rec._error
@@ -329,13 +327,20 @@ class _Reading:
         topic, pos = r.string_at(buf, body + 4, end)
         encoding, pos = r.string_at(buf, pos, end)
         r.string_map_at(buf, pos, end)
-        schema = self.schemas.get(sid)
-        if schema is None:
+        if sid == 0:
+            raise error(f"not a dalog recording: channel {cid} on topic {topic} has no "
+                        "schema", at, None, chunk)
+        known_schema = self.schemas.get(sid)
+        if known_schema is None:
             raise error(f"channel {cid} has no known schema (id {sid})", at, topic, chunk)
+        schema, schema_encoding = known_schema
         cls = codec.TYPES_BY_SCHEMA.get(schema)
         if cls is None:
             raise error(f"not a dalog recording: schema {schema!r} on topic {topic}", at,
                         None, chunk)
+        if schema_encoding != SCHEMA_ENCODING:
+            raise error(f"schema {schema!r} has encoding {schema_encoding!r}, not "
+                        f"{SCHEMA_ENCODING}", at, topic, chunk)
         decode = _decoder(cls)
         if ev.TOPICS[cls] != topic:
             v1 = upcast.decoder_v1(cls) if upcast.is_v1_topic(cls, topic) else None

@@ -154,6 +154,7 @@ class Scanner:
         self._pos = 0
         self._base = 0  # file offset of _buf[0]
         self._eof = False
+        self._last8 = b""  # the last 8 bytes read from the stream
         self._crc = 0
         self._crc_from = 0  # file offset up to which _crc covers the file
         self._crc_on = check_crcs
@@ -169,6 +170,7 @@ class Scanner:
             if not more:
                 self._eof = True
                 break
+            self._last8 = (self._last8 + more)[-8:]
             self._buf = self._buf[self._pos:] + more
             self._base += self._pos
             self._pos = 0
@@ -259,6 +261,8 @@ class Scanner:
             if not hits:  # nothing in the buffer: read on (or the end: trailing bytes)
                 self._pos = len(buf)
                 if not self._fill(1):
+                    if self._last8 == r.MAGIC:  # a crash never ends with the magic
+                        raise Damaged(f"{what} (in a finished file)", at)
                     self.finished = False
                     self.end = at
                     self.trailing = self._base + len(self._buf) - at

@@ -214,7 +214,11 @@ class RecordingWriter:
         if type(log_time_ns) is not int or not 0 <= log_time_ns < 2**64:
             raise EventValidationError(
                 f"{self.name}: seq {seq}: log time {log_time_ns!r} is not an int in [0, 2**64)")
-        data = _ENCODE(event)
+        try:
+            data = _ENCODE(event)
+        except RecursionError:
+            raise EventValidationError(f"{self.name}: seq {seq}: nested too deep to encode "
+                                       f"(limit {limits.MAX_JSON_DEPTH})") from None
         if len(data) > limits.MAX_MESSAGE_BYTES:
             raise EventValidationError(f"{self.name}: seq {seq}: message of {len(data)} bytes "
                                        f"(limit {limits.MAX_MESSAGE_BYTES})")
@@ -334,6 +338,12 @@ class RecordingWriter:
         saved, kinds = sink.state(), dict(self._kinds)
         start: ev.SessionStart | None = None
         try:
+            if not self._kinds:
+                # every channel in the first chunk: a later damaged chunk can then never
+                # take a channel's definition with it (a reader resynchronising after
+                # it still knows every channel)
+                for cls in ev.EVENT_TYPES:
+                    self._channel(cls)
             for event, cls, data, seq, t in prepared:
                 sink.add_message(self._channel(cls), t, data, seq & 0xFFFFFFFF)
                 if cls is _SESSION_START:
