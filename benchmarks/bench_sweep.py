@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from dalog.batch import ParamSets, compile_recording, run
 from dalog.events import Event
+from dalog.learners.batch import ParamSets, compile_recording, run
 from dalog.reduce import derive_with_report
 from dalog.simulate import events_of, simulate
 from dalog.sweep import outcome_frame

@@ -9,7 +9,7 @@ object). Nothing comes after the SessionEnd, and the stream starts with its only
 SessionStart.
 
 Pure and immutable. Every consumer of inputs uses this module: ``Learner.step``, the
-batch compiler (``dalog.batch``) and the live :class:`dalog.session.SessionCore`.
+batch compiler (``dalog.learners.batch``) and the live :class:`dalog.session.SessionCore`.
 
 * :class:`TurnCursor` is where a session is in the protocol: the phase of its last turn,
   the turn, the turn's object/word/particle (indices into the world's names, -1 unknown),

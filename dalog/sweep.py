@@ -2,7 +2,7 @@
 
 ``dalog sweep FILE... --grid alpha=0.05:0.3:6 --grid tau=0.08,0.16,0.32 -o results.parquet``
 re-reduces each recording teacher-forced (MODEL.md, last section) with every combination
-of the grid, with the batch reducer (:mod:`dalog.batch`: all combinations of a file in
+of the grid, with the batch reducer (:mod:`dalog.learners.batch`: all combinations of a file in
 one vectorized pass), and writes one row per (file, parameter set).
 
 Grid syntax (one ``--grid`` per parameter, each parameter once):
@@ -43,7 +43,7 @@ null in this file's rows):
   rewarded turn; the correct responses are :data:`dalog.analysis.CORRECT_RESPONSES`; a
   split particle needs both of its states right; stepwise motion ``ka`` needs
   ``ka_yes`` -> nod and ``ka_no`` -> shake, so it meets the criterion only once split.
-  Null if never met (see :mod:`dalog.batch`).
+  Null if never met (see :mod:`dalog.learners.batch`).
 * final probabilities, ``p_<block>_<state>_<action>``: stepwise ``p_motion_<state>_nod``,
   ``_shake``, ``_none`` and ``p_speech_<state>_nee`` for every state (``yo``,
   ``yo_yes``, ``yo_no``, ``ne``, ...), ``p_memory_<object>_<word>_consistent``;
@@ -69,7 +69,10 @@ import numpy as np
 import numpy.typing as npt
 import polars as pl
 
-from dalog.batch import (
+from dalog.errors import OutputExistsError, ParameterError
+from dalog.events import ParamValue, World
+from dalog.learners import get as get_learner
+from dalog.learners.batch import (
     CRITERION_BLOCKS,
     LEARNERS,
     BatchResult,
@@ -78,9 +81,6 @@ from dalog.batch import (
     compile_recording,
     run,
 )
-from dalog.errors import OutputExistsError, ParameterError
-from dalog.events import ParamValue, World
-from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
 from dalog.learners.stepwise import MOTION, pair_keys
 

@@ -12,13 +12,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dalog.batch import (
-    BatchResult,
-    ParamSets,
-    compile_recording,
-    reduce_batch,
-    run,
-)
 from dalog.errors import ParameterError, ProtocolError
 from dalog.events import (
     Correction,
@@ -33,6 +26,13 @@ from dalog.events import (
     Utterance,
 )
 from dalog.learners import make_start
+from dalog.learners.batch import (
+    BatchResult,
+    ParamSets,
+    compile_recording,
+    reduce_batch,
+    run,
+)
 from dalog.mcap_io import read_events
 from dalog.reduce import derive, derive_with_report
 from dalog.simulate import events_of, simulate
