@@ -1,0 +1,120 @@
+"""Analysis of many sessions at once: the paper's tables and figures as tidy polars frames.
+
+Every function takes the per-kind tables of :mod:`dalog.export` (``tables`` /
+``concat_tables``, or ``pl.scan_parquet`` of an export: eager or lazy frames) for any
+number of sessions, and returns a :class:`polars.DataFrame` keyed by ``file`` (one
+recording = one session) with ``participant`` and ``learner``. Pure: no I/O, no clock.
+
+Decisions (written down here, relied on by ``dalog table`` and ``analysis/``):
+
+* **Answered turn**: a turn with a Reward (``judged_turn``). Turns never rewarded are left
+  out everywhere; a session without rewards has no rows in per-turn frames and a row of
+  zeros (counts) or nulls (probabilities) in per-session frames.
+* **Inputs after corrections**: a turn's object is the last one set by its Perception or
+  a Correction (by ``seq``); word and particle likewise from the Utterance and
+  Corrections; its ``label`` is the last non-null label of the Utterance and the turn's
+  Corrections. ``motion``/``speech``/``belief`` are those of the turn's last Decision (the
+  one the reward judged); null when the recording has no decisions.
+* **Probabilities** come from the QSnapshot tables: :func:`curves` from the tidy
+  ``q_values``, :func:`outcomes` and :func:`turns_to_criterion` from the wide
+  ``q_snapshot`` (one row per snapshot, a ``states.<s>.<a>.p`` column per state and
+  action: many times fewer rows to touch); either table is derived from the other when
+  only one is given. A state frozen by a split (its ``StateSplit`` at turn ``t``) is kept
+  by the learner in later snapshots; here its curve ends at ``t`` and it is left out of
+  outcomes at turns ``>= t``.
+* **Order**: per-session frames are sorted by participant, then file; :func:`curves`
+  (millions of rows) keeps each curve in the input's order and the curves unsorted.
+* Pass :func:`with_turns` of the tables to compute several frames: the per-turn table,
+  the sessions and the particles are then computed once.
+* **Particles** are the sessions' worlds' (``world.particles`` of the SessionStart), in
+  world order, plus any other particle heard; the paper's world when there is neither.
+* State keys sort by particle (world order), each parent before its ``_yes``/``_no``.
+
+Scaffolding measures (Sec. II-C, III-C of the paper):
+
+* :func:`yes_no_walk` is Fig. 3: per particle, +1 per Yes- and -1 per No-utterance,
+  cumulated at the turn of each utterance with that particle, with the reward.
+* :func:`stages` fits a piecewise-constant No-ratio to each (session, particle) sequence
+  of No-indicators by **exact optimal partitioning**: dynamic programming minimises
+  ``sum over segments of the Bernoulli negative log-likelihood at the segment's MLE +
+  penalty * (number of change points)`` over every partition whose segments have at least
+  ``min_segment`` utterances (default 5). ``penalty`` defaults to ``1.5 * ln(n)`` (``n``:
+  utterances with that particle), BIC-like (BIC's ``ln n`` per change point, for its two
+  parameters, location and new rate, times 1.5): on 300 simulated constant sequences of
+  20-200 utterances it finds a spurious change in at most ~4 % (against ~15 % at
+  ``1.0 * ln n``), and it finds a 0.05 -> 0.5 jump half-way in 100 utterances > 99 % of
+  the time. A sequence shorter than ``2 * min_segment`` is one stage. Ties between equal
+  costs go to the smallest candidate start (the longer last segment).
+* :func:`tightening` (Sec. III-C): within one session and one situation (label, particle,
+  robot motion, robot speech), taken in turn order, every run of ``+`` rewards followed
+  directly by a run of ``-`` rewards (of at least ``min_plus`` and ``min_minus`` rewards)
+  is one tightening, listed with the first and last ``+`` turns and the first ``-`` turn.
+* :func:`durations` groups sessions by answered turns: ``short`` below ``short_below``
+  (default 30), ``long`` from ``long_from`` (default 90), else ``middle``. The defaults
+  separate the paper's Experiment 2 groups (short < 22, middle 32-68, long 94-105); use
+  55 / 99 for Experiment 1's two groups.
+
+Modules: :mod:`~dalog.analysis.turns` (the per-turn table), :mod:`~dalog.analysis.tables`
+(Tables I and II, durations), :mod:`~dalog.analysis.curves` (learning curves, turns to
+criterion), :mod:`~dalog.analysis.stages` (change points),
+:mod:`~dalog.analysis.scaffolding` (Fig. 3 walk, tightening), :mod:`~dalog.analysis.report`
+(all tables at once, markdown); every public name is importable from ``dalog.analysis``.
+"""
+
+from __future__ import annotations
+
+from dalog.analysis._base import (
+    BOOL,
+    DEFAULT_LONG_FROM,
+    DEFAULT_MIN_SEGMENT,
+    DEFAULT_PARTICLES,
+    DEFAULT_PENALTY_SCALE,
+    DEFAULT_SHORT_BELOW,
+    DEFAULT_THRESHOLD,
+    FLOAT,
+    INT,
+    SESSION_KEYS,
+    STR,
+    Frame,
+    Tables,
+    of_learner,
+    particles_of,
+    sessions,
+    state_sort_key,
+)
+from dalog.analysis.curves import (
+    CORRECT_RESPONSES,
+    CRITERION_SCHEMA,
+    CURVE_SCHEMA,
+    curves,
+    turns_to_criterion,
+)
+from dalog.analysis.report import all_tables, concat_frames, to_markdown
+from dalog.analysis.scaffolding import TIGHTENING_SCHEMA, WALK_SCHEMA, tightening, yes_no_walk
+from dalog.analysis.stages import (
+    STAGE_SCHEMA,
+    change_points,
+    change_points_batch,
+    segment_cost,
+    stages,
+)
+from dalog.analysis.tables import (
+    KEY_ACTIONS,
+    OUTCOME_SCHEMA,
+    durations,
+    outcome_table,
+    outcomes,
+    utterance_table,
+)
+from dalog.analysis.turns import TURN_SCHEMA, turns, with_turns
+
+__all__ = [
+    "BOOL", "CORRECT_RESPONSES", "CRITERION_SCHEMA", "CURVE_SCHEMA", "DEFAULT_LONG_FROM",
+    "DEFAULT_MIN_SEGMENT", "DEFAULT_PARTICLES", "DEFAULT_PENALTY_SCALE", "DEFAULT_SHORT_BELOW",
+    "DEFAULT_THRESHOLD", "FLOAT", "INT", "KEY_ACTIONS", "OUTCOME_SCHEMA", "SESSION_KEYS",
+    "STAGE_SCHEMA", "STR", "TIGHTENING_SCHEMA", "TURN_SCHEMA", "WALK_SCHEMA", "Frame",
+    "Tables", "all_tables", "change_points", "change_points_batch", "concat_frames",
+    "curves", "durations", "of_learner", "outcome_table", "outcomes", "particles_of",
+    "segment_cost", "sessions", "stages", "state_sort_key", "tightening", "to_markdown",
+    "turns", "turns_to_criterion", "utterance_table", "with_turns", "yes_no_walk",
+]

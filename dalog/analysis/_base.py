@@ -1,0 +1,123 @@
+"""Shared pieces of the analysis: frame types, dtypes, defaults, sessions, particles,
+state order and the splits (see :mod:`dalog.analysis` for the decisions)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Final
+
+import polars as pl
+
+Frame = pl.DataFrame | pl.LazyFrame
+Tables = Mapping[str, Frame]
+
+STR: Final = pl.String()
+INT: Final = pl.Int64()
+FLOAT: Final = pl.Float64()
+BOOL: Final = pl.Boolean()
+
+SESSION_KEYS: Final = ("file", "participant", "learner")
+
+DEFAULT_PARTICLES: Final = ("yo", "ne", "ka")
+DEFAULT_THRESHOLD: Final = 0.9
+DEFAULT_MIN_SEGMENT: Final = 5
+DEFAULT_PENALTY_SCALE: Final = 1.5
+DEFAULT_SHORT_BELOW: Final = 30
+DEFAULT_LONG_FROM: Final = 90
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _frame(tables: Tables, kind: str, cols: Mapping[str, pl.DataType]) -> pl.LazyFrame:
+    """``tables[kind]`` as a lazy frame with exactly ``cols`` (missing ones null)."""
+    t = tables.get(kind)
+    if t is None:
+        return pl.LazyFrame(schema=dict(cols))
+    lf = t.lazy()
+    have = set(lf.collect_schema().names())
+    return lf.select([pl.col(c).cast(dt) if c in have else pl.lit(None, dtype=dt).alias(c)
+                      for c, dt in cols.items()])
+
+
+def _session_cols(extra: Mapping[str, pl.DataType] | None = None) -> dict[str, pl.DataType]:
+    return {"file": STR, "participant": STR, "learner": STR, **(extra or {})}
+
+
+def sessions(tables: Tables) -> pl.DataFrame:
+    """Every session the tables know (``file``, ``participant``, ``learner``), by file."""
+    if "_sessions" in tables:
+        return tables["_sessions"].lazy().collect()
+    kinds = ("session_start", "perception", "utterance", "reward", "session_end")
+    parts = [_frame(tables, k, _session_cols()) for k in kinds if k in tables]
+    if not parts:
+        return pl.DataFrame(schema=_session_cols())
+    return (pl.concat(parts).unique(subset="file", keep="first", maintain_order=True)
+            .sort("file").collect())
+
+
+def of_learner(tables: Tables, learner: str) -> dict[str, pl.LazyFrame]:
+    """The sessions of one learner only (every table filtered on ``learner``)."""
+    return {k: v.lazy().filter(pl.col("learner") == learner)
+            for k, v in tables.items() if not k.startswith("_")}
+
+
+def particles_of(tables: Tables) -> list[str]:
+    """The particles of the sessions' worlds in world order, then any other heard."""
+    if "_particles" in tables:
+        return tables["_particles"].lazy().collect().to_series().to_list()
+    out: list[str] = []
+    start = tables.get("session_start")
+    if start is not None and "world.particles" in start.lazy().collect_schema().names():
+        lists = start.lazy().select("world.particles").collect().to_series().to_list()
+        for ps in lists:
+            for p in ps or []:
+                if p not in out:
+                    out.append(p)
+    heard = _frame(tables, "utterance", {"particle": STR}).unique(maintain_order=True)
+    for p in heard.collect().to_series().drop_nulls().to_list():
+        if p not in out:
+            out.append(p)
+    return out or list(DEFAULT_PARTICLES)
+
+
+def state_sort_key(state: str, particles: Sequence[str]) -> tuple[int, int, str]:
+    """Sort key of a state key: particle order, then parent, ``_yes``, ``_no``."""
+    head, _, tail = state.partition("_")
+    i = particles.index(head) if head in particles else len(particles)
+    return (i, {"": 0, "yes": 1, "no": 2}.get(tail, 3), state)
+
+
+def _session_order(df: pl.DataFrame, *rest: str) -> pl.DataFrame:
+    return df.sort(["participant", "file", *rest], nulls_last=True)
+
+
+def _splits(tables: Tables) -> pl.LazyFrame:
+    """Frozen parents: (file, block, state, split_turn)."""
+    return (_frame(tables, "state_split", {"file": STR, "block": STR, "parent": STR,
+                                           "turn": INT})
+            .group_by("file", "block", "parent").agg(pl.col("turn").min().alias("split_turn"))
+            .rename({"parent": "state"}))
+
+
+
+def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.DataFrame:
+    """Sort by participant, file, then ``keys`` where ``"_s"`` stands for state order."""
+    if df.is_empty():
+        return df
+    order = {s: i for i, s in enumerate(sorted(set(df["state"].to_list()),
+                                               key=lambda s: state_sort_key(s, particles)))}
+    return (df.with_columns(pl.col("state").replace_strict(order, return_dtype=INT)
+                            .alias("_s"))
+            .pipe(_session_order, *keys).drop("_s"))
+
+
+
+def _particle_order(df: pl.DataFrame, particles: Sequence[str], *rest: str) -> pl.DataFrame:
+    order = {p: i for i, p in enumerate(particles)}
+    extra = {p: len(order) + i for i, p in enumerate(sorted(
+        set(df["particle"].drop_nulls().to_list()) - set(order)))}
+    return (df.with_columns(pl.col("particle").replace_strict(order | extra, default=None,
+                                                              return_dtype=INT).alias("_o"))
+            .pipe(_session_order, "_o", *rest).drop("_o"))
+

@@ -1,0 +1,196 @@
+"""Table I (utterances per particle and label), durations and Table II (key action
+probabilities), per session."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Final
+
+import polars as pl
+
+from dalog.analysis._base import (
+    DEFAULT_LONG_FROM,
+    DEFAULT_SHORT_BELOW,
+    FLOAT,
+    INT,
+    SESSION_KEYS,
+    STR,
+    Tables,
+    _session_order,
+    _sort_states,
+    _splits,
+    particles_of,
+    sessions,
+    state_sort_key,
+)
+from dalog.analysis.qtables import _WIDE_KEYS, _state_action, _wide
+from dalog.analysis.turns import _turns_of
+
+KEY_ACTIONS: Final[Mapping[str, tuple[tuple[str, str | None, str], ...]]] = {
+    "switching": (("process", "yo", "memorize"), ("speech", "yo", "none"),
+                  ("process", "ne", "recall"), ("speech", "ne", "nee"),
+                  ("process", "ka", "recall"), ("speech", "ka", "none")),
+    "stepwise": (("motion", None, "nod"), ("motion", None, "shake"),
+                 ("motion", None, "none"), ("speech", None, "nee")),
+}
+
+#: The correct response of each state: learner -> block -> state -> action; ``"*"`` is
+#: the block's default. Stepwise motion: nod to every unsplit particle and to Yes-states,
+#: shake to No-states (the paper states ka_yes/ka_no; yo/ne alike is this table's choice).
+
+
+
+def utterance_table(tables: Tables, *, particles: Sequence[str] | None = None
+                    ) -> pl.DataFrame:
+    """Table I: per session, answered ``turns`` and ``<particle>_yes``/``_no`` counts.
+
+    Every session appears (zeros when it has no answered turn); sorted by participant.
+    """
+    ps = list(particles) if particles is not None else particles_of(tables)
+    names = [f"{p}_{lab}" for p in ps for lab in ("yes", "no")]
+    counts = (_turns_of(tables)
+              .group_by("file")
+              .agg(pl.len().cast(INT).alias("turns"),
+                   *[((pl.col("particle") == p) & (pl.col("label") == lab)).sum()
+                     .cast(INT).alias(f"{p}_{lab}")
+                     for p in ps for lab in ("yes", "no")])
+              .collect())
+    out = (sessions(tables).join(counts, on="file", how="left")
+           .with_columns(pl.col("turns", *names).fill_null(0)))
+    return _session_order(out)
+
+
+def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,
+              long_from: int = DEFAULT_LONG_FROM) -> pl.DataFrame:
+    """Duration group of every session: ``turns`` (answered) and ``group``.
+
+    ``short``: turns < ``short_below``; ``long``: turns >= ``long_from``; else ``middle``.
+    """
+    counts = _turns_of(tables).group_by("file").agg(pl.len().cast(INT).alias("turns"))
+    out = (sessions(tables).lazy().join(counts, on="file", how="left")
+           .with_columns(pl.col("turns").fill_null(0))
+           .with_columns(group=pl.when(pl.col("turns") < short_below).then(pl.lit("short"))
+                         .when(pl.col("turns") >= long_from).then(pl.lit("long"))
+                         .otherwise(pl.lit("middle")))
+           .collect())
+    return _session_order(out)
+
+
+
+def _key_frame(key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
+               ) -> pl.LazyFrame:
+    rows = [(lrn, b, s, a, i) for lrn, spec in key_actions.items()
+            for i, (b, s, a) in enumerate(spec)]
+    return pl.LazyFrame(rows, schema={"learner": STR, "block": STR, "key_state": STR,
+                                      "action": STR, "key_order": INT}, orient="row")
+
+
+OUTCOME_SCHEMA: Final[dict[str, pl.DataType]] = {
+    "file": STR, "participant": STR, "learner": STR, "turns": INT, "at_turn": INT,
+    "block": STR, "state": STR, "action": STR, "p": FLOAT,
+}
+
+
+def outcomes(tables: Tables, *, at_turn: int | None = None,
+             key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]] = KEY_ACTIONS
+             ) -> pl.DataFrame:
+    """Selection probabilities of each learner's key actions at the end (or ``at_turn``).
+
+    Tidy: one row per session, block, state and key action, from each block's last
+    snapshot at a turn <= ``at_turn`` (``at_turn`` is that snapshot's turn; ``turns`` the
+    session's answered turns). States frozen by a split are left out.
+    """
+    wide, pcols = _wide(tables)
+    actions = {a for spec in key_actions.values() for _, _, a in spec}
+    cols = [c for c in pcols if _state_action(c)[1] in actions]
+    if at_turn is not None:
+        wide = wide.filter(pl.col("turn") <= at_turn)
+    last = (wide.select(*_WIDE_KEYS, *cols)
+            .filter(pl.col("seq") == pl.col("seq").max().over("file", "block"))
+            .collect())
+    names = {c: _state_action(c) for c in cols}
+    snap = (last.unpivot(index=list(_WIDE_KEYS), on=cols, variable_name="_c",
+                         value_name="p")
+            .with_columns(pl.col("p").cast(FLOAT), pl.col("_c").cast(STR))
+            .drop_nulls("p")
+            .with_columns(state=pl.col("_c").replace_strict({c: v[0] for c, v in names.items()},
+                                                            return_dtype=STR),
+                          action=pl.col("_c").replace_strict({c: v[1] for c, v in names.items()},
+                                                             return_dtype=STR))
+            .lazy())
+    keyed = (snap.join(_key_frame(key_actions), on=["learner", "block", "action"],
+                       how="inner")
+             .filter(pl.col("key_state").is_null() | (pl.col("key_state") == pl.col("state")))
+             .join(_splits(tables), on=["file", "block", "state"], how="left")
+             .filter(pl.col("split_turn").is_null() | (pl.col("split_turn") > pl.col("turn"))))
+    counts = _turns_of(tables).group_by("file").agg(pl.len().cast(INT).alias("turns"))
+    out = (keyed.join(counts, on="file", how="left")
+           .with_columns(pl.col("turns").fill_null(0), at_turn=pl.col("turn"))
+           .select(*OUTCOME_SCHEMA, "key_order")
+           .collect())
+    return _sort_states(out, particles_of(tables), "_s", "key_order").drop("key_order")
+
+
+def _column_names(key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
+                  ) -> dict[tuple[str, str, str], bool]:
+    """(learner, block, action) -> whether its wide column needs the block in its name."""
+    out: dict[tuple[str, str, str], bool] = {}
+    for lrn, spec in key_actions.items():
+        for b, s, a in spec:
+            clash = any(b2 != b and a2 == a and (s is None or s2 is None or s2 == s)
+                        for b2, s2, a2 in spec)
+            out[(lrn, b, a)] = clash
+    return out
+
+
+def outcome_table(tables: Tables, *, at_turn: int | None = None,
+                  key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
+                  = KEY_ACTIONS, by_state: bool = False) -> pl.DataFrame:
+    """Table II: one row per session, one column per key (state, action) probability.
+
+    Columns are ``<state>.<action>`` (``<state>.<block>.<action>`` where the same action
+    of two blocks could meet in one state), in particle order (parents before their
+    ``_yes``/``_no``) and key-action order; ``at_turn`` is the latest snapshot turn used.
+    Sessions without snapshots have nulls. ``by_state``: one row per session and state
+    instead, one column per key action (``<action>``, or ``<block>.<action>``), which
+    stays narrow for the stepwise learner's many split states.
+    """
+    long = outcomes(tables, at_turn=at_turn, key_actions=key_actions)
+    needs_block = _column_names(key_actions)
+    ps = particles_of(tables)
+    names: list[tuple[str, str, str, str, str]] = []
+    sort_key: dict[str, tuple[int, ...]] = {}
+    for lrn, b, st, a in long.select("learner", "block", "state", "action").unique(
+            maintain_order=True).iter_rows():
+        spec = key_actions.get(lrn, ())
+        k = next((i for i, (b2, s2, a2) in enumerate(spec)
+                  if b2 == b and a2 == a and s2 in (None, st)), len(spec))
+        action = f"{b}.{a}" if needs_block.get((lrn, b, a), False) else a
+        col = action if by_state else f"{st}.{action}"
+        names.append((lrn, b, st, a, col))
+        key = (k,) if by_state else (*state_sort_key(st, ps)[:2], k)
+        sort_key[col] = min(sort_key.get(col, key), key)
+    order = sorted(sort_key, key=lambda c: (sort_key[c], c))
+    base = (sessions(tables).join(durations(tables).select("file", "turns"), on="file",
+                                  how="left"))
+    if long.is_empty():
+        empty = base.with_columns(at_turn=pl.lit(None, dtype=INT))
+        if by_state:
+            empty = empty.with_columns(state=pl.lit(None, dtype=STR))
+        return _session_order(empty)
+    name_frame = pl.DataFrame(names, schema={"learner": STR, "block": STR, "state": STR,
+                                             "action": STR, "column": STR}, orient="row")
+    long = long.join(name_frame, on=["learner", "block", "state", "action"], how="left")
+    at = long.group_by("file").agg(pl.col("at_turn").max())
+    if not by_state:
+        wide = long.pivot(on="column", index="file", values="p")
+        out = (base.join(at, on="file", how="left").join(wide, on="file", how="left")
+               .select(*SESSION_KEYS, "turns", "at_turn", *order))
+        return _session_order(out)
+    wide = long.pivot(on="column", index=["file", "state"], values="p")
+    out = (base.join(at, on="file", how="left").join(wide, on="file", how="left")
+           .select(*SESSION_KEYS, "turns", "at_turn", "state", *order))
+    return _sort_states(out.filter(pl.col("state").is_not_null()), ps, "_s").vstack(
+        out.filter(pl.col("state").is_null()))
+
+
