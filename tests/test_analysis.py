@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from collections.abc import Sequence
@@ -74,9 +75,10 @@ class Stream:
     def turn(self, t: int, obj: str, word: str, particle: str, label: str, motion: str,
              speech: str, reward: int | None, *, correct_utterance: tuple[str, str] | None
              = None, correct_object: tuple[str, str] | None = None,
-             split: str | None = None) -> None:
+             split: str | None = None, undone: tuple[int, str | None] | None = None) -> None:
         """One turn. ``correct_*`` = (what was first perceived/heard, its label): the
-        turn starts with it and an operator correction sets (obj/word, label)."""
+        turn starts with it and an operator correction sets (obj/word, label).
+        ``undone`` = (value, split) of a mis-keyed reward given first and then undone."""
         first_obj = correct_object[0] if correct_object else obj
         first_word = correct_utterance[0] if correct_utterance else word
         first_label = (correct_utterance or correct_object or (None, label))[1]
@@ -95,8 +97,18 @@ class Stream:
                                    label=label))  # type: ignore[arg-type]
         states = self.decide(t, obj, word, particle, motion, speech, label,
                              attempt=int(corrected))
-        if reward is None:
-            return
+        if undone is not None:
+            saved = copy.deepcopy((self.q, self.split))
+            undone_seq = self.seq
+            self.reward(t, states, motion, speech, *undone)
+            self.add(ev.Undo(seq=self.seq, turn=t, undone_seq=undone_seq))
+            self.q, self.split = saved
+            self.snapshots(t)
+        if reward is not None:
+            self.reward(t, states, motion, speech, reward, split)
+
+    def reward(self, t: int, states: dict[str, str], motion: str, speech: str, reward: int,
+               split: str | None) -> None:
         self.add(ev.Reward(seq=self.seq, turn=t, value=reward, judged_turn=t))  # type: ignore[arg-type]
         for b, chosen in (("motion", motion), ("speech", speech)):
             row = self.q[b][states[b]]
@@ -108,6 +120,9 @@ class Stream:
             for child in ("yes", "no"):
                 self.q["motion"][f"{split}_{child}"] = dict(self.q["motion"][split])
             self.split["motion"].add(split)
+        self.snapshots(t)
+
+    def snapshots(self, t: int) -> None:
         for b, acts in ACTIONS.items():
             snap = {}
             for s, row in self.q[b].items():
@@ -163,6 +178,25 @@ def short_session(participant: str = "p1") -> Stream:
         s.turn(t, obj, word, part, lab, motion, speech, r, **kw)  # type: ignore[arg-type]
     # Turn 24 is begun but never rewarded (the person stopped): not an answered turn.
     s.turn(24, "apple", "apple", "yo", "yes", "nod", "none", None)
+    s.end(24)
+    return s
+
+
+def short_session_with_undos() -> Stream:
+    """The short session with three mis-keyed rewards, each undone: turn 5 (- then +),
+    turn 14 (+ with a split of yo, then the recorded - with the split of ka) and turn 24
+    (+, undone, then the person stopped: still not an answered turn)."""
+    s = Stream("p1")
+    for t, obj, word, part, lab, motion, speech, r in SHORT:
+        kw: dict[str, object] = {}
+        if t == 5:
+            kw = {"undone": (-r, None)}
+        if t == 14:
+            kw = {"correct_object": ("apple", "yes"), "split": "ka", "undone": (1, "yo")}
+        if t == 20:
+            kw = {"correct_utterance": ("apple", "yes")}
+        s.turn(t, obj, word, part, lab, motion, speech, r, **kw)  # type: ignore[arg-type]
+    s.turn(24, "apple", "apple", "yo", "yes", "nod", "none", None, undone=(1, None))
     s.end(24)
     return s
 
@@ -549,3 +583,30 @@ def test_of_learner_keeps_one_learners_sessions(short: dict) -> None:
     tabs = concat_tables([short, *other_sessions()])
     assert an.utterance_table(an.of_learner(tabs, "switching"))["file"].to_list() == \
         ["b.mcap"]
+
+
+@pytest.mark.parametrize("name", FUNCS)
+def test_undone_rewards_do_not_count(name: str, short: dict) -> None:
+    # Every analysis of a session whose mis-keyed rewards were undone equals that of the
+    # session without them: the undone rewards, their snapshots and split, and the
+    # restored snapshots after each Undo are all left out.
+    undos = short_session_with_undos()
+    assert sum(isinstance(e, ev.Undo) for e, _ in undos.events) == 3
+    with_undos = undos.tables("short.mcap")
+    assert with_undos["reward"].height == short["reward"].height + 3
+    got, want = FUNCS[name](with_undos), FUNCS[name](short)
+    if name == "curves":
+        key = ["block", "state", "action", "turn"]
+        got, want = got.sort(key), want.sort(key)
+    assert_frame_equal(got, want)
+
+
+def test_an_undone_reward_is_not_an_answered_turn() -> None:
+    s = Stream()
+    s.turn(1, "apple", "apple", "yo", "yes", "nod", "none", 1)
+    s.turn(2, "apple", "apple", "ne", "yes", "nod", "nee", None, undone=(-1, None))
+    s.end(2)
+    tabs = s.tables("u.mcap")
+    assert an.turns(tabs)["turn"].to_list() == [1]
+    assert an.utterance_table(tabs).select("turns", "ne_yes").row(0) == (1, 0)
+    assert set(an.curves(tabs)["turn"]) == {1}

@@ -10,6 +10,10 @@ Decisions (written down here, relied on by ``dalog table`` and ``analysis/``):
 * **Answered turn**: a turn with a Reward (``judged_turn``). Turns never rewarded are left
   out everywhere; a session without rewards has no rows in per-turn frames and a row of
   zeros (counts) or nulls (probabilities) in per-session frames.
+* **Undone rewards** do not count: a Reward taken back by an Undo, the events derived
+  from it and the snapshots of the restored tables are left out everywhere
+  (:func:`~dalog.analysis._base.kept`); a turn whose only rewards were undone is not
+  answered.
 * **Inputs after corrections**: a turn's object is the last one set by its Perception or
   a Correction (by ``seq``); word and particle likewise from the Utterance and
   Corrections; its ``label`` is the last non-null label of the Utterance and the turn's

@@ -29,12 +29,17 @@ DEFAULT_LONG_FROM: Final = 90
 # --------------------------------------------------------------------------- helpers
 
 
+#: The events a Reward causes (with the Reward itself): an Undo takes them back.
+REWARD_KINDS: Final = ("reward", "q_snapshot", "q_values", "state_split", "policy_change")
+
+
 def _frame(tables: Tables, kind: str, cols: Mapping[str, pl.DataType]) -> pl.LazyFrame:
-    """``tables[kind]`` as a lazy frame with exactly ``cols`` (missing ones null)."""
+    """``tables[kind]`` as a lazy frame with exactly ``cols`` (missing ones null), without
+    what an Undo took back (:func:`kept`)."""
     t = tables.get(kind)
     if t is None:
         return pl.LazyFrame(schema=dict(cols))
-    lf = t.lazy()
+    lf = kept(tables, kind, t.lazy())
     have = set(lf.collect_schema().names())
     return lf.select([pl.col(c).cast(dt) if c in have else pl.lit(None, dtype=dt).alias(c)
                       for c, dt in cols.items()])
@@ -121,3 +126,38 @@ def _particle_order(df: pl.DataFrame, particles: Sequence[str], *rest: str) -> p
                                                               return_dtype=INT).alias("_o"))
             .pipe(_session_order, "_o", *rest).drop("_o"))
 
+
+
+def kept(tables: Tables, kind: str, lf: pl.LazyFrame) -> pl.LazyFrame:
+    """The rows of ``lf`` (the table ``kind`` of ``tables``) that an Undo did not take back.
+
+    An Undo (CONTRACTS.md) takes back one Reward (``undone_seq``) and everything derived
+    from it; the learner's restored tables follow it as QSnapshots of the same turn. So at
+    a turn with an Undo, a reward-caused row (:data:`REWARD_KINDS`) is kept only if it is
+    the turn's kept Reward (one not undone) or came after it; a turn whose every reward
+    was undone keeps none. Other turns and other kinds are as recorded.
+    """
+    undo = tables.get("undo")
+    if kind not in REWARD_KINDS or undo is None:
+        return lf
+    cols = {"file": STR, "turn": INT, "seq": INT, "undone_seq": INT}
+    reward = tables.get("reward")
+    undone = undo.lazy().select([pl.col(c).cast(cols[c]) for c in ("file", "undone_seq")])
+    if reward is None:  # the undone rewards' turns are the undos' own
+        touched = undo.lazy().select(pl.col("file").cast(STR), pl.col("turn").cast(INT))
+        kept_seq = touched.unique().with_columns(_kept=pl.lit(None, dtype=INT))
+    else:
+        rewards = reward.lazy().select([pl.col(c).cast(cols[c]) for c in ("file", "turn",
+                                                                            "seq")])
+        is_undone = rewards.join(undone, left_on=["file", "seq"],
+                                 right_on=["file", "undone_seq"], how="semi")
+        kept_seq = (is_undone.select("file", "turn").unique()
+                    .join(rewards.join(undone, left_on=["file", "seq"],
+                                       right_on=["file", "undone_seq"], how="anti"),
+                          on=["file", "turn"], how="left")
+                    .group_by("file", "turn").agg(pl.col("seq").max().alias("_kept")))
+    return (lf.join(kept_seq.with_columns(_undo=pl.lit(True)), on=["file", "turn"],
+                    how="left", maintain_order="left")
+            .filter(pl.col("_undo").is_null()
+                    | (pl.col("_kept").is_not_null() & (pl.col("seq") >= pl.col("_kept"))))
+            .drop("_kept", "_undo"))

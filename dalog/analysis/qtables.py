@@ -8,7 +8,7 @@ from typing import Final
 
 import polars as pl
 
-from dalog.analysis._base import FLOAT, INT, STR, Tables, _frame, _session_cols
+from dalog.analysis._base import FLOAT, INT, STR, Tables, _frame, _session_cols, kept
 
 _TIDY_Q: Final[dict[str, pl.DataType]] = _session_cols(
     {"seq": INT, "turn": INT, "block": STR, "state": STR, "action": STR, "q": FLOAT,
@@ -31,7 +31,7 @@ def _q_values(tables: Tables) -> pl.LazyFrame:
     """The tidy Q table: ``q_values``, else unpivoted from the wide ``q_snapshot``."""
     if "q_values" in tables or "q_snapshot" not in tables:
         return _frame(tables, "q_values", _TIDY_Q)
-    snap = tables["q_snapshot"].lazy()
+    snap = kept(tables, "q_snapshot", tables["q_snapshot"].lazy())
     pcols = _p_columns(snap.collect_schema().names())
     keys = list(_WIDE_KEYS)
     if not pcols:
