@@ -244,16 +244,16 @@ def test_recover_of_a_finished_file_copies_it(tmp_path: Path) -> None:
 def test_recover_leaves_nothing_when_writing_fails(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fail: type[BaseException]) -> None:
     src = _crashed(tmp_path)
-    from dalog.mcap import writer as mcap_io
+    from dalog.mcap import writer
 
-    real: Callable[..., object] = mcap_io.RecordingWriter.write
+    real: Callable[..., object] = writer.RecordingWriter.write
 
     def failing(self: object, event: ev.Event, t: int) -> None:
         if event.seq == 3:
             raise fail
         real(self, event, t)
 
-    monkeypatch.setattr(mcap_io.RecordingWriter, "write", failing)
+    monkeypatch.setattr(writer.RecordingWriter, "write", failing)
     with pytest.raises(fail):
         recover(src, tmp_path / "out.mcap")
     assert sorted(os.listdir(tmp_path)) == ["crashed.mcap"]

@@ -24,13 +24,13 @@ from dalog.mcap import (
     EventValidationError,
     RecordingWriter,
     UnfinishedRecordingWarning,
+    limits,
     open_recording,
     read_events,
     recover,
     session_start,
     write_recording,
 )
-from dalog.mcap import limits
 from dalog.mcap import records as r
 
 from mcap_live_writer import groups
@@ -272,22 +272,23 @@ def _read(data: bytes) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
 
 
 def test_every_flipped_byte_of_a_closed_live_file_is_an_error() -> None:
-    """Chunk CRCs, the data section CRC and the summary CRC cover every byte: flipping any
-    one bit of any byte is a one-line FileFormatError, never a changed value."""
+    """Chunk CRCs, the data section CRC and the summary CRC cover every byte: flipping a
+    bit of any byte (each bit position in turn) is a one-line FileFormatError, never a
+    changed value."""
     data, _ = _live_bytes(6, close=True)
     original = [e for g in groups(7, 10)[:6] for e, _ in g]
     assert _read(data) == (original, [])
     accepted = []
     for pos in range(len(data)):
-        for bit in (0x01, 0x80):
-            flipped = bytearray(data)
-            flipped[pos] ^= bit
-            try:
-                _read(bytes(flipped))
-            except FileFormatError as exc:
-                assert "\n" not in str(exc)
-            else:
-                accepted.append((pos, bit))
+        bit = 0x80 >> (pos % 8)
+        flipped = bytearray(data)
+        flipped[pos] ^= bit
+        try:
+            _read(bytes(flipped))
+        except FileFormatError as exc:
+            assert "\n" not in str(exc)
+        else:
+            accepted.append((pos, bit))
     assert accepted == []
 
 

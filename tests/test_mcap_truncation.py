@@ -17,7 +17,7 @@ from mcap.records import Message as McapMessage
 from mcap.stream_reader import breakup_chunk
 
 from dalog import events as ev
-from dalog import mcap as mcap_io
+from dalog import mcap as dalog_mcap
 from dalog.errors import FileFormatError
 from dalog.mcap import RecordingWriter, UnfinishedRecordingWarning, open_recording
 from dalog.mcap import writer as writer_module
@@ -46,7 +46,7 @@ def _stream(n: int) -> list[tuple[ev.Event, int]]:
 def _read(data: bytes) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        got = list(mcap_io.read_events(io.BytesIO(data)))
+        got = list(dalog_mcap.read_events(io.BytesIO(data)))
     return got, list(caught)
 
 
@@ -95,7 +95,7 @@ def test_bulk_file_cut_at_every_byte(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", 600)
     stream = _stream(12)
     buf = io.BytesIO()
-    mcap_io.write_recording(buf, stream, mode="bulk")
+    dalog_mcap.write_recording(buf, stream, mode="bulk")
     data = buf.getvalue()
     summary = make_reader(io.BytesIO(data)).get_summary()
     assert summary is not None and len(summary.chunk_indexes) >= 3
@@ -121,7 +121,7 @@ def test_bulk_file_cut_at_every_byte(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_any_stream_cut_anywhere_reads_as_a_prefix(
         mode: str, stream: list[tuple[ev.Event, int]], fraction: float) -> None:
     buf = io.BytesIO()
-    mcap_io.write_recording(buf, stream, mode=mode)  # type: ignore[arg-type]
+    dalog_mcap.write_recording(buf, stream, mode=mode)  # type: ignore[arg-type]
     data = buf.getvalue()
     _check_cut(data, round(fraction * len(data)), [e for e, _ in stream])
 
@@ -129,13 +129,13 @@ def test_any_stream_cut_anywhere_reads_as_a_prefix(
 def test_unfinished_file_on_disk_names_the_file_and_warns_once(tmp_path: Path) -> None:
     stream = _stream(5)
     buf = io.BytesIO()
-    mcap_io.write_recording(buf, stream, mode="durable")
+    dalog_mcap.write_recording(buf, stream, mode="durable")
     path = tmp_path / "cut.mcap"
     path.write_bytes(buf.getvalue()[:-100])
     rec = open_recording(path)
     assert not rec.finished and rec.trailing_bytes > 0
     with pytest.warns(UnfinishedRecordingWarning) as caught:
-        got = list(mcap_io.read_messages(path))
+        got = list(dalog_mcap.read_messages(path))
     assert len(caught) == 1
     assert str(path) in str(caught[0].message)
     assert [m.event for m in got] == [e for e, _ in stream]  # the footer is all that is lost

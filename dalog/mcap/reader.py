@@ -265,6 +265,8 @@ class Recording:
                 yield from reading.run()
             except Damaged as exc:
                 raise self._error(exc.what, exc.offset) from None
+            except r.Corrupt as exc:  # pragma: no cover - each parse names its record
+                raise self._error(str(exc)) from None
             self._done = (scanner.trailing, scanner.skipped)
             self.finished = bool(scanner.finished)
         if self.profile not in (None, PROFILE) and reading.count == 0:

@@ -239,10 +239,15 @@ class Scanner:
             raise Damaged(f"only {n} bytes, not a complete MCAP recording", None)
         raise Damaged("not an MCAP file (bad magic)", 0)
 
+    def _ends_with_magic(self) -> bool:
+        """A file that ends with the magic (beyond the leading one) was finished: a crash
+        never ends there, so damage before it is an error, not an unfinished tail."""
+        return self._last8 == r.MAGIC and self._base + len(self._buf) > 8
+
     def _stop(self, at: int) -> None:
         """The stream ended at ``at`` without a footer."""
-        if self.finished:
-            raise Damaged("the file ends without its footer", at)
+        if self.finished or self._ends_with_magic():
+            raise Damaged("the file ends without a valid footer", at)
         self.finished = False
         self.trailing, self.end = len(self._buf) - self._pos, at
 
@@ -261,7 +266,7 @@ class Scanner:
             if not hits:  # nothing in the buffer: read on (or the end: trailing bytes)
                 self._pos = len(buf)
                 if not self._fill(1):
-                    if self._last8 == r.MAGIC:  # a crash never ends with the magic
+                    if self._ends_with_magic():
                         raise Damaged(f"{what} (in a finished file)", at)
                     self.finished = False
                     self.end = at
@@ -297,9 +302,16 @@ class Scanner:
 
     # ---- the end of the data and the summary
 
+    @staticmethod
+    def _parse(op: int, buf: bytes, body: int, end: int, at: int) -> r.Record:
+        try:
+            return r.parse(op, buf, body, end)
+        except r.Corrupt as exc:
+            raise Damaged(f"bad {r.NAMES[op]}: {exc}", at) from None
+
     def _data_end(self, buf: bytes, body: int, end: int, at: int) -> None:
         self._advance_crc(at)
-        record = r.parse(r.OP_DATA_END, buf, body, end)
+        record = self._parse(r.OP_DATA_END, buf, body, end, at)
         assert isinstance(record, r.DataEnd)
         if self._crc_on and record.data_section_crc not in (0, self._crc):
             raise Damaged("data section CRC mismatch (the file was changed after it was "
@@ -310,7 +322,7 @@ class Scanner:
         if self.skipped:
             start, stop = self.skipped[0]
             raise Damaged(f"damaged bytes {start}-{stop} in a finished file", start)
-        record = r.parse(r.OP_FOOTER, buf, body, end)
+        record = self._parse(r.OP_FOOTER, buf, body, end, at)
         assert isinstance(record, r.Footer)
         self._advance_crc(self._base + body + 16)
         if self._crc_on and record.summary_crc not in (0, self._crc):
