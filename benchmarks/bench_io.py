@@ -1,21 +1,26 @@
-"""Benchmark of dalog's MCAP adapter against raw mcap on the same bytes.
+"""Benchmark of dalog's MCAP layer against mcap's own reader and writer doing the same job.
 
-Writes and reads a realistic recording of 200,000 events (per turn: perception, utterance,
-decision, reward and three Q snapshots; a session start and end) with
-:mod:`dalog.mcap`, and the same pre-encoded messages with raw ``mcap`` (no dalog types):
+The question it answers (issue 11): should dalog's record layer and writer be mcap's own
+(``mcap.stream_reader.StreamReader``, ``mcap.writer.Writer``) or dalog's? Each row runs
+the same job three ways in one process, alternately (so all see the same machine load):
 
-* bulk write:    RecordingWriter(mode="bulk").write  vs  Writer.add_message (zstd chunks)
-* durable write: RecordingWriter(mode="durable")     vs  unchunked add_message + flush()
-* read+decode:   read_events (typed, validated)      vs  make_reader(f).iter_messages(
-                                                         log_time_order=False), no decoding
+* **raw mcap**: mcap on pre-encoded bytes, no dalog types (the floor of mcap's own cost:
+  ``make_reader(f).iter_messages(log_time_order=False)`` without decoding; ``Writer``
+  ``add_message`` of encoded messages). BENCHMARKS.md's earlier ratios are against it;
+* **mcap doing dalog's job**: mcap's StreamReader (CRCs checked) with dalog's decoders
+  per channel; mcap's Writer (``enable_data_crcs``, zstd, every index) fed by dalog's
+  encoder and validator, ``flush()`` after each group for a live file;
+* **dalog**: ``read_events``; ``RecordingWriter.write`` (bulk) / ``write_group`` (live).
+
+Files: a stepwise-like session of 200,000 events (per turn: perception, utterance,
+decision, reward and three Q snapshots); written bulk (1 MiB zstd chunks), live (one zstd
+chunk per group) and as an old unchunked live file (dalog 0.1's layout). Workloads:
+``dalog table``'s per-file work (read, ``export.tables``, the outcomes table) and
+``dalog sweep``'s (read, ``compile_recording``, 100 parameter sets) on a simulated
+20,000-turn session, with each reader.
 
 Run: ``.venv/bin/python benchmarks/bench_io.py [--events N] [--repeat R] [--quick]``
-(``--quick``: 50,000 events, best of 3). Prints a markdown table: best of R runs, raw and
-dalog run alternately in the same process so that both see the same machine load.
-
-The bulk writer compresses each chunk on a worker thread (zstd and CRC release the GIL)
-while the next one is built, so on a machine with a free second core its compression is
-off the writing thread; raw mcap's Writer compresses inline.
+(``--quick``: 50,000 events, 4,000 turns, best of 3). Prints a markdown table.
 """
 
 from __future__ import annotations
@@ -24,28 +29,32 @@ import argparse
 import os
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
 from dalog import codec
 from dalog import events as ev
-from dalog.mcap import BULK_CHUNK_SIZE, RecordingWriter, read_events
+from dalog.mcap import BULK_CHUNK_SIZE, LIBRARY, PROFILE, RecordingWriter, read_events
+from dalog.mcap.decode import fast_decoder
+from dalog.mcap.validate import fast_validator
 
 OBJECTS = ("apple", "banana")
 WORDS = ("apple", "banana", "tasty")
 PARTICLES = ("yo", "ne", "ka")
 MOTIONS = ("nod", "shake", "tilt")
 SPEECH = ("yes", "no", "silence")
+Timed = tuple[ev.Event, int]
 
 
-def make_events(n: int) -> list[tuple[ev.Event, int]]:
+def make_events(n: int) -> list[Timed]:
     """A stepwise-learner-like session of about ``n`` events with their log times (ns)."""
     world = ev.World(name="paper", objects=OBJECTS, words=WORDS, particles=PARTICLES,
                      true_pairs=tuple(ev.Pair(o, w) for o in OBJECTS for w in (o, "tasty")))
-    out: list[tuple[ev.Event, int]] = []
+    out: list[Timed] = []
     seq = 0
     t = 1_700_000_000_000_000_000
 
@@ -95,18 +104,70 @@ def make_events(n: int) -> list[tuple[ev.Event, int]]:
     return out
 
 
-def _raw_write(path: Path, encoded: list[tuple[type[ev.Event], bytes, int]],
-               durable: bool) -> None:
-    with open(path, "wb") as f:
-        if durable:
-            w = Writer(f, use_chunking=False, compression=CompressionType.NONE,
-                       index_types=IndexType.ALL)
+def groups_of(events: list[Timed]) -> list[list[Timed]]:
+    """Each input with the events derived from it (what a live session writes at once)."""
+    out: list[list[Timed]] = []
+    for e, t in events:
+        if ev.is_input(e) or not out:
+            out.append([(e, t)])
         else:
-            w = Writer(f, chunk_size=BULK_CHUNK_SIZE, compression=CompressionType.ZSTD,
-                       index_types=IndexType.ALL)
-        w.start("dalog", "raw")
-        if durable:
-            w.flush()  # type: ignore[no-untyped-call]
+            out[-1].append((e, t))
+    return out
+
+
+# ------------------------------------------------------------------ mcap doing dalog's job
+
+
+def mcap_read_events(path: Path) -> Iterator[ev.Event]:
+    """dalog's typed events through mcap's StreamReader (CRCs checked) and dalog's
+    validating decoders, one per channel: mcap as dalog's record layer."""
+    schemas: dict[int, str] = {}
+    decoders: dict[int, Callable[[bytes], ev.Event]] = {}
+    with open(path, "rb") as f:
+        for record in StreamReader(f, validate_crcs=True).records:
+            kind = type(record).__name__
+            if kind == "Message":
+                yield decoders[record.channel_id](record.data)  # type: ignore[attr-defined]
+            elif kind == "Schema":
+                schemas[record.id] = record.name  # type: ignore[attr-defined]
+            elif kind == "Channel":
+                cls = codec.TYPES_BY_SCHEMA[schemas[record.schema_id]]  # type: ignore[attr-defined]
+                decoders[record.id] = fast_decoder(cls)  # type: ignore[attr-defined]
+
+
+def mcap_write(path: Path, grouped: list[list[Timed]], live: bool) -> None:
+    """dalog's events through dalog's encoder and validator into mcap's Writer: mcap as
+    dalog's writer (a live file: ``flush()``, which ends the chunk, after each group)."""
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=2**40 if live else BULK_CHUNK_SIZE,
+                   compression=CompressionType.ZSTD, index_types=IndexType.ALL,
+                   enable_data_crcs=True)
+        w.start(PROFILE, LIBRARY)
+        channels: dict[type[ev.Event], int] = {}
+        for group in grouped:
+            for event, t in group:
+                cls = type(event)
+                ch = channels.get(cls)
+                if ch is None:
+                    sid = w.register_schema(ev.schema_name(cls), "jsonschema",
+                                            codec.schema_bytes(cls))
+                    ch = channels[cls] = w.register_channel(ev.TOPICS[cls], "json", sid)
+                data = codec.encode(event)
+                fast_validator(cls)(data)
+                w.add_message(ch, t, data, t, event.seq & 0xFFFFFFFF)
+            if live:
+                w.flush()  # type: ignore[no-untyped-call]
+        w.finish()  # type: ignore[no-untyped-call]
+
+
+def raw_write(path: Path, encoded: list[tuple[type[ev.Event], bytes, int]],
+              chunked: bool) -> None:
+    """Pre-encoded messages into mcap's Writer (the floor of mcap's cost)."""
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=BULK_CHUNK_SIZE, use_chunking=chunked,
+                   compression=CompressionType.ZSTD if chunked else CompressionType.NONE,
+                   index_types=IndexType.ALL)
+        w.start(PROFILE, "raw")
         channels: dict[type[ev.Event], int] = {}
         for cls, data, t in encoded:
             ch = channels.get(cls)
@@ -115,81 +176,119 @@ def _raw_write(path: Path, encoded: list[tuple[type[ev.Event], bytes, int]],
                                         codec.schema_bytes(cls))
                 ch = channels[cls] = w.register_channel(ev.TOPICS[cls], "json", sid)
             w.add_message(ch, t, data, t, 0)
-            if durable:
+            if not chunked:
                 w.flush()  # type: ignore[no-untyped-call]
         w.finish()  # type: ignore[no-untyped-call]
 
 
-def _raw_read(path: Path) -> int:
-    n = 0
+def raw_read(path: Path) -> int:
     with open(path, "rb") as f:
-        for _ in make_reader(f).iter_messages(log_time_order=False):
-            n += 1
-    return n
+        return sum(1 for _ in make_reader(f).iter_messages(log_time_order=False))
 
 
-def _dalog_write(path: Path, events: list[tuple[ev.Event, int]], mode: str) -> None:
-    with RecordingWriter(path, mode="durable" if mode == "durable" else "bulk",
-                         overwrite=True) as w:
-        for event, t in events:
-            w.write(event, t)
+def dalog_write(path: Path, grouped: list[list[Timed]], live: bool) -> None:
+    with RecordingWriter(path, mode="durable" if live else "bulk", overwrite=True) as w:
+        if live:
+            for group in grouped:
+                w.write_group(group)
+        else:
+            for group in grouped:
+                for event, t in group:
+                    w.write(event, t)
 
 
-def _dalog_read(path: Path) -> int:
-    n = 0
-    for _ in read_events(path):
-        n += 1
-    return n
+def count(events: Iterator[ev.Event]) -> int:
+    return sum(1 for _ in events)
 
 
-def _best(raw: Callable[[], object], mine: Callable[[], object],
-          repeat: int) -> tuple[float, float]:
-    """Best times of raw and dalog, run alternately so that both see the same machine load."""
-    best = [float("inf"), float("inf")]
+# ------------------------------------------------------------------ workloads
+
+
+def table_work(events: Iterator[ev.Event], path: Path) -> int:
+    """``dalog table``'s per-file work: the export tables, then the outcomes table."""
+    from dalog import export
+    from dalog.commands.table import What, compute
+
+    with_times = ((e, 0) for e in events)
+    return compute(What.outcomes, export.tables(with_times, file=path.name)).height
+
+
+def sweep_work(events: Iterator[ev.Event], path: Path) -> int:
+    """``dalog sweep``'s per-file work: compile the recording, run 100 parameter sets."""
+    from dalog.learners.batch import compile_recording
+    from dalog.sweep import sweep_program
+
+    program = compile_recording(events)
+    grid = {"alpha": [0.05 * i for i in range(1, 11)], "tau": [0.1 * i for i in range(1, 11)]}
+    return sweep_program(path.name, program, grid).height
+
+
+def best(fns: list[Callable[[], object]], repeat: int) -> list[float]:
+    """Best time of each function, run alternately so that all see the same load."""
+    times = [float("inf")] * len(fns)
     for _ in range(repeat):
-        for i, fn in enumerate((raw, mine)):
+        for i, fn in enumerate(fns):
             t0 = time.perf_counter()
             fn()
-            best[i] = min(best[i], time.perf_counter() - t0)
-    return best[0], best[1]
+            times[i] = min(times[i], time.perf_counter() - t0)
+    return times
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--events", type=int, default=None, help="default 200,000")
+    parser.add_argument("--turns", type=int, default=None, help="workloads; default 20,000")
     parser.add_argument("--repeat", type=int, default=None, help="default 5")
-    parser.add_argument("--quick", action="store_true", help="50,000 events, best of 3")
+    parser.add_argument("--quick", action="store_true", help="smaller, best of 3")
     args = parser.parse_args()
-    if args.events is None:
-        args.events = 50_000 if args.quick else 200_000
-    if args.repeat is None:
-        args.repeat = 3 if args.quick else 5
-    events = make_events(args.events)
-    n = len(events)
+    n_events = args.events or (50_000 if args.quick else 200_000)
+    turns = args.turns or (4_000 if args.quick else 20_000)
+    repeat = args.repeat or (3 if args.quick else 5)
+    events = make_events(n_events)
+    grouped = groups_of(events)
     encoded = [(type(e), codec.encode(e), t) for e, t in events]
-    rows: list[tuple[str, float, float, str]] = []
+    n, g = len(events), len(grouped)
+    rows: list[tuple[str, float, float, float, str]] = []
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        for mode in ("bulk", "durable"):
-            raw_path, dalog_path = d / f"raw_{mode}.mcap", d / f"dalog_{mode}.mcap"
-            raw, mine = _best(
-                lambda: _raw_write(raw_path, encoded, mode == "durable"),  # noqa: B023
-                lambda: _dalog_write(dalog_path, events, mode),  # noqa: B023
-                args.repeat)
-            size = os.path.getsize(dalog_path)
-            rows.append((f"{mode} write ({size / 1e6:.1f} MB)", n / raw, n / mine,
-                         ">= 50,000 ev/s" if mode == "durable" else ">= 0.8x raw"))
-        for mode in ("bulk", "durable"):
-            path = d / f"dalog_{mode}.mcap"
-            assert _raw_read(path) == n and _dalog_read(path) == n
-            raw, mine = _best(lambda: _raw_read(path), lambda: _dalog_read(path),  # noqa: B023
-                              args.repeat)
-            rows.append((f"read+decode, {mode} file", n / raw, n / mine, ">= 0.8x raw"))
-    print(f"{n:,} events, best of {args.repeat}\n")
-    print("| operation | raw mcap (ev/s) | dalog (ev/s) | dalog/raw | target |")
-    print("|---|---:|---:|---:|---|")
-    for name, raw_rate, rate, target in rows:
-        print(f"| {name} | {raw_rate:,.0f} | {rate:,.0f} | {rate / raw_rate:.2f}x | {target} |")
+        for live in (False, True):
+            kind = "live" if live else "bulk"
+            raw_p, mcap_p, ours_p = d / f"raw_{kind}.mcap", d / f"m_{kind}.mcap", d / f"{kind}.mcap"
+            times = best([lambda: raw_write(raw_p, encoded, not live),  # noqa: B023
+                          lambda: mcap_write(mcap_p, grouped, live),  # noqa: B023
+                          lambda: dalog_write(ours_p, grouped, live)], repeat)  # noqa: B023
+            what = (f"live write, a chunk per group ({g:,} groups, "
+                    f"{os.path.getsize(ours_p) / 1e6:.1f} MB)" if live else
+                    f"bulk write ({os.path.getsize(ours_p) / 1e6:.1f} MB)")
+            rows.append((what, *(n / t for t in times), "ev/s"))
+        old = d / "raw_live.mcap"  # unchunked: what dalog 0.1 wrote live
+        for label, path in (("bulk file", d / "bulk.mcap"), ("live file", d / "live.mcap"),
+                            ("old unchunked live file", old)):
+            assert raw_read(path) == n == count(read_events(path)) == count(
+                mcap_read_events(path))
+            times = best([lambda: raw_read(path),  # noqa: B023
+                          lambda: count(mcap_read_events(path)),  # noqa: B023
+                          lambda: count(read_events(path))], repeat)  # noqa: B023
+            rows.append((f"read+decode, {label}", *(n / t for t in times), "ev/s"))
+        from dalog.mcap import write_recording
+        from dalog.simulate import simulate
+
+        session = d / "session.mcap"
+        write_recording(session, simulate("patient", "stepwise", seed=1, turns=turns))
+        for label, work in (("table", table_work), ("sweep, P = 100", sweep_work)):
+            times = best([lambda: raw_read(session),  # noqa: B023
+                          lambda: work(mcap_read_events(session), session),  # noqa: B023
+                          lambda: work(read_events(session), session)], repeat)  # noqa: B023
+            rows.append((f"workload: {label} ({turns:,} turns)", *(1 / t for t in times),
+                         "files/s"))
+    print(f"{n:,} events ({g:,} live groups), best of {repeat}\n")
+    print("| operation | raw mcap | mcap doing dalog's job | dalog | dalog / mcap's job "
+          "| dalog / raw | unit |")
+    print("|---|---:|---:|---:|---:|---:|---|")
+    for name, raw, theirs, ours, unit in rows:
+        fmt = ",.0f" if unit == "ev/s" else ".2f"
+        print(f"| {name} | {raw:{fmt}} | {theirs:{fmt}} | {ours:{fmt}} | "
+              f"**{ours / theirs:.2f}x** | {ours / raw:.2f}x | {unit} |")
 
 
 if __name__ == "__main__":

@@ -291,8 +291,7 @@ class _Reading:
         self.rec, self.scanner, self.full, self.skip = rec, scanner, full, skip
         self.schemas: dict[int, tuple[str, str]] = {}  # id -> name, encoding
         self.channels: dict[int, _Channel] = {}
-        self.count = 0
-        self.last_seq = -1
+        self.count = 0  # messages read, once the pass is over
         #: channels defined by top-level records (old unchunked files): where a damaged
         #: file may resynchronise on a message record
         self.top_channels: set[int] = set()
@@ -371,20 +370,23 @@ class _Reading:
         max_message = limits.MAX_MESSAGE_BYTES + 22
         known_only = scanner.known_only
 
+        last_seq = -1
+        count = 0
+
         def message(data: bytes, body: int, end: int, at: int, chunk: int | None
                     ) -> Message | ev.Event | RawMessage:
             """One message record (top level or in a chunk at byte ``chunk``)."""
-            if end - body < 22:
-                raise error("message record too short", at, chunk=chunk)
-            if end - body > max_message:
-                raise error(f"message of {end - body - 22} bytes (limit "
+            nonlocal last_seq, count
+            if not 22 <= end - body <= max_message:
+                raise error("message record too short" if end - body < 22 else
+                            f"message of {end - body - 22} bytes (limit "
                             f"{limits.MAX_MESSAGE_BYTES})", at, chunk=chunk)
             cid, _, log_time = unpack_msg(data, body)
             ch = channels.get(cid)
             if ch is None:
                 raise error(f"message on undefined channel {cid}", at, chunk=chunk)
             topic, decode, schema = ch
-            self.count += 1
+            count += 1
             if topic in skip:
                 return RawMessage(topic, log_time, data[body + 22:end], schema)
             try:
@@ -395,9 +397,9 @@ class _Reading:
                 raise error(f"message fails schema {schema}: {exc}", at, topic,
                             chunk) from None
             seq = event.seq
-            if seq <= self.last_seq:
-                raise error(f"seq {seq} after seq {self.last_seq}", at, topic, chunk)
-            self.last_seq = seq
+            if seq <= last_seq:
+                raise error(f"seq {seq} after seq {last_seq}", at, topic, chunk)
+            last_seq = seq
             return Message(event, topic, log_time) if full else event
 
         first = True
@@ -430,18 +432,19 @@ class _Reading:
             elif op in definitions:
                 self.define(op, buf, body, end, at, None)
             elif op == r.OP_STATISTICS:
-                self.statistics(buf, body, end, at)
+                self.statistics(buf, body, end, at, count)
+        self.count = count
 
-    def statistics(self, buf: bytes, body: int, end: int, at: int) -> None:
+    def statistics(self, buf: bytes, body: int, end: int, at: int, count: int) -> None:
         """The summary must count the messages the data holds."""
         try:
             stats = r.parse(r.OP_STATISTICS, buf, body, end)
         except r.Corrupt as exc:
             raise self.rec._error(f"bad Statistics: {exc}", at) from None
         assert isinstance(stats, r.Statistics)
-        if stats.message_count != self.count:
+        if stats.message_count != count:
             raise self.rec._error(f"the summary counts {stats.message_count} messages, the "
-                                  f"data holds {self.count}", at)
+                                  f"data holds {count}", at)
 
 
 def open_recording(source: Source) -> Recording:

@@ -190,30 +190,36 @@ class Scanner:
         if not self._fill(8) or self._buf[:8] != r.MAGIC:
             self._bad_magic()
         self._pos = 8
+        rec, known, limit = r.REC, r.KNOWN_OPCODES, limits.MAX_RECORD_BYTES
+        op_chunk, op_data_end, op_footer = r.OP_CHUNK, r.OP_DATA_END, r.OP_FOOTER
         while True:
-            at = self._base + self._pos
-            if not self._fill(9):
-                self._stop(at)
-                return
-            op, length = r.REC(self._buf, self._pos)
-            if length > limits.MAX_RECORD_BYTES or (
-                    self.known_only and op not in r.KNOWN_OPCODES):
-                if op in r.KNOWN_OPCODES and length <= 2**40:
-                    what = f"record of {length} bytes (limit {limits.MAX_RECORD_BYTES})"
+            buf, pos = self._buf, self._pos
+            if pos + 9 > len(buf):  # (the fast path: the whole record is buffered)
+                if not self._fill(9):
+                    self._stop(self._base + self._pos)
+                    return
+                buf, pos = self._buf, self._pos
+            at = self._base + pos
+            op, length = rec(buf, pos)
+            if length > limit or (self.known_only and op not in known):
+                if op in known and length <= 2**40:
+                    what = f"record of {length} bytes (limit {limit})"
                 else:
                     what = f"no record (opcode {op:#04x}, length {length})"
                 if self._resync(at, what):
                     continue
                 return
-            if not self._fill(9 + length):
-                if self._resync(at, "record extends past the end of the file"):
-                    continue
-                return
-            buf, pos = self._buf, self._pos
-            body, end = pos + 9, pos + 9 + length
-            if op == r.OP_CHUNK:
+            end = pos + 9 + length
+            if end > len(buf):
+                if not self._fill(9 + length):
+                    if self._resync(at, "record extends past the end of the file"):
+                        continue
+                    return
+                buf, pos = self._buf, self._pos
+                end = pos + 9 + length
+            if op == op_chunk:
                 try:
-                    self.chunk, data = self._chunks.open(buf, body, end)
+                    self.chunk, data = self._chunks.open(buf, pos + 9, end)
                 except r.Corrupt as exc:
                     if self._resync(at, f"bad chunk: {exc}"):
                         continue
@@ -221,13 +227,13 @@ class Scanner:
                 self._pos = end
                 yield op, data, 0, len(data), at
                 continue
-            if op == r.OP_DATA_END:
-                self._data_end(buf, body, end, at)
-            elif op == r.OP_FOOTER:
-                self._footer(buf, body, end, at)
+            if op == op_data_end:
+                self._data_end(buf, pos + 9, end, at)
+            elif op == op_footer:
+                self._footer(buf, pos + 9, end, at)
             self._pos = end
-            yield op, buf, body, end, at
-            if op == r.OP_FOOTER:
+            yield op, buf, pos + 9, end, at
+            if op == op_footer:
                 self._after_footer(self._base + self._pos)
                 return
 
