@@ -6,7 +6,10 @@
    ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
 2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
 3. replays the recording with a changed parameter and prints ``dalog diff``;
-4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``.
+4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``;
+5. records a short live session through the Python API (one chunk per input and its
+   derived events, flushed as it happens), closes it, and prints how many messages
+   mcap's own indexed reader (what Foxglove and rerun use) sees in it.
 
 Each step is printed as the ``dalog`` command it is, so the demo is also a tour.
 """
@@ -36,6 +39,23 @@ def run(*args: str) -> None:
             raise
 
 
+def live_session(path: Path) -> None:
+    """Five turns recorded live, closed, then counted by mcap's indexed reader."""
+    from dalog import Session
+    from dalog.mcap import indexed_message_count
+
+    console.print("\n[bold cyan]>>> with dalog.Session(...) as s: 5 live turns[/bold cyan]")
+    with Session(path, participant="demo", learner="stepwise", seed=7,
+                 overwrite=True) as session:
+        for turn in range(5):
+            session.perceive(("apple", "banana")[turn % 2])
+            session.hear(("ringo da yo", "banana desu ka")[turn % 2])
+            session.reward(1 if turn % 3 else -1)
+    run("info", str(path))
+    console.print(f"{path}: closed; mcap's indexed reader (make_reader) sees "
+                  f"{indexed_message_count(path)} messages")
+
+
 def main(argv: list[str] | None = None) -> None:
     args = sys.argv[1:] if argv is None else argv
     out = Path(args[0] if args else "demo-out")
@@ -54,6 +74,7 @@ def main(argv: list[str] | None = None) -> None:
     if recordings:
         run("table", "utterances", *recordings)
         run("table", "outcomes", *recordings)
+    live_session(out / "live-session.mcap")
     rerun = Path(sys.executable).with_name("rerun")
     console.print(f"\n[bold]Open the timeline:[/bold] {shlex.quote(str(rerun))} "
                   f"{shlex.quote(str(rrd))}")

@@ -67,3 +67,18 @@ def test_rerun_mcap_convert_sees_every_message(tmp_path: Path) -> None:
     check = subprocess.run([RERUN, "mcap", "check", str(path)], capture_output=True,
                            text=True, timeout=120, env={**os.environ, "CI": "1"})
     assert check.returncode == 0, check.stdout + check.stderr
+
+
+def test_indexed_message_count_is_mcaps_and_refuses_an_unfinished_file(tmp_path: Path) -> None:
+    """What `make demo` prints: mcap's indexed reader's count; a crashed live file (no
+    summary yet) is a one-line error, not 0."""
+    from dalog.errors import FileFormatError
+    from dalog.mcap import indexed_message_count
+
+    path = tmp_path / "live.mcap"
+    session = _live(path, 20)
+    assert indexed_message_count(path) == sum(len(g) for g in session)
+    crashed = tmp_path / "crashed.mcap"
+    crashed.write_bytes(path.read_bytes()[:-200])
+    with pytest.raises(FileFormatError, match="crashed.mcap"):
+        indexed_message_count(crashed)

@@ -6,13 +6,17 @@
 * :mod:`~dalog.mcap.reader` (dalog's typed events on top), :mod:`~dalog.mcap.decode` and
   :mod:`~dalog.mcap.validate` (fast validating decoders and the writer's check);
 * :mod:`~dalog.mcap.chunks` (the chunked writer), :mod:`~dalog.mcap.writer`
-  (:class:`RecordingWriter`: live and bulk files), :mod:`~dalog.mcap.recover`.
+  (:class:`RecordingWriter`: live and bulk files), :mod:`~dalog.mcap.recover`;
+* :mod:`~dalog.mcap.indexed`: what mcap's own indexed reader sees (the only use of the
+  ``mcap`` package at run time: dalog reads and writes with its own code, measured
+  faster in ``benchmarks/bench_io.py``).
 
 The names below are the API the rest of dalog uses.
 """
 
 from __future__ import annotations
 
+from dalog.mcap.indexed import indexed_message_count
 from dalog.mcap.limits import MAX_CHUNK_BYTES, MAX_JSON_DEPTH, MAX_MESSAGE_BYTES
 from dalog.mcap.reader import (
     PROFILE,
@@ -63,6 +67,7 @@ __all__ = [
     "SeqOrderError",
     "UnfinishedRecordingWarning",
     "WriterClosedError",
+    "indexed_message_count",
     "iter_events",
     "iter_messages",
     "iter_records",

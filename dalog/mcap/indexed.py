@@ -1,0 +1,29 @@
+"""What indexed MCAP readers see in a file: mcap's own seeking reader (``make_reader``),
+the way Foxglove, ``mcap`` tools and rerun read a finished file (summary, chunk indexes,
+message indexes; no linear scan). dalog itself reads linearly (:mod:`dalog.mcap.reader`);
+this is the check that other tools see the same."""
+
+from __future__ import annotations
+
+import os
+
+from mcap.reader import make_reader
+
+from dalog.errors import FileFormatError
+
+
+def indexed_message_count(path: str | os.PathLike[str]) -> int:
+    """The number of messages mcap's indexed reader yields (FileFormatError if it cannot
+    read the file: no footer or summary, e.g. a crashed live file before recover)."""
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            if reader.get_summary() is None:
+                raise FileFormatError(f"{os.fspath(path)}: no summary: indexed readers see "
+                                      "nothing (run dalog recover)")
+            return sum(1 for _ in reader.iter_messages(log_time_order=False))
+    except FileFormatError:
+        raise
+    except Exception as exc:  # mcap's own errors, whatever they are
+        raise FileFormatError(f"{os.fspath(path)}: mcap's indexed reader fails: "
+                              f"{type(exc).__name__}: {exc}") from None
