@@ -80,5 +80,5 @@ def test_indexed_message_count_is_mcaps_and_refuses_an_unfinished_file(tmp_path:
     assert indexed_message_count(path) == sum(len(g) for g in session)
     crashed = tmp_path / "crashed.mcap"
     crashed.write_bytes(path.read_bytes()[:-200])
-    with pytest.raises(FileFormatError, match="crashed.mcap"):
+    with pytest.raises(FileFormatError, match=r"crashed\.mcap"):
         indexed_message_count(crashed)
