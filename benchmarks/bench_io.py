@@ -10,7 +10,10 @@ the same job three ways in one process, alternately (so all see the same machine
 * **mcap doing dalog's job**: mcap's StreamReader (CRCs checked) with dalog's decoders
   per channel; mcap's Writer (``enable_data_crcs``, zstd, every index) fed by dalog's
   encoder and validator, ``flush()`` after each group for a live file;
-* **dalog**: ``read_events``; ``RecordingWriter.write`` (bulk) / ``write_group`` (live).
+* **dalog**: ``read_events``; ``RecordingWriter.write`` (bulk) / ``write_group`` (live);
+* **dalog before**: the same calls on ``dalog/mcap_io.py`` as it was at ``--before REV``
+  (default b04f568, the last commit that had it; loaded with ``git show``: no column
+  without git), which read the whole file into memory and wrote live files unchunked.
 
 Files: a stepwise-like session of 200,000 events (per turn: perception, utterance,
 decision, reward and three Q snapshots); written bulk (1 MiB zstd chunks), live (one zstd
@@ -19,18 +22,28 @@ chunk per group) and as an old unchunked live file (dalog 0.1's layout). Workloa
 ``dalog sweep``'s (read, ``compile_recording``, 100 parameter sets) on a simulated
 20,000-turn session, with each reader.
 
-Run: ``.venv/bin/python benchmarks/bench_io.py [--events N] [--repeat R] [--quick]``
+Reads are timed in CPU time of the process (single-threaded, so less sensitive to other
+load on a shared machine than wall time), writes in wall time (the bulk writer compresses
+on a second thread).
+
+Run: ``.venv/bin/python benchmarks/bench_io.py [--events N] [--repeat R] [--quick]
+[--before REV]``
 (``--quick``: 50,000 events, 4,000 turns, best of 3). Prints a markdown table.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
@@ -223,14 +236,40 @@ def sweep_work(events: Iterator[ev.Event], path: Path) -> int:
     return sweep_program(path.name, program, grid).height
 
 
-def best(fns: list[Callable[[], object]], repeat: int) -> list[float]:
+def before_module(rev: str, folder: Path) -> ModuleType | None:
+    """dalog's MCAP module as it was at ``rev`` (None: no git, or no such file there)."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        source = subprocess.run(["git", "show", f"{rev}:dalog/mcap_io.py"], cwd=root,
+                                capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = folder / "dalog_mcap_io_before.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("dalog_mcap_io_before", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def before_write(old: Any, path: Path, grouped: list[list[Timed]], live: bool) -> None:
+    with old.RecordingWriter(path, mode="durable" if live else "bulk", overwrite=True) as w:
+        for group in grouped:
+            for event, t in group:
+                w.write(event, t)
+
+
+def best(fns: list[Callable[[], object]], repeat: int, cpu: bool = False) -> list[float]:
     """Best time of each function, run alternately so that all see the same load."""
+    clock = time.process_time if cpu else time.perf_counter
     times = [float("inf")] * len(fns)
     for _ in range(repeat):
         for i, fn in enumerate(fns):
-            t0 = time.perf_counter()
+            t0 = clock()
             fn()
-            times[i] = min(times[i], time.perf_counter() - t0)
+            times[i] = min(times[i], clock() - t0)
     return times
 
 
@@ -240,6 +279,7 @@ def main() -> None:
     parser.add_argument("--turns", type=int, default=None, help="workloads; default 20,000")
     parser.add_argument("--repeat", type=int, default=None, help="default 5")
     parser.add_argument("--quick", action="store_true", help="smaller, best of 3")
+    parser.add_argument("--before", default="b04f568", help="git revision of the old module")
     args = parser.parse_args()
     n_events = args.events or (50_000 if args.quick else 200_000)
     turns = args.turns or (4_000 if args.quick else 20_000)
@@ -248,48 +288,61 @@ def main() -> None:
     grouped = groups_of(events)
     encoded = [(type(e), codec.encode(e), t) for e, t in events]
     n, g = len(events), len(grouped)
-    rows: list[tuple[str, float, float, float, str]] = []
+    rows: list[tuple[str, list[float], str]] = []
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
+        old = before_module(args.before, d)
+        has_old = old is not None
+
+        def trio(raw: Callable[[], object], theirs: Callable[[], object],
+                 before: Callable[[], object], ours: Callable[[], object], cpu: bool
+                 ) -> list[float]:
+            fns = [raw, theirs, *([before] if has_old else []), ours]
+            times = best(fns, repeat, cpu)
+            return times if has_old else [*times[:2], float("nan"), times[2]]
+
         for live in (False, True):
             kind = "live" if live else "bulk"
             raw_p, mcap_p, ours_p = d / f"raw_{kind}.mcap", d / f"m_{kind}.mcap", d / f"{kind}.mcap"
-            times = best([lambda: raw_write(raw_p, encoded, not live),  # noqa: B023
-                          lambda: mcap_write(mcap_p, grouped, live),  # noqa: B023
-                          lambda: dalog_write(ours_p, grouped, live)], repeat)  # noqa: B023
+            times = trio(lambda: raw_write(raw_p, encoded, not live),  # noqa: B023
+                         lambda: mcap_write(mcap_p, grouped, live),  # noqa: B023
+                         lambda: before_write(old, d / f"o_{kind}.mcap", grouped, live),  # noqa: B023
+                         lambda: dalog_write(ours_p, grouped, live), cpu=False)  # noqa: B023
             what = (f"live write, a chunk per group ({g:,} groups, "
                     f"{os.path.getsize(ours_p) / 1e6:.1f} MB)" if live else
                     f"bulk write ({os.path.getsize(ours_p) / 1e6:.1f} MB)")
-            rows.append((what, *(n / t for t in times), "ev/s"))
-        old = d / "raw_live.mcap"  # unchunked: what dalog 0.1 wrote live
+            rows.append((what, [n / t for t in times], "ev/s"))
+        old_read = old.read_events if old is not None else read_events
         for label, path in (("bulk file", d / "bulk.mcap"), ("live file", d / "live.mcap"),
-                            ("old unchunked live file", old)):
+                            ("old unchunked live file", d / "raw_live.mcap")):
             assert raw_read(path) == n == count(read_events(path)) == count(
-                mcap_read_events(path))
-            times = best([lambda: raw_read(path),  # noqa: B023
-                          lambda: count(mcap_read_events(path)),  # noqa: B023
-                          lambda: count(read_events(path))], repeat)  # noqa: B023
-            rows.append((f"read+decode, {label}", *(n / t for t in times), "ev/s"))
+                mcap_read_events(path)) == count(old_read(path))
+            times = trio(lambda: raw_read(path),  # noqa: B023
+                         lambda: count(mcap_read_events(path)),  # noqa: B023
+                         lambda: count(old_read(path)),  # noqa: B023
+                         lambda: count(read_events(path)), cpu=True)  # noqa: B023
+            rows.append((f"read+decode, {label}", [n / t for t in times], "ev/s"))
         from dalog.mcap import write_recording
         from dalog.simulate import simulate
 
         session = d / "session.mcap"
         write_recording(session, simulate("patient", "stepwise", seed=1, turns=turns))
         for label, work in (("table", table_work), ("sweep, P = 100", sweep_work)):
-            times = best([lambda: raw_read(session),  # noqa: B023
-                          lambda: work(mcap_read_events(session), session),  # noqa: B023
-                          lambda: work(read_events(session), session)], repeat)  # noqa: B023
-            rows.append((f"workload: {label} ({turns:,} turns)", *(1 / t for t in times),
+            times = trio(lambda: raw_read(session),
+                         lambda: work(mcap_read_events(session), session),  # noqa: B023
+                         lambda: work(old_read(session), session),  # noqa: B023
+                         lambda: work(read_events(session), session), cpu=True)  # noqa: B023
+            rows.append((f"workload: {label} ({turns:,} turns)", [1 / t for t in times],
                          "files/s"))
-    print(f"{n:,} events ({g:,} live groups), best of {repeat}\n")
-    print("| operation | raw mcap | mcap doing dalog's job | dalog | dalog / mcap's job "
-          "| dalog / raw | unit |")
-    print("|---|---:|---:|---:|---:|---:|---|")
-    for name, raw, theirs, ours, unit in rows:
+    print(f"{n:,} events ({g:,} live groups), best of {repeat}; dalog before = "
+          f"dalog/mcap_io.py at {args.before}\n")
+    print("| operation | raw mcap | mcap doing dalog's job | dalog before | dalog "
+          "| dalog / mcap's job | dalog / before | dalog / raw | unit |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    for name, (raw, theirs, before, ours), unit in rows:
         fmt = ",.0f" if unit == "ev/s" else ".2f"
-        print(f"| {name} | {raw:{fmt}} | {theirs:{fmt}} | {ours:{fmt}} | "
-              f"**{ours / theirs:.2f}x** | {ours / raw:.2f}x | {unit} |")
-
+        print(f"| {name} | {raw:{fmt}} | {theirs:{fmt}} | {before:{fmt}} | {ours:{fmt}} | "
+              f"**{ours / theirs:.2f}x** | {ours / before:.2f}x | {ours / raw:.2f}x | {unit} |")
 
 if __name__ == "__main__":
     main()

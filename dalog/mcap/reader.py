@@ -139,7 +139,9 @@ class Recording:
             self._start = _tell(stream)
             self.finished = bool(tail_is_footer(stream))
             self._seekable = self._start is not None
-            self.profile, self.library = self._header(stream)
+            # a pipe cannot be read twice: its header is checked when it is read
+            self.profile, self.library = (self._header(stream) if self._seekable
+                                          else (None, ""))
         self._done: tuple[int, list[tuple[int, int]]] | None = None  # trailing, skipped
         if self.profile not in (None, "", PROFILE):
             raise FileFormatError(f"{self.name}: not a dalog recording: profile "
@@ -297,6 +299,18 @@ class _Reading:
         self.top_channels: set[int] = set()
         scanner.channels = self.top_channels
 
+    def header(self, buf: bytes, body: int, end: int) -> None:
+        """The header of a stream read once (a pipe): its profile is checked now."""
+        try:
+            header = r.parse(r.OP_HEADER, buf, body, end)
+        except r.Corrupt as exc:
+            raise self.rec._error(f"bad header: {exc}", 8) from None
+        assert isinstance(header, r.Header)
+        self.rec.profile, self.rec.library = header.profile, header.library
+        if header.profile not in ("", PROFILE):
+            raise self.rec._error(f"not a dalog recording: profile {header.profile!r}")
+        self.scanner.known_only = header.profile == PROFILE
+
     def define(self, op: int, buf: bytes, body: int, end: int, at: int, chunk: int | None
                ) -> None:
         """A schema or channel record (top level or in the chunk at byte ``chunk``)."""
@@ -408,6 +422,8 @@ class _Reading:
                 first = False
                 if op != r.OP_HEADER:
                     raise error(f"first record has opcode {op:#04x}, not a header", at)
+                if rec.profile is None:
+                    self.header(buf, body, end)
                 continue
             if op == op_message:
                 yield message(buf, body, end, at, None)
