@@ -11,17 +11,19 @@ import pytest
 
 
 class InterruptingStream(io.BytesIO):
-    """A target whose n-th write receives a SIGINT in the middle of the writer's work."""
+    """A target whose n-th write receives a SIGINT (or ``signum``) in the middle of the
+    writer's work."""
 
     def __init__(self, at_write: int) -> None:
         super().__init__()
         self.writes = 0
         self.at_write = at_write
+        self.signum = signal.SIGINT
 
     def write(self, data: Any) -> int:
         self.writes += 1
         if self.writes == self.at_write:
-            signal.raise_signal(signal.SIGINT)  # the handler runs right here, mid-write
+            signal.raise_signal(self.signum)  # the handler runs right here, mid-write
         return super().write(data)
 
 

@@ -24,6 +24,7 @@ from dalog.mcap import (
     EventValidationError,
     RecordingWriter,
     UnfinishedRecordingWarning,
+    iter_records,
     limits,
     open_recording,
     read_events,
@@ -274,12 +275,17 @@ def _read(data: bytes) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
 def test_every_flipped_byte_of_a_closed_live_file_is_an_error() -> None:
     """Chunk CRCs, the data section CRC and the summary CRC cover every byte: flipping a
     bit of any byte (each bit position in turn) is a one-line FileFormatError, never a
-    changed value."""
+    changed value. Every byte of the data section and of the summary's indexes, every
+    5th byte of the summary's copies of the schemas (19 kB of the same records)."""
     data, _ = _live_bytes(6, close=True)
     original = [e for g in groups(7, 10)[:6] for e, _ in g]
     assert _read(data) == (original, [])
+    schemas = next(rec for rec in iter_records(io.BytesIO(data))
+                   if isinstance(rec, r.SummaryOffset) and rec.group_opcode == r.OP_SCHEMA)
+    copies = range(schemas.group_start, schemas.group_start + schemas.group_length)
+    positions = [p for p in range(len(data)) if p not in copies or p % 5 == 0]
     accepted = []
-    for pos in range(len(data)):
+    for pos in positions:
         bit = 0x80 >> (pos % 8)
         flipped = bytearray(data)
         flipped[pos] ^= bit

@@ -71,8 +71,10 @@ def _check_cut(data: bytes, cut: int, events: list[ev.Event]) -> list[ev.Event]:
 
 
 def test_durable_file_cut_at_every_byte() -> None:
-    """Each cut keeps every message whose record is complete (the writer's own byte counts
-    after each flushed write are the oracle)."""
+    """Each cut keeps every message whose chunk is complete (the writer's own byte counts
+    after each flushed write are the oracle). Every byte around and between the chunks
+    of the messages and in the footer; every 11th byte of the first chunk (every channel's
+    schema: a cut there keeps nothing) and of the summary (a cut there keeps all)."""
     stream = _stream(9)
     buf = io.BytesIO()
     ends: list[int] = []
@@ -82,7 +84,8 @@ def test_durable_file_cut_at_every_byte() -> None:
             ends.append(len(buf.getbuffer()))
     data = buf.getvalue()
     events = [e for e, _ in stream]
-    for cut in range(len(data) + 1):
+    every = {*range(ends[0] - 200, ends[-1] + 200), *range(len(data) - 300, len(data) + 1)}
+    for cut in sorted(every | set(range(0, len(data), 11))):
         got = _check_cut(data, cut, events)
         flushed = sum(1 for end in ends if end <= cut)
         # the SessionStart's metadata record follows its message within one write
@@ -139,3 +142,26 @@ def test_unfinished_file_on_disk_names_the_file_and_warns_once(tmp_path: Path) -
     assert len(caught) == 1
     assert str(path) in str(caught[0].message)
     assert [m.event for m in got] == [e for e, _ in stream]  # the footer is all that is lost
+
+
+def test_live_groups_cut_at_every_byte_are_whole_or_absent() -> None:
+    """A live file of groups (an input and its derived events in one chunk) cut at any
+    byte reads as whole groups only: never the input without its derived events."""
+    from mcap_live_writer import groups
+
+    session = groups(3, 4)
+    buf = io.BytesIO()
+    ends: list[tuple[int, int]] = []  # (bytes after the group, events so far)
+    with RecordingWriter(buf, mode="durable") as w:
+        for group in session:
+            w.write_group(group)
+            ends.append((len(buf.getbuffer()), w.messages_written))
+    data = buf.getvalue()
+    events = [e for g in session for e, _ in g]
+    boundaries = {0, *(n for _, n in ends)}
+    for cut in [*range(0, len(data), 7), len(data)]:
+        got = _check_cut(data, cut, events)
+        whole = max([n for end, n in ends if end <= cut], default=0)
+        # whole groups only; a group counts once its chunk is whole (the SessionStart's
+        # metadata record follows its chunk in the same write)
+        assert len(got) in boundaries and len(got) >= whole, f"cut at {cut}: {len(got)}"

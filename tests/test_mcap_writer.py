@@ -225,3 +225,43 @@ def test_a_stream_target_is_left_open(tmp_path: Path) -> None:
 def test_fsync_needs_a_real_file() -> None:
     with pytest.raises(ParameterError):
         RecordingWriter(io.BytesIO(), mode="durable", fsync=True)
+
+
+def _group(first_seq: int) -> list[tuple[ev.Event, int]]:
+    return [(_perception(first_seq + i), first_seq + i) for i in range(4)]
+
+
+@pytest.mark.usefixtures("default_sigint")
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_no_signal_cuts_a_group(signum: int) -> None:
+    """A signal that lands while a group is being written (here: inside the stream's
+    write) is held until the whole group is written and flushed, then raised."""
+    from dalog.signals import Terminated, terminate_like_interrupt
+
+    stream = InterruptingStream(at_write=3)
+    stream.signum = signum
+    writer = RecordingWriter(stream, mode="durable")
+    writer.write_group([(_start(), 0)])
+    with terminate_like_interrupt(), pytest.raises(KeyboardInterrupt) as info:
+        writer.write_group(_group(1))
+    assert isinstance(info.value, Terminated) == (signum == signal.SIGTERM)
+    assert writer.messages_written == 5
+    writer.close()
+    got = list(read_events(io.BytesIO(stream.getvalue())))
+    assert got == [_start(), *(e for e, _ in _group(1))]
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_group_with_one_invalid_event_writes_nothing_of_it(mode: str) -> None:
+    buf = io.BytesIO()
+    with RecordingWriter(buf, mode=mode) as w:  # type: ignore[arg-type]
+        w.write_group([(_start(), 0)])
+        bad = ev.Perception(seq=3, turn=1, object="Apple", source="camera")
+        for group in ([(_perception(1), 1), (bad, 2)], [(_perception(2), 1), (_perception(2), 2)],
+                      [(_perception(1), 1), (_perception(2), -5)]):
+            with pytest.raises(DalogError):
+                w.write_group(group)
+        assert w.messages_written == 1
+        w.write_group(_group(1))
+    assert list(read_events(io.BytesIO(buf.getvalue()))) == [
+        _start(), *(e for e, _ in _group(1))]
