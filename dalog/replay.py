@@ -33,7 +33,7 @@ import hashlib
 import itertools
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import msgspec
 
@@ -54,7 +54,7 @@ from dalog.compare import (
 from dalog.errors import DalogError, ParameterError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
-from dalog.reduce import DivergenceReport, derive_groups
+from dalog.reduce import Divergence, DivergenceReport, derive_groups
 
 if TYPE_CHECKING:
     from dalog.mcap import RawMessage
@@ -190,6 +190,9 @@ class Replay:
         groups, tally = derive_groups(
             recorded(), learner=self._learner, params=dict(self._overrides or {}) or None,
             seed=self._seed, forced=True)
+        # The summary needs only how many, the first and how many per block: counted as
+        # they come instead of kept (a million-turn replay diverges ~200,000 times).
+        counts = tally.divergences = _DivergenceCounts()  # type: ignore[assignment]
         rewards = 0
         splits_new: list[tuple[int, str, str]] = []
         last_new: dict[str, ev.QSnapshot] = {}
@@ -211,7 +214,7 @@ class Replay:
                 elif isinstance(d, ev.StateSplit):
                     splits_new.append((d.turn, d.block, d.parent))
         assert new_start is not None
-        self._done = (new_start.learner, rewards, changed, tally.report(),
+        self._done = (new_start.learner, rewards, changed, counts,
                       (tuple(old_splits), old_last), (tuple(splits_new), last_new))
 
     def _provenance(self, old_start: ev.SessionStart, new_start: ev.SessionStart,
@@ -283,8 +286,40 @@ def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Even
 _SplitsAndLast = tuple[tuple[tuple[int, str, str], ...], dict[str, ev.QSnapshot]]
 
 
+class _Divergences(Protocol):
+    @property
+    def count(self) -> int: ...
+    @property
+    def first_turn(self) -> int | None: ...
+    def by_block(self) -> dict[str, int]: ...
+
+
+class _DivergenceCounts:
+    """Takes the divergences of a re-reduction (as :class:`dalog.reduce.Tally` appends
+    them) and keeps only what a replay's summary says of them (as
+    :class:`dalog.reduce.DivergenceReport` computes it), in constant memory."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first_turn: int | None = None
+        self._blocks: dict[str, int] = {}
+
+    def append(self, divergence: Divergence) -> None:
+        self.count += 1
+        if self.first_turn is None:
+            self.first_turn = divergence.turn
+        for b in divergence.blocks:
+            self._blocks[b] = self._blocks.get(b, 0) + 1
+
+    def __iter__(self) -> Iterator[Divergence]:
+        return iter(())
+
+    def by_block(self) -> dict[str, int]:
+        return dict(self._blocks)
+
+
 def _summary(source: str, learner: str, turns: int, changed: dict[str, dict[str, Any]],
-             report: DivergenceReport, old: _SplitsAndLast, new: _SplitsAndLast
+             report: _Divergences, old: _SplitsAndLast, new: _SplitsAndLast
              ) -> ReplaySummary:
     return ReplaySummary(
         source=source, learner=learner, turns=turns, changed=changed,
