@@ -17,8 +17,10 @@ stream):
   those trailing bytes are dropped (:attr:`Scanner.trailing`). A damaged record before
   the end (a chunk failing its CRC, an impossible length, an unknown opcode in a
   dalog file) is skipped: the scanner *resynchronises* on the next chunk that is whole
-  and passes its CRC (or the next message record on a known channel, in old unchunked
-  files), and lists the bytes it skipped in :attr:`Scanner.skipped`.
+  and passes its CRC (or, in old unchunked files, the next message record on a channel
+  defined at top level), and lists the bytes it skipped in :attr:`Scanner.skipped`.
+  A crash never leaves the final magic: damage in a file that ends with it (a finished
+  file whose footer or summary was hit) is an error too.
 """
 
 from __future__ import annotations
