@@ -4,7 +4,9 @@ Reproduces, from the recordings in FOLDER (default ``recordings/``): Table I
 (``table1.md``), Table II at the end and after turn 68 (``table2.md``), Fig. 3
 (``fig3.md`` and the series ``fig3_walk.csv``, ``fig3_recall.csv``), Figs. 8-10
 (``curves.md``, ``curves_ka.csv``), and, by simulation (not from FOLDER), the persona
-summary on tightening of evaluation (``personas.md``; ``--seeds``, ``--turns``).
+summary on tightening of evaluation (``personas.md``; ``--seeds``, ``--turns``), and the
+figures as PDF and PNG (``figures.py``: ``fig3``, ``fig8``-``fig10``, ``table2``, and
+``learning`` from the simulated personas).
 
 Run: ``.venv/bin/python analysis/run_all.py [FOLDER] [--out-dir DIR] [--seeds N]
 [--turns T] [--no-personas]`` (default DIR: ``analysis/out/``).
@@ -18,6 +20,7 @@ from pathlib import Path
 
 import curves
 import fig3
+import figures
 import personas
 import table1
 import table2
@@ -44,6 +47,7 @@ def main() -> None:
         "fig3.md": fig3.build(tabs, data=out),
         "curves.md": curves.build(tabs, data=out),
     }
+    sims = None
     if not args.no_personas:
         sims = personas.simulate_all(args.seeds, args.turns, "stepwise")
         results["personas.md"] = personas.build_from(sims, turns=args.turns,
@@ -51,6 +55,8 @@ def main() -> None:
     for name, text in results.items():
         (out / name).write_text(text)
         print(out / name)
+    for path in figures.build(args.folder, out, simulated=sims):
+        print(path)
     print(f"done in {time.perf_counter() - t0:.1f} s")
 
 

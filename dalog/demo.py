@@ -4,7 +4,8 @@
 
 1. simulates a ``tightening`` teacher (after the paper's participant S1) with the
    ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
-2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
+2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it,
+   and draws its Fig. 9-style figure (P(nod), P(shake) for ka) as PNG and PDF;
 3. replays the recording with a changed parameter and prints ``dalog diff``;
 4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``.
 
@@ -43,12 +44,14 @@ def main(argv: list[str] | None = None) -> None:
     rec = out / "tightening-stepwise.mcap"
     replayed = out / "tightening-stepwise-threshold0.9.mcap"
     rrd = out / "tightening-stepwise.rrd"
+    fig9 = out / "tightening-stepwise-fig9"
     recordings = sorted(os.path.relpath(p) for p in (ROOT / "recordings").glob("*.mcap"))
 
     run("simulate", "--teacher", "tightening", "--learner", "stepwise", "--seed", "7",
         "-o", str(rec), "--force")
     run("info", str(rec))
     run("view", str(rec), "--save", str(rrd), "--force")
+    run("figure", "curves", str(rec), "-o", str(fig9), "--format", "png,pdf", "--force")
     run("replay", str(rec), "-o", str(replayed), "--set", "split_threshold=0.9", "--force")
     run("diff", str(rec), str(replayed))
     if recordings:

@@ -10,5 +10,5 @@ from typing import Final
 
 VERBS: Final[tuple[str, ...]] = (
     "record", "simulate", "info", "verify", "replay", "diff", "sweep",
-    "view", "table", "export", "schemas", "recover",
+    "view", "figure", "table", "export", "schemas", "recover",
 )

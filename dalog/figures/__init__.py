@@ -1,0 +1,54 @@
+"""The paper's figures for a paper: matplotlib, PNG, SVG and PDF.
+
+The only package of dalog that imports matplotlib (object-oriented API on the Agg canvas,
+no pyplot). One module per figure family, each with a builder that takes the export
+tables (:mod:`dalog.export`, as :mod:`dalog.analysis` does) and a ``draw`` that takes
+the builder's data (:mod:`dalog.figures.data`, pure polars):
+
+* :func:`fig3` (:mod:`.walk`): the Yes-minus-No walk per particle with the rewards, and
+  one fixed process's selection probability on the right axis;
+* :func:`fig_curves` (:mod:`.curves`): Figs. 8-10, one panel per action, before split /
+  Yes-utterances / No-utterances;
+* :func:`table2` (:mod:`.table2`): Table II as a heat map across sessions;
+* :func:`learning_curves` (:mod:`.seeds`): median and 5-95 % band across seeds;
+* :func:`replication` (:mod:`.replication`): the paper's value against the simulated
+  interval per Table II cell.
+
+>>> fig = fig_curves(tables)                                   # doctest: +SKIP
+>>> save(fig, outputs(Path("out/fig9"), None))                 # doctest: +SKIP
+
+:func:`save` writes each format atomically; :func:`outputs` maps ``out/fig9`` to
+``out/fig9.png``, ``.svg``, ``.pdf`` (``out/fig9.pdf``: that one only).
+"""
+
+from __future__ import annotations
+
+from dalog.figures.curves import fig_curves
+from dalog.figures.replication import replication
+from dalog.figures.seeds import learning_curves
+from dalog.figures.style import (
+    DOUBLE,
+    FORMATS,
+    SINGLE,
+    caption_of,
+    check_outputs,
+    outputs,
+    save,
+)
+from dalog.figures.table2 import table2
+from dalog.figures.walk import fig3
+
+__all__ = [
+    "DOUBLE",
+    "FORMATS",
+    "SINGLE",
+    "caption_of",
+    "check_outputs",
+    "fig3",
+    "fig_curves",
+    "learning_curves",
+    "outputs",
+    "replication",
+    "save",
+    "table2",
+]

@@ -1,0 +1,356 @@
+"""What the figures plot, as polars frames: pure functions of the export tables.
+
+No matplotlib here (and no I/O, no clock): every function takes the per-kind tables of
+:mod:`dalog.export` (what :mod:`dalog.analysis` takes) and returns a tidy frame that one
+drawing function of :mod:`dalog.figures` turns into a figure. Tests check these frames
+against the events; the drawing tests check the figures' structure.
+
+Decisions (written down here, relied on by the figures and ``docs``):
+
+* **Fixed process** (Fig. 3's green line): the selection probability of one fixed
+  (block, action), not of whichever action was chosen. Defaults per learner in
+  :data:`FIXED_PROCESS`: switching ``process.recall`` (the paper's 'recall &
+  comparison'), stepwise ``motion.nod``. Its state is the particle's; after a split the
+  parent's curve ends and the ``_yes``/``_no`` children's begin.
+* **Variant** of a state: ``""`` for a particle's state before any split, ``"yes"`` /
+  ``"no"`` for its children (Figs. 8-10: before split, Yes-utterances, No-utterances).
+* **Correct response** (learning curves across seeds): for a particle and an utterance
+  label, the action :data:`dalog.analysis.CORRECT_RESPONSES` names for the state such an
+  utterance uses at that turn (the particle's state, or its ``_yes``/``_no`` child from
+  the split turn on). A block that lists a ``_yes``/``_no`` child of the particle takes
+  its ``"*"`` default for the unlisted label; one that lists none takes the particle's.
+* **Group** of a session (learning curves): its simulated teacher's persona
+  (``metadata.teacher``) when there is one, else its participant; with its learner.
+  Statistics at a turn use the sessions that reached that turn (``n`` says how many).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Final
+
+import polars as pl
+
+from dalog import analysis as an
+from dalog.errors import DalogError
+
+Tables = an.Tables
+
+#: learner -> (block, action) of Fig. 3's right axis.
+FIXED_PROCESS: Final[Mapping[str, tuple[str, str]]] = {
+    "switching": ("process", "recall"), "stepwise": ("motion", "nod")}
+#: learner -> the block whose actions Figs. 8-10 show by default.
+CURVE_BLOCK: Final[Mapping[str, str]] = {"switching": "process", "stepwise": "motion"}
+VARIANTS: Final = ("", "yes", "no")
+REPLICATION_SCHEMA: Final[dict[str, pl.DataType]] = {
+    "participant": pl.String(), "cell": pl.String(), "paper": pl.Float64(),
+    "median": pl.Float64(), "lo": pl.Float64(), "hi": pl.Float64()}
+
+_STR = pl.String()
+
+
+def _variant(state: pl.Expr) -> pl.Expr:
+    tail = state.str.extract(r"_(yes|no)$", 1)
+    return tail.fill_null("")
+
+
+def _particle(state: pl.Expr) -> pl.Expr:
+    return state.str.replace(r"_(yes|no)$", "")
+
+
+# --------------------------------------------------------------------------- sessions
+
+
+def session_info(tables: Tables) -> pl.DataFrame:
+    """One row per session: file, participant, learner, seed, teacher, params, turns.
+
+    ``params`` is the session's parameters as one ``name=value`` string (sorted), for
+    captions; ``teacher`` is the simulated teacher's persona or null.
+    """
+    start = tables.get("session_start")
+    base = an.sessions(tables)
+    turns = an.durations(tables).select("file", "turns")
+    if start is None:
+        return (base.join(turns, on="file", how="left")
+                .with_columns(seed=pl.lit(None, dtype=pl.Int64()),
+                              teacher=pl.lit(None, dtype=_STR),
+                              params=pl.lit("", dtype=_STR)))
+    lf = start.lazy()
+    names = lf.collect_schema().names()
+    pcols = sorted(c for c in names if c.startswith("params."))
+    parts = [pl.when(pl.col(c).is_not_null())
+             .then(pl.lit(f"{c.removeprefix('params.')}=") + pl.col(c).cast(_STR))
+             for c in pcols]
+    info = lf.select(
+        "file",
+        (pl.col("seed") if "seed" in names else pl.lit(None, dtype=pl.Int64())).alias("seed"),
+        (pl.col("metadata.teacher").cast(_STR) if "metadata.teacher" in names
+         else pl.lit(None, dtype=_STR)).alias("teacher"),
+        (pl.concat_list(parts).list.drop_nulls().list.join(", ") if parts
+         else pl.lit("", dtype=_STR)).alias("params"),
+    ).unique(subset="file", keep="first").collect()
+    return (base.join(turns, on="file", how="left").join(info, on="file", how="left")
+            .sort("participant", "file"))
+
+
+def one_session(tables: Tables, file: str | None = None) -> dict[str, object]:
+    """The :func:`session_info` row of ``file`` (the only session when None) as a dict."""
+    info = session_info(tables)
+    if file is not None:
+        info = info.filter(pl.col("file") == file)
+    if info.height == 0:
+        raise DalogError(f"{file or 'the tables'}: no session to draw")
+    if info.height > 1:
+        raise DalogError(f"{info.height} sessions given where one figure shows one session")
+    return info.row(0, named=True)
+
+
+def world_particles(tables: Tables) -> list[str]:
+    """The particles of the sessions' worlds (world order), as :mod:`dalog.analysis`."""
+    return an.particles_of(tables)
+
+
+# --------------------------------------------------------------------------- Fig. 3
+
+
+def walk(tables: Tables) -> pl.DataFrame:
+    """Fig. 3's dots: per session and particle, (turn, cumulative Yes−No, reward)."""
+    return an.yes_no_walk(tables).select("file", "particle", "turn", "cum", "reward", "label")
+
+
+def fixed_process(tables: Tables, *, block: str, action: str) -> pl.DataFrame:
+    """P(``action`` | state) of ``block`` by turn: file, particle, variant, state, turn, p.
+
+    Rows by file, particle, variant (parent first), turn.
+    """
+    c = an.curves(tables, blocks=[block]).filter(pl.col("action") == action)
+    return (c.select("file", _particle(pl.col("state")).alias("particle"),
+                     _variant(pl.col("state")).alias("variant"), "state", "turn", "p")
+            .sort("file", "particle", "variant", "turn"))
+
+
+def fixed_process_of(learner: str, override: str | None = None) -> tuple[str, str]:
+    """``(block, action)`` of Fig. 3's right axis: ``override`` ("block.action") or the
+    learner's default."""
+    if override:
+        block, dot, action = override.partition(".")
+        if not dot or not block or not action:
+            raise DalogError(f"--process {override!r}: expected BLOCK.ACTION, e.g. "
+                             "process.recall")
+        return block, action
+    if learner not in FIXED_PROCESS:
+        raise DalogError(f"learner '{learner}' has no default fixed process: "
+                         "give --process BLOCK.ACTION")
+    return FIXED_PROCESS[learner]
+
+
+# --------------------------------------------------------------------------- Figs. 8-10
+
+
+def state_curves(tables: Tables, *, block: str, particle: str) -> pl.DataFrame:
+    """Figs. 8-10: P(action | state) of ``block`` for ``particle``'s states by turn.
+
+    Columns file, variant ("", "yes", "no"), state, action, turn, p; the parent's curve
+    ends at its split turn, the children's start there. Sorted by action, variant, turn.
+    """
+    c = an.curves(tables, blocks=[block])
+    return (c.filter(_particle(pl.col("state")) == particle)
+            .select("file", _variant(pl.col("state")).alias("variant"), "state", "action",
+                    "turn", "p")
+            .sort("action", "variant", "turn"))
+
+
+def split_turns(tables: Tables, *, block: str) -> pl.DataFrame:
+    """Split turn per (file, parent state) of ``block``."""
+    t = tables.get("state_split")
+    if t is None:
+        return pl.DataFrame(schema={"file": _STR, "state": _STR, "turn": pl.Int64()})
+    return (t.lazy().filter(pl.col("block") == block)
+            .group_by("file", pl.col("parent").alias("state")).agg(pl.col("turn").min())
+            .sort("file", "state").collect())
+
+
+def block_actions(tables: Tables, block: str) -> list[str]:
+    """The actions of ``block`` in the recordings, in snapshot order."""
+    c = an.curves(tables, blocks=[block])
+    return c["action"].unique(maintain_order=True).to_list()
+
+
+# --------------------------------------------------------------------------- Table II
+
+
+def table2_cells(tables: Tables, *, at_turn: int | None = None) -> pl.DataFrame:
+    """Table II as long rows: file, participant, learner, turns, cell, order, p.
+
+    Switching: the paper's six cells (``yo.memorize`` ... ``ka.none``). Stepwise: the
+    correct response's probability of each state the session has (``ka_yes.nod``,
+    ``ka_no.shake``, ``ne.nee``...), in particle order. ``p`` is null where a session
+    lacks a cell another session of its learner has.
+    """
+    long = an.outcomes(tables, at_turn=at_turn)
+    keyed: list[pl.DataFrame] = []
+    for learner in long["learner"].unique(maintain_order=True).to_list():
+        sub = long.filter(pl.col("learner") == learner)
+        if learner == "switching":
+            spec = an.KEY_ACTIONS["switching"]
+            wanted = pl.DataFrame(
+                [(b, s, a, i) for i, (b, s, a) in enumerate(spec)],
+                schema={"block": _STR, "state": _STR, "action": _STR, "order": pl.Int64()},
+                orient="row")
+            keyed.append(sub.join(wanted, on=["block", "state", "action"], how="inner")
+                         .with_columns(cell=pl.col("state") + "." + pl.col("action")))
+            continue
+        correct = an.CORRECT_RESPONSES.get(learner, {})
+        rows = []
+        for block, state, action in sub.select("block", "state", "action").unique(
+                maintain_order=True).iter_rows():
+            if _correct_action(correct.get(block, {}), state) == action:
+                rows.append((block, state, action))
+        ps = an.particles_of(tables)
+        order = sorted({(b, s) for b, s, _ in rows},
+                       key=lambda bs: (an.state_sort_key(bs[1], ps), bs[0]))
+        rank = {bs: i for i, bs in enumerate(order)}
+        wanted = pl.DataFrame([(b, s, a, rank[(b, s)]) for b, s, a in rows],
+                              schema={"block": _STR, "state": _STR, "action": _STR,
+                                      "order": pl.Int64()}, orient="row")
+        keyed.append(sub.join(wanted, on=["block", "state", "action"], how="inner")
+                     .with_columns(cell=pl.col("state") + "." + pl.col("action")))
+    schema = {"file": _STR, "participant": _STR, "learner": _STR, "turns": pl.Int64(),
+              "cell": _STR, "order": pl.Int64(), "p": pl.Float64()}
+    if not keyed:
+        return pl.DataFrame(schema=schema)
+    out = pl.concat(keyed, how="diagonal_relaxed").select(list(schema))
+    return out.sort("learner", "participant", "file", "order")
+
+
+def _correct_action(block_spec: Mapping[str, str], state: str) -> str | None:
+    """The correct action of a recorded state (``ka``, ``ka_no``...) of one block."""
+    if state.endswith(("_yes", "_no")):
+        particle, _, label = state.rpartition("_")
+        return correct_action_for(block_spec, particle, label)
+    return block_spec.get(state, block_spec.get("*"))
+
+
+# --------------------------------------------------------------------------- seeds
+
+
+def correct_action_for(block_spec: Mapping[str, str], particle: str, label: str) -> str | None:
+    """The correct action of ``block`` for an utterance with ``particle`` and ``label``."""
+    child = f"{particle}_{label}"
+    if child in block_spec:
+        return block_spec[child]
+    if any(k.startswith(f"{particle}_") for k in block_spec):
+        return block_spec.get("*")
+    return block_spec.get(particle, block_spec.get("*"))
+
+
+def session_groups(tables: Tables) -> pl.DataFrame:
+    """file -> group (persona, else participant) and learner."""
+    info = session_info(tables)
+    return info.select("file", "learner",
+                       pl.coalesce("teacher", "participant").alias("group"))
+
+
+def correct_curves(tables: Tables, *, block: str,
+                   particles: Sequence[str] | None = None) -> pl.DataFrame:
+    """P(correct response) by turn, per session, particle and utterance label.
+
+    Columns file, group, learner, particle, label, turn, p, state, action (module
+    docstring: *correct response*, *group*).
+    """
+    ps = list(particles) if particles is not None else an.particles_of(tables)
+    c = (an.curves(tables, blocks=[block])
+         .with_columns(_particle(pl.col("state")).alias("particle"),
+                       _variant(pl.col("state")).alias("variant"))
+         .filter(pl.col("particle").is_in(ps)))
+    splits = split_turns(tables, block=block).rename({"state": "particle",
+                                                      "turn": "split_turn"})
+    c = c.join(splits, on=["file", "particle"], how="left")
+    rows = []
+    for learner in c["learner"].unique(maintain_order=True).to_list():
+        spec = an.CORRECT_RESPONSES.get(learner, {}).get(block, {})
+        for p in ps:
+            for label in ("yes", "no"):
+                action = correct_action_for(spec, p, label)
+                if action is not None:
+                    rows.append((learner, p, label, action))
+    schema = {"file": _STR, "group": _STR, "learner": _STR, "particle": _STR,
+              "label": _STR, "turn": pl.Int64(), "p": pl.Float64(), "state": _STR,
+              "action": _STR}
+    if not rows:
+        return pl.DataFrame(schema=schema)
+    want = pl.DataFrame(rows, schema={"learner": _STR, "particle": _STR, "label": _STR,
+                                      "action": _STR}, orient="row")
+    # The state a label's utterance uses: the child from the split turn on, else the parent.
+    used = (pl.when(pl.col("variant") == "").then(
+        pl.col("split_turn").is_null() | (pl.col("turn") < pl.col("split_turn")))
+        .otherwise((pl.col("variant") == pl.col("label"))
+                   & (pl.col("turn") >= pl.col("split_turn"))))
+    out = (c.join(want, on=["learner", "particle", "action"], how="inner")
+           .filter(used)
+           .join(session_groups(tables).drop("learner"), on="file", how="left")
+           .select(list(schema)))
+    return out.sort("group", "learner", "particle", "label", "file", "turn")
+
+
+def bands(curves: pl.DataFrame, *, lo: float = 0.05, hi: float = 0.95) -> pl.DataFrame:
+    """Median and [``lo``, ``hi``] quantiles per group, learner, particle, label and turn
+    over the sessions (``n``) of :func:`correct_curves`."""
+    if not 0.0 <= lo < 0.5 < hi <= 1.0:
+        raise DalogError(f"band [{lo}, {hi}]: expected 0 <= lo < 0.5 < hi <= 1")
+    keys = ["group", "learner", "particle", "label", "turn"]
+    return (curves.group_by(keys)
+            .agg(pl.len().cast(pl.Int64()).alias("n"),
+                 pl.col("p").median().alias("median"),
+                 pl.col("p").quantile(lo, interpolation="linear").alias("lo"),
+                 pl.col("p").quantile(hi, interpolation="linear").alias("hi"))
+            .sort(keys))
+
+
+# --------------------------------------------------------------------------- replication
+
+
+def replication_frame(data: pl.DataFrame) -> pl.DataFrame:
+    """``data`` checked against :data:`REPLICATION_SCHEMA` (one row per Table II cell),
+    cast, in input order; DalogError naming what is missing or wrong."""
+    missing = [c for c in REPLICATION_SCHEMA if c not in data.columns]
+    if missing:
+        raise DalogError(f"replication table: missing column(s) {', '.join(missing)} "
+                         f"(expected {', '.join(REPLICATION_SCHEMA)})")
+    try:
+        out = data.select([pl.col(c).cast(t) for c, t in REPLICATION_SCHEMA.items()])
+    except pl.exceptions.PolarsError as exc:
+        raise DalogError(f"replication table: {str(exc).splitlines()[0]}") from None
+    if out.height == 0:
+        raise DalogError("replication table: no rows")
+    bad = out.filter((pl.col("lo") > pl.col("hi")) | (pl.col("median") < pl.col("lo"))
+                     | (pl.col("median") > pl.col("hi")))
+    if bad.height:
+        r = bad.row(0, named=True)
+        raise DalogError(f"replication table: {r['participant']} {r['cell']}: expected "
+                         f"lo <= median <= hi, got {r['lo']}, {r['median']}, {r['hi']}")
+    dup = out.group_by("participant", "cell").len().filter(pl.col("len") > 1)
+    if dup.height:
+        r = dup.row(0, named=True)
+        raise DalogError(f"replication table: {r['participant']} {r['cell']} appears "
+                         f"{r['len']} times")
+    return out
+
+
+def read_replication(path: str) -> pl.DataFrame:
+    """A replication table from a parquet or CSV file (the output of ``dalog replicate``)."""
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise DalogError(f"{p}: no such file")
+    try:
+        if p.suffix == ".parquet":
+            df = pl.read_parquet(p)
+        elif p.suffix in (".csv", ".tsv"):
+            df = pl.read_csv(p, separator="\t" if p.suffix == ".tsv" else ",")
+        else:
+            raise DalogError(f"{p}: expected a .parquet or .csv replication table")
+    except (pl.exceptions.PolarsError, OSError) as exc:
+        raise DalogError(f"{p}: {str(exc).splitlines()[0]}") from None
+    return replication_frame(df)

@@ -1,0 +1,290 @@
+"""dalog.figures and ``dalog figure``: each figure's structure against the events.
+
+Structure, not pixels: the axes, each line's data, markers and colours, labels, legend
+entries and the caption, for figures built from a hand-made session whose values are
+known (``handmade``), simulated sessions and a replication frame built here.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+from matplotlib.colors import to_hex
+from matplotlib.figure import Figure
+
+from dalog import figures as fg
+from dalog.errors import DalogError, OutputExistsError
+from dalog.export import concat_tables, tables
+from dalog.figures import data
+from dalog.figures.style import NEGATIVE, POSITIVE, PROCESS, VARIANT_STYLE
+
+from handmade import split_session
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def lines_by_label(fig: Figure) -> dict[str, list[object]]:
+    out: dict[str, list[object]] = {}
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            out.setdefault(str(line.get_label()), []).append(line)
+    return out
+
+
+def legend_labels(fig: Figure) -> list[str]:
+    (leg,) = fig.legends
+    return [t.get_text() for t in leg.get_texts()]
+
+
+def xy(line: object) -> list[tuple[float, float]]:
+    x, y = line.get_data()  # type: ignore[attr-defined]
+    return [(float(a), float(b)) for a, b in zip(x, y, strict=True)]
+
+
+@pytest.fixture(scope="module")
+def hand() -> dict[str, pl.DataFrame]:
+    return tables(split_session(), file="hand.mcap")
+
+
+@pytest.fixture(scope="module")
+def switching() -> dict[str, pl.DataFrame]:
+    from dalog.simulate import simulate
+
+    return tables(simulate("staged", "switching", seed=2, turns=80), file="staged.mcap")
+
+
+@pytest.fixture(scope="module")
+def seeds() -> dict[str, pl.DataFrame]:
+    from dalog.simulate import simulate
+
+    return concat_tables(tables(simulate(p, "stepwise", seed=s, turns=40),
+                                file=f"{p}-{s}.mcap")
+                         for p in ("tightening", "patient") for s in (1, 2, 3, 4))
+
+
+# ------------------------------------------------------------------------------ Fig. 3
+
+
+def test_fig3_draws_the_walk_rewards_and_the_fixed_process(
+        hand: dict[str, pl.DataFrame]) -> None:
+    fig = fg.fig3(hand)
+    assert len(fig.axes) == 2  # one particle heard (ka): its axes and the right axis
+    left, right = fig.axes
+    lines = lines_by_label(fig)
+    (pos,) = lines["reward +1"]
+    (neg,) = lines["reward −1"]
+    # Yes, Yes, No, Yes rewarded +, +, -, +: 1, 2, 1, 2
+    assert xy(pos) == [(1, 1), (2, 2), (4, 2)] and xy(neg) == [(3, 1)]
+    assert pos.get_marker() == "o" and neg.get_marker() == "^"
+    assert to_hex(pos.get_color()) == POSITIVE and to_hex(neg.get_color()) == NEGATIVE
+    # the fixed process (stepwise: motion nod) before the split and in the Yes state
+    (p_ka,) = lines["P(nod) (right axis)"]
+    assert xy(p_ka) == [(1, pytest.approx(0.6)), (2, pytest.approx(0.7)),
+                        (3, pytest.approx(0.8))]
+    (p_yes,) = lines["P(nod), Yes-state after split"]
+    assert xy(p_yes) == [(3, pytest.approx(0.85)), (4, pytest.approx(0.9))]
+    assert to_hex(p_ka.get_color()) == PROCESS and p_ka.axes is right
+    assert right.get_ylim() == (0.0, 1.02)
+    assert left.get_xlabel() == "utterances (turn)"
+    assert left.get_ylabel() == "Yes − No utterances with ka"
+    assert "P(nod)" in right.get_ylabel()
+    assert legend_labels(fig)[:2] == ["reward +1", "reward −1"]
+    cap = fg.caption_of(fig)
+    assert "hand.mcap" in cap and "H1" in cap and "stepwise" in cap and "alpha=0.1" in cap
+
+
+def test_fig3_of_switching_plots_p_recall_not_the_chosen_action(
+        switching: dict[str, pl.DataFrame]) -> None:
+    fig = fg.fig3(switching)
+    assert len(fig.axes) == 6  # three particles, two y axes each
+    recall = data.fixed_process(switching, block="process", action="recall")
+    lines = lines_by_label(fig)["P(recall) (right axis)"]
+    for line, particle in zip(lines, ("yo", "ne", "ka"), strict=True):
+        want = recall.filter(pl.col("particle") == particle)
+        assert xy(line) == [(t, pytest.approx(p))
+                            for t, p in want.select("turn", "p").iter_rows()]
+    titles = [t for t in (ax.get_title(loc="left") for ax in fig.axes) if t]
+    assert titles == ["(a) yo", "(b) ne", "(c) ka"]
+
+
+def test_fig3_refuses_a_particle_the_world_lacks(hand: dict[str, pl.DataFrame]) -> None:
+    with pytest.raises(DalogError, match="--particle zo"):
+        fg.fig3(hand, particles=["zo"])
+    with pytest.raises(DalogError, match=r"BLOCK\.ACTION"):
+        fg.fig3(hand, process="recall")
+
+
+# ------------------------------------------------------------------------------ Figs. 8-10
+
+
+def test_curves_one_panel_per_action_with_the_papers_markers(
+        hand: dict[str, pl.DataFrame]) -> None:
+    fig = fg.fig_curves(hand)
+    assert [ax.get_title(loc="left") for ax in fig.axes] == ["(a) a nod", "(b) a head shake"]
+    nod = fig.axes[0]
+    by = {str(line.get_label()): line for line in nod.get_lines()}
+    for variant, label in (("", "before split"), ("yes", "Yes-utterances"),
+                           ("no", "No-utterances")):
+        st = VARIANT_STYLE[variant]
+        assert by[label].get_marker() == st["marker"]
+        assert to_hex(by[label].get_color()) == st["color"]
+    assert xy(by["before split"]) == [(1, pytest.approx(0.6)), (2, pytest.approx(0.7)),
+                                      (3, pytest.approx(0.8))]
+    assert xy(by["No-utterances"]) == [(3, pytest.approx(0.7)), (4, pytest.approx(0.7))]
+    assert xy(by["state split"])[0][0] == 3  # the dotted line at the split turn
+    assert len({to_hex(by[k].get_color()) for k in ("before split", "Yes-utterances",
+                                                     "No-utterances")}) == 3
+    assert nod.get_ylim() == (-0.02, 1.02) and nod.get_xlabel() == "utterances (turn)"
+    assert legend_labels(fig) == ["before split", "Yes-utterances", "No-utterances",
+                                  "state split"]
+    assert "split at turn 3" in fg.caption_of(fig)
+
+
+def test_curves_of_chosen_actions_and_bad_names(hand: dict[str, pl.DataFrame]) -> None:
+    fig = fg.fig_curves(hand, actions=["shake"], particle="ka")
+    assert len(fig.axes) == 1 and fig.get_figwidth() == fg.SINGLE
+    with pytest.raises(DalogError, match="not an action"):
+        fg.fig_curves(hand, actions=["wave"])
+    with pytest.raises(DalogError, match="no snapshots"):
+        fg.fig_curves(hand, block="process")
+
+
+# ------------------------------------------------------------------------------ Table II
+
+
+def test_table2_heat_map_has_the_papers_cells_and_values() -> None:
+    from dalog import analysis as an
+    from dalog.commands.table import read_tables
+
+    files = sorted((ROOT / "recordings").glob("*.mcap"))
+    tabs = read_tables(files)
+    fig = fg.table2(tabs)
+    axes = [ax for ax in fig.axes if ax.images]
+    assert len(axes) == 2  # switching (the paper's Table II) first, then stepwise
+    sw = axes[0]
+    assert [t.get_text() for t in sw.get_xticklabels()] == [
+        "yo\nmemorize", "yo\nnone", "ne\nrecall", "ne\nnee", "ka\nrecall", "ka\nnone"]
+    want = an.outcome_table(an.of_learner(tabs, "switching"))
+    grid = np.asarray(sw.images[0].get_array())
+    assert grid.shape == (want.height, 6)
+    cols = ["yo.memorize", "yo.none", "ne.recall", "ne.nee", "ka.recall", "ka.none"]
+    np.testing.assert_allclose(grid, want.select(cols).to_numpy())
+    texts = {t.get_text() for t in sw.texts}
+    assert f"{want['ne.nee'][0]:.3f}" in texts
+    assert any("(150 U.)" in t.get_text() for t in sw.get_yticklabels())
+    bar = [ax for ax in fig.axes if not ax.images]
+    assert bar and bar[0].get_ylabel() == "selection probability"
+    assert "10 sessions" in fg.caption_of(fig)
+
+
+# ------------------------------------------------------------------------------ seeds
+
+
+def test_learning_curves_show_median_and_band_per_turn(
+        seeds: dict[str, pl.DataFrame]) -> None:
+    fig = fg.learning_curves(seeds)
+    assert len(fig.axes) == 2 * 3  # two personas, three particles
+    curves = data.correct_curves(seeds, block="motion")
+    ka_yes = curves.filter((pl.col("group") == "patient") & (pl.col("particle") == "ka")
+                           & (pl.col("label") == "yes") & (pl.col("turn") == 30))
+    assert ka_yes.height == 4  # one value per seed
+    ax = fig.axes[2]  # patient, ka
+    (median,) = [ln for ln in ax.get_lines() if ln.get_label() == "Yes-utterances: median"]
+    got = dict(xy(median))
+    assert got[30] == pytest.approx(float(np.median(ka_yes["p"].to_numpy())))
+    (band,) = [c for c in ax.collections if c.get_label() == "Yes-utterances: 5–95 % band"]
+    assert band.get_paths()
+    assert "Yes-utterances: median" in legend_labels(fig)
+    assert "sessions per group: 4" in fg.caption_of(fig)
+
+
+def test_correct_response_uses_the_split_child_from_the_split_turn(
+        hand: dict[str, pl.DataFrame]) -> None:
+    c = data.correct_curves(hand, block="motion", particles=["ka"])
+    yes = c.filter(pl.col("label") == "yes").select("turn", "state", "action", "p").rows()
+    assert yes == [(1, "ka", "nod", pytest.approx(0.6)), (2, "ka", "nod", pytest.approx(0.7)),
+                   (3, "ka_yes", "nod", pytest.approx(0.85)),
+                   (4, "ka_yes", "nod", pytest.approx(0.9))]
+    no = c.filter(pl.col("label") == "no").select("turn", "state", "action").rows()
+    assert no == [(1, "ka", "shake"), (2, "ka", "shake"), (3, "ka_no", "shake"),
+                  (4, "ka_no", "shake")]
+
+
+# ------------------------------------------------------------------------------ replication
+
+
+def replication_frame() -> pl.DataFrame:
+    return pl.DataFrame({
+        "participant": ["P1", "P1", "P2", "P2"],
+        "cell": ["yo.memorize", "ne.nee", "yo.memorize", "ne.nee"],
+        "paper": [0.003, 0.947, 0.133, 0.004],
+        "median": [0.05, 0.9, 0.5, 0.1], "lo": [0.0, 0.8, 0.3, 0.01],
+        "hi": [0.2, 0.99, 0.7, 0.3]})
+
+
+def test_replication_panel_per_cell_with_paper_and_interval() -> None:
+    fig = fg.replication(replication_frame(), source="rep.parquet")
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(visible) == 2
+    titles = [ax.get_title(loc="left") for ax in visible]
+    assert titles == ["yo.memorize (1/2 inside)", "ne.nee (1/2 inside)"]
+    paper = [ln for ln in visible[0].get_lines() if ln.get_label() == "paper (Table II)"]
+    assert xy(paper[0]) == [(0, pytest.approx(0.003)), (1, pytest.approx(0.133))]
+    assert [t.get_text() for t in visible[0].get_xticklabels()] == ["P1", "P2"]
+    assert legend_labels(fig) == ["paper (Table II)", "simulated: median, 5-95 % interval"]
+    assert "2 of 4 cells inside" in fg.caption_of(fig)
+
+
+def test_replication_table_is_checked() -> None:
+    bad = replication_frame().drop("hi")
+    with pytest.raises(DalogError, match="missing column"):
+        fg.replication(bad)
+    inverted = replication_frame().with_columns(lo=pl.lit(0.95))
+    with pytest.raises(DalogError, match="lo <= median <= hi"):
+        fg.replication(inverted)
+
+
+# ------------------------------------------------------------------------------ files
+
+
+def test_save_writes_vector_formats_atomically(tmp_path: Path,
+                                               hand: dict[str, pl.DataFrame]) -> None:
+    fig = fg.fig_curves(hand)
+    targets = fg.outputs(tmp_path / "fig9", None)
+    assert [p.name for p in targets] == ["fig9.png", "fig9.svg", "fig9.pdf"]
+    fg.save(fig, targets)
+    assert (tmp_path / "fig9.pdf").read_bytes().startswith(b"%PDF")
+    svg = (tmp_path / "fig9.svg").read_text()
+    assert "<svg" in svg and "<text" in svg and "a head shake" in svg  # text stays text
+    assert (tmp_path / "fig9.png").read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig9.pdf", "fig9.png", "fig9.svg"]
+    assert [p.name for p in fg.outputs(tmp_path / "x.pdf", None)] == ["x.pdf"]
+    with pytest.raises(OutputExistsError, match="--force"):
+        fg.check_outputs(targets, overwrite=False)
+
+
+def test_figure_command_writes_and_refuses(tmp_path: Path) -> None:
+    rec = ROOT / "recordings" / "tightening-stepwise.mcap"
+    cmd = [sys.executable, "-m", "dalog", "figure", "curves", str(rec), "-o",
+           str(tmp_path / "fig9"), "--format", "png,pdf"]
+    first = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert first.returncode == 0, first.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig9.pdf", "fig9.png"]
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert again.returncode != 0 and again.stderr.count("\n") == 1
+    assert "exists" in again.stderr and "Traceback" not in again.stderr
+    wrong = subprocess.run([*cmd[:-4], "--at-turn", "3", "-o", str(tmp_path / "y")],
+                           capture_output=True, text=True, timeout=120)
+    assert wrong.returncode != 0 and "--at-turn" in wrong.stderr
+    assert not (tmp_path / "y.png").exists()
+
+
+def test_fixed_process_is_the_views(tmp_path: Path) -> None:
+    from dalog.view.layout import FIXED_PROCESS
+
+    assert dict(data.FIXED_PROCESS) == FIXED_PROCESS
