@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test lint typecheck schemas recordings analysis bench clean venv
+.PHONY: demo test lint typecheck schemas recordings analysis bench clean venv view-png
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +39,12 @@ recordings: $(STAMP)
 
 analysis: $(STAMP)
 	$(PY) analysis/run_all.py
+
+# docs/view.png: the dashboard of a recording by the headless viewer, after the data has
+# loaded (needs Debian's mesa-vulkan-drivers: apt-get install -y mesa-vulkan-drivers).
+view-png: $(STAMP)
+	CI=1 WGPU_BACKEND=vulkan $(DALOG) view recordings/tightening-stepwise.mcap \
+		--screenshot docs/view.png --window-size 1600x1000 --force
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

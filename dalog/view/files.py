@@ -1,0 +1,197 @@
+"""Recordings on disk into rerun: .rrd files, a server, or the native viewer.
+
+* One rerun recording per session: rerun shows one recording of an .rrd, so
+  :func:`save_each` writes one .rrd per session into a folder; :func:`save` writes one
+  session (and, with ``compare``, a second one overlaid under ``/compare``) to one file.
+* Many files in bounded memory: sessions are read, folded, written and dropped one at a
+  time (the layout pass of a file reads its events once more, never all files at once).
+* Every .rrd is written to a temporary file beside its target and renamed, and every
+  target is checked before the first is written: a failure leaves no half-written file
+  and overwrites nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import rerun as rr
+
+from dalog import events as ev
+from dalog.errors import DalogError, OutputExistsError
+from dalog.progress import ProgressBar, describe_files
+from dalog.view.blueprint import blueprint
+from dalog.view.layout import Layout, of_messages
+from dalog.view.recording import Message, log_session, new_recording, recording_name
+from dalog.view.style import TextMode
+
+
+@dataclass(frozen=True)
+class SessionInput:
+    """One session to show: its name (the file) and its messages."""
+
+    file: str
+    messages: Sequence[Message]
+
+    @property
+    def start(self) -> ev.SessionStart | None:
+        first = self.messages[0][0] if self.messages else None
+        return first if isinstance(first, ev.SessionStart) else None
+
+
+def read_session(path: str | Path) -> SessionInput:
+    """A recording's messages (``dalog.mcap_io``); DalogError on a bad file."""
+    from dalog.mcap_io import open_recording
+
+    p = Path(path)
+    if not p.is_file():
+        raise DalogError(f"{p}: no such file")
+    msgs = [(m.event, m.log_time_ns) for m in open_recording(p).messages()]
+    if not msgs:
+        raise DalogError(f"{p}: no events to show")
+    return SessionInput(p.name, msgs)
+
+
+def compare_role(session: SessionInput) -> str:
+    """``replay`` for a replayed recording (its metadata says so), else ``compare``."""
+    start = session.start
+    return "replay" if start is not None and "replay" in start.metadata else "compare"
+
+
+def layout_of(session: SessionInput, compare: SessionInput | None = None) -> Layout:
+    """The layout of a session (with its compared session, if any)."""
+    lay = of_messages(session.messages)
+    if compare is not None:
+        lay.merge(of_messages(compare.messages))
+        lay.compare = compare_role(compare)
+    return lay
+
+
+def log_into(rec_factory: Callable[[str], rr.RecordingStream], session: SessionInput,
+             compare: SessionInput | None, mode: TextMode) -> None:
+    """Log ``session`` (and ``compare`` under /compare) into a new recording."""
+    rec = rec_factory(recording_name(session.start, session.file, mode))
+    log_session(rec, session.messages, file=session.file, mode=mode)
+    if compare is not None:
+        log_session(rec, compare.messages, file=compare.file, mode=mode,
+                    role=compare_role(compare))
+    rec.flush()
+    rec.disconnect()
+
+
+def write_rrd(out: Path, session: SessionInput, *, compare: SessionInput | None = None,
+              mode: TextMode = TextMode.native) -> Path:
+    """One recording (blueprint inside) in ``out``, written atomically."""
+    bp = blueprint([layout_of(session, compare)])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".rrd", dir=out.parent)
+    os.close(fd)
+    try:
+        def to_file(name: str) -> rr.RecordingStream:
+            rec = new_recording(name)
+            rec.save(tmp, default_blueprint=bp)
+            return rec
+
+        log_into(to_file, session, compare, mode)
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return out
+
+
+def _check_target(out: Path, inputs: Iterable[str | Path], overwrite: bool) -> None:
+    if any(Path(i).resolve() == out.resolve() for i in inputs):
+        raise OutputExistsError(f"{out}: is one of the inputs")
+    if out.is_dir():
+        raise OutputExistsError(f"{out}: is a directory (a folder target ends with '/')")
+    if out.exists() and not overwrite:
+        raise OutputExistsError(f"{out}: exists (use --force to overwrite it)")
+
+
+def save(sessions: Sequence[SessionInput], out: str | Path, *, overwrite: bool = False,
+         inputs: Sequence[str | Path] = (), compare: SessionInput | None = None,
+         mode: TextMode = TextMode.native) -> Path:
+    """Write one session (``compare``: overlaid) to the .rrd ``out``, blueprint inside.
+
+    Several sessions go to a folder (:func:`save_each`): an .rrd holding several
+    recordings shows only one of them.
+    """
+    out = Path(out)
+    if not sessions:
+        raise DalogError("nothing to save: no sessions")
+    if len(sessions) > 1:
+        raise DalogError(f"{len(sessions)} sessions into one .rrd: rerun shows one recording "
+                         f"of a file; save them into a folder instead (--save DIR/)")
+    if out.suffix != ".rrd":
+        raise DalogError(f"{out}: the output must be an .rrd file (or a folder ending '/')")
+    _check_target(out, inputs, overwrite)
+    return write_rrd(out, sessions[0], compare=compare, mode=mode)
+
+
+def targets_in(folder: Path, paths: Sequence[Path]) -> list[Path]:
+    """``folder/<stem>.rrd`` per input; DalogError when two inputs share a stem."""
+    out = [folder / f"{Path(p).stem}.rrd" for p in paths]
+    seen: dict[Path, Path] = {}
+    for src, dst in zip(paths, out, strict=True):
+        if dst in seen:
+            raise DalogError(f"{seen[dst]} and {src} would both be saved as {dst}")
+        seen[dst] = src
+    return out
+
+
+def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = False,
+              compare: Path | None = None, mode: TextMode = TextMode.native,
+              bar: ProgressBar | None = None) -> list[Path]:
+    """One .rrd per recording into ``folder`` (``<stem>.rrd``), one session in memory at a
+    time; every target is checked first."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise OutputExistsError(f"{folder}: exists and is not a folder")
+    targets = targets_in(folder, paths)
+    existing = [t for t in targets if t.exists()]
+    if existing and not overwrite:
+        raise OutputExistsError(f"{describe_files(existing)}: exist (use --force to "
+                                "overwrite them)")
+    for t in targets:
+        _check_target(t, [*paths, *([compare] if compare else [])], True)
+    other = read_session(compare) if compare is not None else None
+    for src, dst in zip(paths, targets, strict=True):
+        write_rrd(dst, read_session(src), compare=other, mode=mode)
+        if bar is not None:
+            bar.advance(what=Path(src).name)
+    return targets
+
+
+def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
+                mode: TextMode = TextMode.native, bar: ProgressBar | None = None) -> int:
+    """Log every recording, one at a time, into the server or viewer at ``url``.
+
+    The blueprint (for application ``dalog``, shared by its recordings) is the merged
+    layout of the sessions' starts. Returns the number of sessions sent.
+    """
+    from dalog.mcap_io import session_start
+    from dalog.view.layout import of_start
+
+    lays = []
+    for p in paths:
+        lays.append(of_start(session_start(p)))
+    other = read_session(compare) if compare is not None else None
+    if other is not None:
+        lays.append(layout_of(other))
+        lays[-1].compare = compare_role(other)
+    bp = blueprint(lays)
+
+    def to_server(name: str) -> rr.RecordingStream:
+        rec = new_recording(name)
+        rec.connect_grpc(url, default_blueprint=bp)
+        return rec
+
+    for p in paths:
+        log_into(to_server, read_session(p), other, mode)
+        if bar is not None:
+            bar.advance(what=Path(p).name)
+    return len(paths)

@@ -1,0 +1,146 @@
+"""Servers and viewers, run as ``rerun`` child processes that bind 127.0.0.1.
+
+rerun's in-process gRPC server listens on every interface; a session recording of people
+should not be reachable from the network unless asked for. So dalog starts the ``rerun``
+command line itself: ``rerun --serve-grpc`` (or ``--serve-web`` for the web viewer, or
+the native viewer) with ``--bind`` (default ``127.0.0.1``), waits until its port answers,
+and logs into it with ``connect_grpc``. The child stops with :meth:`RerunProcess.stop`,
+at interpreter exit, and (Linux) when this process dies.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from urllib.parse import quote
+
+from dalog.errors import DalogError
+
+DEFAULT_BIND = "127.0.0.1"
+
+
+def rerun_executable() -> str:
+    """The rerun binary of the installed rerun-sdk (else ``rerun`` on PATH)."""
+    try:
+        import rerun_cli
+
+        binary = Path(rerun_cli.__file__).with_name("rerun")
+        if binary.is_file():
+            return str(binary)
+    except ImportError:  # pragma: no cover - rerun-sdk always ships it
+        pass
+    found = shutil.which("rerun")
+    if found is None:
+        raise DalogError("no rerun executable found (is rerun-sdk installed?)")
+    return found
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    """Linux: the child gets SIGTERM when its parent dies."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _host(bind: str) -> str:
+    """Where to connect to a server bound to ``bind``."""
+    return "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind
+
+
+def url_of(bind: str, port: int) -> str:
+    return f"rerun+http://{_host(bind)}:{port}/proxy"
+
+
+class RerunProcess:
+    """A ``rerun`` child process (server or viewer) listening on ``bind:port``."""
+
+    def __init__(self, args: list[str], *, bind: str, port: int, web_port: int | None = None,
+                 detach: bool = False) -> None:
+        env = {**os.environ, "CI": os.environ.get("CI", "1")} if not detach else None
+        cmd = [rerun_executable(), *args, "--bind", bind, "--port", str(port)]
+        self.bind, self.port, self.web_port = bind, port, web_port
+        self.url = url_of(bind, port)
+        self.proc = subprocess.Popen(
+            cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL if detach else subprocess.PIPE, env=env,
+            start_new_session=detach,
+            preexec_fn=None if detach or sys.platform != "linux" else _die_with_parent)
+        if not detach:
+            atexit.register(self.stop)
+
+    @property
+    def web_url(self) -> str | None:
+        if self.web_port is None:
+            return None
+        return f"http://{_host(self.bind)}:{self.web_port}/?url={quote(self.url, safe='')}"
+
+    def wait_ready(self, timeout: float = 20.0) -> None:
+        """Return once the port accepts connections; DalogError if the child exits."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr \
+                    else ""
+                last = ([ln for ln in err.splitlines() if ln.strip()] or ["exited"])[-1]
+                raise DalogError(f"rerun on {self.bind}:{self.port}: {_plain(last)}")
+            with contextlib.suppress(OSError), socket.create_connection(
+                    (_host(self.bind), self.port), timeout=0.5):
+                return
+            time.sleep(0.1)
+        self.stop()
+        raise DalogError(f"rerun on {self.bind}:{self.port}: not listening after "
+                         f"{timeout:.0f} s")
+
+    def stop(self) -> None:
+        """Terminate the child (idempotent)."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc.stderr is not None:
+            self.proc.stderr.close()
+
+
+def _plain(line: str) -> str:
+    """A log line of rerun without its ANSI colours and timestamp."""
+    import re
+
+    line = re.sub(r"\x1b\[[0-9;]*m", "", line)
+    return re.sub(r"^\S+Z\s+\w+\s+", "", line).strip()
+
+
+def start_server(*, bind: str = DEFAULT_BIND, grpc_port: int = 9876, web: bool = False,
+                 web_port: int = 9090, memory_limit: str = "25%") -> RerunProcess:
+    """A rerun gRPC server (``web``: also the web viewer) bound to ``bind``, ready."""
+    args = (["--serve-web", "--web-viewer-port", str(web_port)] if web
+            else ["--serve-grpc"])
+    server = RerunProcess([*args, "--server-memory-limit", memory_limit], bind=bind,
+                          port=grpc_port, web_port=web_port if web else None)
+    server.wait_ready()
+    return server
+
+
+def start_viewer(*, bind: str = DEFAULT_BIND, port: int = 9876) -> RerunProcess:
+    """The native viewer (needs a display), detached so it outlives this process."""
+    viewer = RerunProcess(["--expect-data-soon"], bind=bind, port=port, detach=True)
+    viewer.wait_ready()
+    return viewer
+
+
+def has_display() -> bool:
+    """Whether a native viewer could open a window here."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
