@@ -61,3 +61,32 @@ def split_session(text: str = "ringo da ka") -> list[tuple[ev.Event, int]]:
             "apple_apple": {"consistent": av(0.6), "inconsistent": av(0.4)}}), t + 2 * S)
     add(ev.SessionEnd(seq=0, turn=4, reason="completed", turns=4), T0 + 60 * S)
     return msgs
+
+
+def undo_session() -> list[tuple[ev.Event, int]]:
+    """:func:`split_session` with a mis-keyed -1 at turn 2 taken back by an Undo: the
+    undone Reward, its snapshots (P(nod | ka) 0.1), the Undo, the restored snapshot
+    (turn 1's 0.6), then the kept +1 and its snapshots, as the contract orders them."""
+    msgs = split_session()
+    i = next(k for k, (e, _) in enumerate(msgs)
+             if isinstance(e, ev.Reward) and e.judged_turn == 2)
+    t = msgs[i][1]
+
+    def av(p: float) -> ev.ActionValue:
+        return ev.ActionValue(q=p - 0.5, p=p)
+
+    def motion(p: float) -> ev.QSnapshot:
+        return ev.QSnapshot(seq=0, turn=2, block="motion",
+                            states={"ka": {"nod": av(p), "shake": av(1 - p)}})
+
+    wrong: list[tuple[ev.Event, int]] = [
+        (ev.Reward(seq=0, turn=2, value=-1, judged_turn=2), t), (motion(0.1), t),
+        (ev.Undo(seq=0, turn=2, undone_seq=0, reason="mis-keyed"), t), (motion(0.6), t)]
+    out = msgs[:i] + wrong + msgs[i:]
+    renumbered = [(msgspec.structs.replace(e, seq=n), tt) for n, (e, tt) in enumerate(out)]
+    undone = renumbered[i][0].seq
+    j = i + 2
+    undo = renumbered[j][0]
+    assert isinstance(undo, ev.Undo)
+    renumbered[j] = (msgspec.structs.replace(undo, undone_seq=undone), renumbered[j][1])
+    return renumbered

@@ -10,7 +10,7 @@ from pathlib import Path
 import pexpect
 import pytest
 
-from dalog.progress import describe_files, progress, shown
+from dalog.progress import describe_files, progress, show_progress
 
 from handmade import split_session
 
@@ -24,16 +24,16 @@ def test_short_lists_are_named_long_ones_counted() -> None:
     mixed = [Path("x") / "a.mcap", Path("y") / "b.mcap", Path("y") / "c.mcap",
              Path("z") / "d.mcap"]
     assert describe_files(mixed) == "4 files in 3 folders"
-    assert describe_files([Path(f"{i}.mcap") for i in range(5)]) == "5 files"
-    assert describe_files([]) == "no files"
+    assert describe_files([Path(f"{i}.mcap") for i in range(5)]) == \
+        "5 files in the current folder"
 
 
 def test_bar_is_hidden_off_a_terminal_and_when_quiet(capfd: pytest.CaptureFixture[str]
                                                      ) -> None:
-    assert not shown(quiet=True)
-    with progress(10, "work") as bar:
-        for _ in bar.track(range(10)):
-            pass
+    assert not show_progress(quiet=True)
+    with progress(10, "work") as advance:
+        for _ in range(10):
+            advance(1)
     assert capfd.readouterr().err == ""  # pytest's stderr is not a terminal
 
 

@@ -69,7 +69,7 @@ def read_styles(path: Path) -> dict[str, dict[str, Any]]:
             continue
         for name in rb.schema.names:
             if name.startswith(("SeriesLines:", "SeriesPoints:", "TextDocument:")):
-                out[chunk.entity_path][name] = rb.column(name).to_pylist()[0]
+                out[chunk.entity_path][name] = rb.column(name).to_pylist()[-1]
     return dict(out)
 
 
@@ -529,3 +529,25 @@ def test_command_bad_input_is_one_line(cli: tuple[typer.Typer, Path]) -> None:
         assert isinstance(result.exception, DalogError), result.exception
         assert "\n" not in str(result.exception)
     assert not mcap.with_name("o.rrd").exists()
+
+
+# ------------------------------------------------------------------------------ undo
+
+
+def test_an_undone_reward_leaves_the_plots_but_not_the_log(tmp_path: Path) -> None:
+    from handmade import undo_session
+
+    out = view.save([view.SessionInput("undo.mcap", undo_session())], tmp_path / "u.rrd")
+    series, log = read_series(out)
+    # the walk counts turn 2 once, with the kept +1: Yes, Yes, No, Yes -> 1, 2, 1, 2
+    assert walk_of(series, "ka") == [(1, 1.0), (2, 2.0), (3, 1.0), (4, 2.0)]
+    assert series["/utterances/ka/negative"] == [(3, 1.0)]
+    # neither the undone update (0.1) nor the restored table (0.6) is drawn at turn 2
+    assert [v for t, v in series["/probabilities/motion/ka/nod"] if t == 2] == [
+        pytest.approx(0.7)]
+    lines = [(t, level, text) for t, level, text in log if t == 2]
+    assert [level for _, level, _ in lines] == ["INFO", "WARN", "INFO"]
+    assert "reward -1" in lines[0][2] and "undone: mis-keyed" in lines[1][2]
+    assert "reward +1" in lines[2][2]
+    doc = read_styles(out)["/session"]["TextDocument:text"][0]
+    assert "ka: Yes-U / No-U**: 3 / 1" in doc

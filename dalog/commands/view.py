@@ -63,6 +63,9 @@ def view(
     = "1600x1000",
     force: Annotated[bool, typer.Option(
         "--force", help="Overwrite existing output.")] = False,
+    jobs: Annotated[int | None, typer.Option(
+        "--jobs", "-j", help="--save DIR/: worker processes (default: every core).",
+        show_default=False)] = None,
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
@@ -102,8 +105,9 @@ def view(
     if save is not None:
         target = Path(save)
         if _is_folder(target, save):
-            with progress(len(files), "saving", quiet=quiet) as bar:
-                outs = v.save_each(files, target, overwrite=force, compare=compare, bar=bar)
+            with progress(len(files), "saving", quiet=quiet) as advance:
+                outs = v.save_each(files, target, overwrite=force, compare=compare,
+                                   advance=advance, jobs=jobs)
             sys.stdout.write(f"{target}/: {len(outs):,} recording(s), one .rrd per session, "
                              f"from {describe_files(files)}; open one with: "
                              f"rerun {outs[0]}\n")
@@ -124,8 +128,8 @@ def view(
     if serve or web:
         server = v.start_server(bind=bind, grpc_port=grpc_port, web=web, web_port=web_port)
         try:
-            with progress(len(files), "sending", quiet=quiet) as bar:
-                n = v.stream_into(server.url, files, compare=compare, bar=bar)
+            with progress(len(files), "sending", quiet=quiet) as advance:
+                n = v.stream_into(server.url, files, compare=compare, advance=advance)
             if server.web_url:
                 sys.stdout.write(f"web viewer: {server.web_url}\n")
             sys.stdout.write(f"{n:,} recording(s) from {describe_files(files)}; open them "
@@ -141,6 +145,6 @@ def view(
             "and open it with 'rerun OUT.rrd' elsewhere, --web to serve the web viewer, "
             "or --serve")
     viewer = v.start_viewer(bind=bind, port=grpc_port)
-    with progress(len(files), "sending", quiet=quiet) as bar:
-        n = v.stream_into(viewer.url, files, compare=compare, bar=bar)
+    with progress(len(files), "sending", quiet=quiet) as advance:
+        n = v.stream_into(viewer.url, files, compare=compare, advance=advance)
     sys.stdout.write(f"sent {n:,} recording(s) ({describe_files(files)}) to the viewer\n")

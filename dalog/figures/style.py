@@ -131,8 +131,9 @@ def many_caption(info: Any, *, what: str = "", extra: str = "") -> str:
     files = info["file"].to_list()
     learners = sorted(set(info["learner"].to_list()))
     parts = [what] if what else []
-    parts.append(f"{len(files):,} session{'s' if len(files) != 1 else ''} "
-                 f"({describe_files(files)})")
+    named = describe_files(files) if any("/" in f for f in files) or len(files) <= 3 \
+        else f"{len(files):,} files"
+    parts.append(f"{len(files):,} session{'s' if len(files) != 1 else ''} ({named})")
     people = info["participant"].unique(maintain_order=True).to_list()
     parts.append(f"participants {', '.join(people)}" if len(people) <= 6
                  else f"{len(people):,} participants")

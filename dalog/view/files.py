@@ -22,7 +22,7 @@ import rerun as rr
 
 from dalog import events as ev
 from dalog.errors import DalogError, OutputExistsError
-from dalog.progress import ProgressBar, describe_files
+from dalog.progress import describe_files
 from dalog.view.blueprint import blueprint
 from dalog.view.layout import Layout, of_messages
 from dalog.view.recording import Message, log_session, new_recording, recording_name
@@ -143,11 +143,23 @@ def targets_in(folder: Path, paths: Sequence[Path]) -> list[Path]:
     return out
 
 
+def _write_task(task: tuple[str, str, str | None, str]) -> str:
+    """One .rrd of :func:`save_each` (a picklable task for a worker process)."""
+    src, dst, compare, mode = task
+    write_rrd(Path(dst), read_session(src), mode=TextMode(mode),
+              compare=read_session(compare) if compare is not None else None)
+    return dst
+
+
 def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = False,
               compare: Path | None = None, mode: TextMode = TextMode.native,
-              bar: ProgressBar | None = None) -> list[Path]:
-    """One .rrd per recording into ``folder`` (``<stem>.rrd``), one session in memory at a
-    time; every target is checked first."""
+              advance: Callable[[int], None] | None = None, jobs: int | None = 1
+              ) -> list[Path]:
+    """One .rrd per recording into ``folder`` (``<stem>.rrd``); every target is checked
+    first. ``jobs`` worker processes (:func:`dalog.parallel.make_executor`; None: every
+    core) each hold one session at a time."""
+    from dalog.parallel import make_executor
+
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise OutputExistsError(f"{folder}: exists and is not a folder")
@@ -158,16 +170,25 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
                                 "overwrite them)")
     for t in targets:
         _check_target(t, [*paths, *([compare] if compare else [])], True)
-    other = read_session(compare) if compare is not None else None
-    for src, dst in zip(paths, targets, strict=True):
-        write_rrd(dst, read_session(src), compare=other, mode=mode)
-        if bar is not None:
-            bar.advance(what=Path(src).name)
+    for src in paths:
+        if not Path(src).is_file():
+            raise DalogError(f"{src}: no such file")
+    folder.mkdir(parents=True, exist_ok=True)
+    tasks = [(str(s), str(d), str(compare) if compare is not None else None, mode.value)
+             for s, d in zip(paths, targets, strict=True)]
+    executor = make_executor(jobs if len(tasks) > 1 else 1)
+    try:
+        for _ in executor.map(_write_task, tasks):
+            if advance is not None:
+                advance(1)
+    finally:
+        executor.close()
     return targets
 
 
 def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
-                mode: TextMode = TextMode.native, bar: ProgressBar | None = None) -> int:
+                mode: TextMode = TextMode.native,
+                advance: Callable[[int], None] | None = None) -> int:
     """Log every recording, one at a time, into the server or viewer at ``url``.
 
     The blueprint (for application ``dalog``, shared by its recordings) is the merged
@@ -192,6 +213,6 @@ def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
 
     for p in paths:
         log_into(to_server, read_session(p), other, mode)
-        if bar is not None:
-            bar.advance(what=Path(p).name)
+        if advance is not None:
+            advance(1)
     return len(paths)

@@ -41,6 +41,7 @@ class Sink(Protocol):
     def static(self, path: str, *archetypes: Any) -> None: ...
     def scalar(self, path: str, turn: int, t: int, value: float) -> None: ...
     def text(self, turn: int, t: int, text: str, level: str, path: str = "/log") -> None: ...
+    def retract(self, points: list[tuple[str, int]]) -> None: ...
 
 
 @dataclass
@@ -82,6 +83,9 @@ class Fold:
         self._styled: set[str] = set()
         self._paths: dict[tuple[str, str, str], tuple[str | None, str, str | None]] = {}
         self.last_t = 0
+        # An Undo takes back the last reward: what it drew, its turn, its count
+        self._rewarded: tuple[Turn, list[tuple[str, int]], tuple[str, bool] | None] | None = None
+        self._restoring = False  # skip the restored snapshots after an Undo
 
     # ------------------------------------------------------------------ styles
     def _color(self, c: Rgb) -> int:
@@ -124,6 +128,8 @@ class Fold:
 
     def _scalar(self, path: str, turn: int, t: int, value: float) -> None:
         self.sink.scalar(self.prefix + path, turn, t, value)
+        if self._rewarded is not None:
+            self._rewarded[1].append((self.prefix + path, turn))
 
     def _static(self, path: str, *archetypes: Any) -> None:
         self._style_once(self.prefix + path, *archetypes)
@@ -136,8 +142,12 @@ class Fold:
         """Fold one event (in write order) with its log time."""
         self.last_t = t
         if isinstance(e, ev.QSnapshot):
-            self._snapshot(e, t)
-        elif isinstance(e, ev.Perception):
+            if not self._restoring:
+                self._snapshot(e, t)
+            return
+        if not isinstance(e, ev.StateSplit | ev.PolicyChange | ev.Undo):
+            self._rewarded = None  # a reward's effects end at the next input
+        if isinstance(e, ev.Perception):
             self._close_open_turn()
             self.cur = Turn(turn=e.turn, object=e.object, t=t)
         elif isinstance(e, ev.Utterance):
@@ -146,7 +156,10 @@ class Fold:
         elif isinstance(e, ev.Decision):
             self._turn(e.turn, t).decision = e
         elif isinstance(e, ev.Reward):
+            self._restoring = False
             self._reward(e, t)
+        elif isinstance(e, ev.Undo):
+            self._undo(e, t)
         elif isinstance(e, ev.Correction):
             self._correction(e, t)
         elif isinstance(e, ev.StateSplit):
@@ -224,21 +237,49 @@ class Fold:
             return
         self.cur = None
         self.turns = max(self.turns, cur.turn)
+        self._rewarded = (cur, [], None)
         p = cur.particle
         if p is not None and cur.label in ("yes", "no"):
             if p not in self.layout.particles:
                 self.layout.particles.append(p)
             yes = cur.label == "yes"
+            self._rewarded = (cur, self._rewarded[1], (p, yes))
             self.cumulative[p] = self.cumulative.get(p, 0) + (1 if yes else -1)
             self.counts.setdefault(p, [0, 0])[0 if yes else 1] += 1
             pos = e.value > 0
             path = f"/utterances/{p}/{'positive' if pos else 'negative'}"
-            self._static(path, rr.SeriesPoints(
-                colors=self._color(POSITIVE if pos else NEGATIVE),
-                markers="circle" if pos else "up", marker_sizes=self._width(3.0),
-                names=self._name("reward +1" if pos else "reward \u22121")))
+            if self.prefix + path not in self._styled:  # (archetypes cost ~0.2 ms each)
+                self._static(path, rr.SeriesPoints(
+                    colors=self._color(POSITIVE if pos else NEGATIVE),
+                    markers="circle" if pos else "up", marker_sizes=self._width(3.0),
+                    names=self._name("reward +1" if pos else "reward \u22121")))
             self._scalar(path, cur.turn, t, float(self.cumulative[p]))
         self._text(cur.turn, t, text.turn_line(cur, e.value, self.mode), "INFO")
+
+    def _undo(self, e: ev.Undo, t: int) -> None:
+        """The last reward is taken back: its points go (from files; a live view keeps
+        them until the new reward redraws the turn), its count is undone, the turn is
+        open again, and the restored snapshots that follow are not drawn."""
+        done = self._rewarded
+        self._text(e.turn, t, f"#{e.turn} reward undone" + (f": {e.reason}" if e.reason
+                                                            else ""), "WARN")
+        if done is None or done[0].turn != e.turn:
+            return
+        cur, points, counted = done
+        self.sink.retract(points)
+        if counted is not None:
+            p, yes = counted
+            self.cumulative[p] -= 1 if yes else -1
+            self.counts[p][0 if yes else 1] -= 1
+        self.splits = [s for s in self.splits if s.seq < e.undone_seq]
+        self.policies = [s for s in self.policies if s.seq < e.undone_seq]
+        for key, turn in list(self.split_at.items()):
+            if turn == e.turn and not any(s.block == key[0] and s.parent == key[1]
+                                          for s in self.splits):
+                del self.split_at[key]
+        self.cur = cur
+        self._rewarded = None
+        self._restoring = True
 
     def _close_open_turn(self) -> None:
         cur, self.cur = self.cur, None

@@ -67,6 +67,15 @@ class Columns:
         log.levels.append(level)
         log.colors.append(_level_color(level))
 
+    def retract(self, points: list[tuple[str, int]]) -> None:
+        """Take back the last point of each (path, turn) (an undone reward's)."""
+        for path, turn in reversed(points):
+            s = self.series.get(path)
+            if s is not None and s.turns and s.turns[-1] == turn:
+                s.turns.pop()
+                s.times.pop()
+                s.values.pop()
+
     def send(self) -> None:
         """Send every series and log accumulated so far (then forget them)."""
         rec = self.rec
@@ -111,6 +120,9 @@ class Immediate:
     def scalar(self, path: str, turn: int, t: int, value: float) -> None:
         self._time(turn, t)
         self.rec.log(path, rr.Scalars(value))
+
+    def retract(self, points: list[tuple[str, int]]) -> None:
+        """Logged rows cannot be taken back; the new reward redraws the turn."""
 
     def text(self, turn: int, t: int, text: str, level: str, path: str = "/log") -> None:
         self._time(turn, t)
