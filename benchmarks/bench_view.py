@@ -12,14 +12,20 @@ Target: build <= 3 x read.
 
 Part 2, many sessions: N (default 200) simulated 150-turn sessions (personas in turn,
 both learners) are written once; each job then runs in a fresh process that reports its
-wall time and peak RSS (``ru_maxrss``):
+wall time and peak RSS: the largest sum of the resident sets of the process and all its
+descendants (the view's worker processes), sampled every 20 ms, and at least the
+process's own ``VmHWM`` (``ru_maxrss`` would also count the parent's memory before
+``exec``):
 
 * read one at a time (baseline): every file read into a list of events, then dropped;
 * read all: every file's events kept (what a viewer holding every session would need);
-* ``dalog view FILES --save DIR/``: one .rrd per session, one session in memory at a time.
+* ``dalog view FILES --save DIR/ --jobs 1``: one .rrd per session, one session in memory
+  at a time, in one worker process replaced every 24 sessions;
+* the same with ``--jobs 2``.
 
-Target: view's peak RSS stays within 2 x the one-at-a-time read's (bounded memory: it
-does not grow with N as "read all" does).
+Target: bounded memory: view's peak RSS over N files is within 1.25 x its peak over the
+first 24 (``dalog.view.files.RECYCLE``, one worker's lifetime: rerun keeps each recording
+stream's memory until its process exits); it does not grow with N as "read all" does.
 
 Run: ``.venv/bin/python benchmarks/bench_view.py [--turns N] [--repeat R] [--sessions S]
 [--quick]``. Prints markdown tables (part 1: best of R runs).
@@ -28,6 +34,7 @@ Run: ``.venv/bin/python benchmarks/bench_view.py [--turns N] [--repeat R] [--ses
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -44,6 +51,7 @@ from _timing import best
 from dalog import view
 from dalog.mcap_io import read_messages, write_recording
 from dalog.simulate import simulate
+from dalog.view.files import RECYCLE
 
 HERE = Path(__file__).resolve()
 
@@ -74,8 +82,47 @@ def one_session(turns: int, repeat: int) -> None:
     print(f"\ntarget: build <= 3 x read: {'met' if ratio <= 3 else 'NOT met'}\n")
 
 
+def _peak_rss_mb() -> float:
+    """This process's own peak resident set (VmHWM), in MB."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # pragma: no cover
+
+
+class _Sampler:
+    """The peak, over time, of the resident sets of this process and its descendants."""
+
+    def __init__(self) -> None:
+        import threading
+
+        import psutil
+
+        self.me = psutil.Process()
+        self.peak = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import psutil
+
+        while not self._stop.wait(0.02):
+            total = 0
+            for p in [self.me, *self.me.children(recursive=True)]:
+                with contextlib.suppress(psutil.Error):
+                    total += p.memory_info().rss
+            self.peak = max(self.peak, total)
+
+    def stop(self) -> float:
+        self._stop.set()
+        self._thread.join()
+        return self.peak / 2**20
+
+
 def _child(job: str, out: str, files: list[str]) -> None:
     """Run one job in this (fresh) process; print its wall time and peak RSS as JSON."""
+    sampler = _Sampler()
     t0 = time.perf_counter()
     if job == "read-each":
         for f in files:
@@ -87,13 +134,14 @@ def _child(job: str, out: str, files: list[str]) -> None:
     else:
         from dalog.cli import main
 
+        jobs = job.removeprefix("view-")
         try:
-            main(["view", *files, "--save", f"{out}/", "--quiet", "--force"])
+            main(["view", *files, "--save", f"{out}/", "--quiet", "--force", "--jobs", jobs])
         except SystemExit as exc:
             if exc.code not in (0, None):
                 raise
     wall = time.perf_counter() - t0
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_mb = max(_peak_rss_mb(), sampler.stop())
     sys.stderr.flush()
     print(json.dumps({"wall": wall, "rss_mb": rss_mb}))
 
@@ -119,20 +167,27 @@ def many_sessions(n: int, turns: int) -> None:
         out = Path(tmp) / "views"
         base = _run("read-each", out, files)
         held = _run("read-all", out, files)
-        built = _run("view", out, files)
+        first = _run("view-1", Path(tmp) / "first", files[:min(n, RECYCLE)])
+        built = _run("view-1", out, files)
         rrds = sorted(out.glob("*.rrd"))
         assert len(rrds) == n, (len(rrds), n)
         rrd_mb = sum(r.stat().st_size for r in rrds) / 1e6
+        two = _run("view-2", out, files)
     print(f"Many sessions: {n:,} files of {turns} turns ({mb:.1f} MB of MCAP) -> {n:,} .rrd "
           f"({rrd_mb:.1f} MB); each job in a fresh process.\n")
     print("| job | seconds | x read | peak RSS MB | x read |")
     print("| --- | ---: | ---: | ---: | ---: |")
     for name, r in (("read one at a time (baseline)", base), ("read all, kept", held),
-                    (f"dalog view ... --save DIR/ ({n:,} .rrd)", built)):
+                    (f"dalog view, first {min(n, RECYCLE)} files, --jobs 1", first),
+                    (f"dalog view ... --save DIR/ --jobs 1 ({n:,} .rrd)", built)):
         print(f"| {name} | {r['wall']:.2f} | {r['wall'] / base['wall']:.2f} | "
               f"{r['rss_mb']:.0f} | {r['rss_mb'] / base['rss_mb']:.2f} |")
-    ok = built["rss_mb"] <= 2 * base["rss_mb"]
-    print(f"\ntarget: view peak RSS <= 2 x one-at-a-time read: {'met' if ok else 'NOT met'}")
+    print(f"| dalog view ... --save DIR/ --jobs 2 | {two['wall']:.2f} | "
+          f"{two['wall'] / base['wall']:.2f} | {two['rss_mb']:.0f} | "
+          f"{two['rss_mb'] / base['rss_mb']:.2f} |")
+    ok = built["rss_mb"] <= 1.25 * first["rss_mb"]
+    print(f"\ntarget: view peak RSS over {n:,} files <= 1.25 x over {min(n, RECYCLE)} "
+          f"(one worker's lifetime): {'met' if ok else 'NOT met'}")
 
 
 def main() -> None:

@@ -68,16 +68,23 @@ class Serial:
 
 
 class Processes:
-    """A pool of worker processes; at most ``2 * workers`` tasks in flight."""
+    """A pool of worker processes; at most ``2 * workers`` tasks in flight.
 
-    def __init__(self, workers: int) -> None:
+    ``max_tasks_per_child``: a worker is replaced by a fresh process after that many tasks
+    (for libraries that keep memory per task until their process exits, e.g. rerun's
+    recording streams).
+    """
+
+    def __init__(self, workers: int, max_tasks_per_child: int | None = None) -> None:
         self.workers = workers
+        self.max_tasks_per_child = max_tasks_per_child
         self._pool: ProcessPoolExecutor | None = None
 
     def _get(self) -> ProcessPoolExecutor:
         if self._pool is None:
             ctx = multiprocessing.get_context("forkserver")
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
+                                             max_tasks_per_child=self.max_tasks_per_child)
         return self._pool
 
     def map(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
@@ -101,8 +108,13 @@ class Processes:
             self._pool = None
 
 
-def make_executor(jobs: int | None = None, cluster: str | None = None) -> Executor:
-    """The executor of ``--jobs N`` / ``--cluster ADDRESS`` (see the module doc)."""
+def make_executor(jobs: int | None = None, cluster: str | None = None, *,
+                  max_tasks_per_child: int | None = None) -> Executor:
+    """The executor of ``--jobs N`` / ``--cluster ADDRESS`` (see the module doc).
+
+    ``max_tasks_per_child``: worker processes (even for ``jobs=1``) that are replaced
+    after that many tasks (:class:`Processes`).
+    """
     if cluster is not None:
         if jobs is not None:
             raise ParameterError("--jobs and --cluster exclude each other")
@@ -117,6 +129,8 @@ def make_executor(jobs: int | None = None, cluster: str | None = None) -> Execut
     n = available_cores() if jobs is None else jobs
     if not isinstance(n, int) or n < 1:
         raise ParameterError(f"--jobs must be a whole number >= 1, got {jobs!r}")
+    if max_tasks_per_child is not None:
+        return Processes(n, max_tasks_per_child)
     return Serial() if n == 1 else Processes(n)
 
 

@@ -71,3 +71,14 @@ def test_progress_is_silent_when_stderr_is_not_a_terminal(capsys: pytest.Capture
         for _ in range(10):
             advance(1)
     assert capsys.readouterr().err == ""
+
+
+def test_workers_are_replaced_after_max_tasks_per_child() -> None:
+    ex = make_executor(jobs=1, max_tasks_per_child=3)
+    assert isinstance(ex, Processes)
+    try:
+        pids = [pid for _, pid in ex.map(_square_with_pid, range(9))]
+    finally:
+        ex.close()
+    assert os.getpid() not in pids
+    assert len(set(pids)) == 3  # three tasks per process, then a fresh one

@@ -551,3 +551,89 @@ def test_an_undone_reward_leaves_the_plots_but_not_the_log(tmp_path: Path) -> No
     assert "reward +1" in lines[2][2]
     doc = read_styles(out)["/session"]["TextDocument:text"][0]
     assert "ka: Yes-U / No-U**: 3 / 1" in doc
+
+
+def test_server_stops_when_its_parent_is_killed() -> None:
+    import signal
+    import time
+
+    import psutil
+
+    code = ("import sys; from dalog.view import start_server; "
+            "from dalog.view.screenshot import _free_port; "
+            "s = start_server(grpc_port=_free_port()); print(s.proc.pid, flush=True); "
+            "import time; time.sleep(60)")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                              text=True, env={**os.environ, "CI": "1"})
+    try:
+        assert parent.stdout is not None
+        pid = int(parent.stdout.readline())
+        child = psutil.Process(pid)
+        assert child.is_running()
+        parent.send_signal(signal.SIGKILL)  # no atexit: only the death signal stops it
+        parent.wait(timeout=10)
+        deadline = time.monotonic() + 15
+        while child.is_running() and child.status() != psutil.STATUS_ZOMBIE:
+            assert time.monotonic() < deadline, "the server outlived its parent"
+            time.sleep(0.2)
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
+def test_streaming_many_files_sends_one_recording_each(tmp_path: Path) -> None:
+    import time
+
+    from dalog.mcap_io import write_recording
+    from dalog.view.screenshot import _free_port
+    from dalog.view.serve import RerunProcess
+
+    srcs = []
+    for name, text in (("a", "ringo da ka"), ("b", "banana desu ka")):
+        p = tmp_path / f"{name}.mcap"
+        write_recording(p, split_session(text))
+        srcs.append(p)
+    received = tmp_path / "received.rrd"
+    sink = RerunProcess(["--save", str(received)], bind="127.0.0.1", port=_free_port())
+    try:
+        sink.wait_ready()
+        assert view.stream_into(sink.url, srcs, jobs=2) == 2
+        time.sleep(1.0)
+    finally:
+        sink.stop()
+    reader = RrdReader(received)
+    recs = reader.recordings()
+    assert len(recs) == 2 and reader.blueprints()
+    logs = [" ".join(t for _, _, t in read_series(received, store=r)[1]) for r in recs]
+    assert sorted("banana desu ka" in text for text in logs) == [False, True]
+
+
+def test_view_serve_binds_loopback_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+    import signal
+
+    import psutil
+
+    from dalog.mcap_io import write_recording
+    from dalog.view.screenshot import _free_port
+
+    mcap = tmp_path / "hand.mcap"
+    write_recording(mcap, split_session())
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "dalog", "view", str(mcap), "--serve",
+                             "--grpc-port", str(port)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "CI": "1"})
+    try:
+        assert proc.stdout is not None
+        out = "".join(proc.stdout.readline() for _ in range(2))
+        assert f"rerun rerun+http://127.0.0.1:{port}/proxy" in out
+        servers = psutil.Process(proc.pid).children(recursive=True)
+        listening = {(c.laddr.ip, c.laddr.port) for s in servers
+                     for c in s.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN}
+        assert listening == {("127.0.0.1", port)}
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+        assert not any(s.is_running() and s.status() != psutil.STATUS_ZOMBIE
+                       for s in servers)
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -64,7 +64,7 @@ def view(
     force: Annotated[bool, typer.Option(
         "--force", help="Overwrite existing output.")] = False,
     jobs: Annotated[int | None, typer.Option(
-        "--jobs", "-j", help="--save DIR/: worker processes (default: every core).",
+        "--jobs", "-j", help="Worker processes for many files (default: every core).",
         show_default=False)] = None,
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="No progress bar.")] = False,
@@ -129,7 +129,8 @@ def view(
         server = v.start_server(bind=bind, grpc_port=grpc_port, web=web, web_port=web_port)
         try:
             with progress(len(files), "sending", quiet=quiet) as advance:
-                n = v.stream_into(server.url, files, compare=compare, advance=advance)
+                n = v.stream_into(server.url, files, compare=compare, advance=advance,
+                                  jobs=jobs)
             if server.web_url:
                 sys.stdout.write(f"web viewer: {server.web_url}\n")
             sys.stdout.write(f"{n:,} recording(s) from {describe_files(files)}; open them "
@@ -144,7 +145,7 @@ def view(
             "no display here (DISPLAY/WAYLAND_DISPLAY unset): use --save OUT.rrd (or DIR/) "
             "and open it with 'rerun OUT.rrd' elsewhere, --web to serve the web viewer, "
             "or --serve")
-    viewer = v.start_viewer(bind=bind, port=grpc_port)
+    url = v.start_viewer(bind=bind, port=grpc_port)
     with progress(len(files), "sending", quiet=quiet) as advance:
-        n = v.stream_into(viewer.url, files, compare=compare, advance=advance)
+        n = v.stream_into(url, files, compare=compare, advance=advance, jobs=jobs)
     sys.stdout.write(f"sent {n:,} recording(s) ({describe_files(files)}) to the viewer\n")

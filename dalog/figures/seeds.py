@@ -58,21 +58,22 @@ def draw(bands: pl.DataFrame, info: pl.DataFrame, *, block: str,
     groups = bands.select("group", "learner").unique(maintain_order=True).rows()
     width = DOUBLE
     with style():
-        fig = new_figure(width, 0.6 + 1.7 * len(groups))
-        axes = fig.subplots(len(groups), len(particles), squeeze=False, sharey=True,
-                            sharex=True)
-        for r, (group, learner) in enumerate(groups):
+        fig = new_figure(width, 0.6 + 1.8 * len(groups))
+        rows = fig.subfigures(len(groups), 1, squeeze=False)[:, 0]
+        axes_all = []
+        for r, ((group, learner), row) in enumerate(zip(groups, rows, strict=True)):
             g = bands.filter((pl.col("group") == group) & (pl.col("learner") == learner))
-            for c, p in enumerate(particles):
-                ax = axes[r, c]
+            row.suptitle(f"{group} · {learner} learner", x=0.01, ha="left", fontsize=8.0)
+            axes = row.subplots(1, len(particles), squeeze=False, sharey=True)[0]
+            for c, (ax, p) in enumerate(zip(axes, particles, strict=True)):
                 _panel(ax, g.filter(pl.col("particle") == p), lo=lo, hi=hi)
-                if r == 0:
-                    ax.set_title(p, loc="left")
+                ax.set_title(p, loc="left")
                 if c == 0:
-                    ax.set_ylabel(f"{group} ({learner})\nP(correct response)")
+                    ax.set_ylabel("P(correct response)")
                 if r == len(groups) - 1:
                     ax.set_xlabel("utterances (turn)")
-        figure_legend(fig)
+                axes_all.append(ax)
+        figure_legend(fig, axes=axes_all)
         counts = bands.group_by("group", "learner").agg(
             pl.col("n").first().alias("first"), pl.col("n").last().alias("last"))
         n_text = (f"sessions per group: {_span(counts['first'].to_list())} at the first "

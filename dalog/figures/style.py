@@ -95,11 +95,12 @@ def new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def figure_legend(fig: Figure, *, ncols: int | None = None) -> None:
+def figure_legend(fig: Figure, *, ncols: int | None = None,
+                  axes: Sequence[Any] | None = None) -> None:
     """One legend above the panels (outside them), one entry per distinct label over
-    every axes of ``fig``, in the order they were drawn."""
+    every axes of ``fig`` (or ``axes``), in the order they were drawn."""
     seen: dict[str, Any] = {}
-    for ax in fig.axes:
+    for ax in fig.axes if axes is None else axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             seen.setdefault(label, handle)
     if seen:

@@ -143,6 +143,11 @@ def targets_in(folder: Path, paths: Sequence[Path]) -> list[Path]:
     return out
 
 
+#: Sessions a worker process writes before a fresh one replaces it: rerun keeps every
+#: recording stream of a process (and ~2-7 MB with it) until the process exits.
+RECYCLE = 24
+
+
 def _write_task(task: tuple[str, str, str | None, str]) -> str:
     """One .rrd of :func:`save_each` (a picklable task for a worker process)."""
     src, dst, compare, mode = task
@@ -176,7 +181,7 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
     folder.mkdir(parents=True, exist_ok=True)
     tasks = [(str(s), str(d), str(compare) if compare is not None else None, mode.value)
              for s, d in zip(paths, targets, strict=True)]
-    executor = make_executor(jobs if len(tasks) > 1 else 1)
+    executor = make_executor(jobs, max_tasks_per_child=RECYCLE)
     try:
         for _ in executor.map(_write_task, tasks):
             if advance is not None:
@@ -186,33 +191,47 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
     return targets
 
 
-def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
-                mode: TextMode = TextMode.native,
-                advance: Callable[[int], None] | None = None) -> int:
-    """Log every recording, one at a time, into the server or viewer at ``url``.
-
-    The blueprint (for application ``dalog``, shared by its recordings) is the merged
-    layout of the sessions' starts. Returns the number of sessions sent.
-    """
-    from dalog.mcap_io import session_start
-    from dalog.view.layout import of_start
-
-    lays = []
-    for p in paths:
-        lays.append(of_start(session_start(p)))
-    other = read_session(compare) if compare is not None else None
-    if other is not None:
-        lays.append(layout_of(other))
-        lays[-1].compare = compare_role(other)
-    bp = blueprint(lays)
+def _stream_task(task: tuple[str, str, str | None, str, Layout]) -> str:
+    """Log one recording into the server at ``url`` (a task for a worker process)."""
+    url, src, compare, mode, lay = task
+    bp = blueprint([lay])
 
     def to_server(name: str) -> rr.RecordingStream:
         rec = new_recording(name)
         rec.connect_grpc(url, default_blueprint=bp)
         return rec
 
-    for p in paths:
-        log_into(to_server, read_session(p), other, mode)
-        if advance is not None:
-            advance(1)
+    log_into(to_server, read_session(src),
+             read_session(compare) if compare is not None else None, TextMode(mode))
+    return src
+
+
+def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
+                mode: TextMode = TextMode.native,
+                advance: Callable[[int], None] | None = None, jobs: int | None = 1) -> int:
+    """Log every recording into the server or viewer at ``url`` from ``jobs`` worker
+    processes, one session at a time each.
+
+    The blueprint (for application ``dalog``, shared by its recordings) is the merged
+    layout of the sessions' starts. Returns the number of sessions sent.
+    """
+    from dalog.mcap_io import session_start
+    from dalog.parallel import make_executor
+    from dalog.view.layout import merged, of_start
+
+    lays = [of_start(session_start(p)) for p in paths]
+    if compare is not None:
+        other = read_session(compare)
+        lays.append(layout_of(other))
+        lays[-1].compare = compare_role(other)
+    lay = merged(lays)
+    tasks = [(url, str(p), str(compare) if compare is not None else None, mode.value, lay)
+             for p in paths]
+    executor = make_executor(jobs, max_tasks_per_child=RECYCLE)
+    try:
+        for _ in executor.map(_stream_task, tasks):
+            if advance is not None:
+                advance(1)
+    finally:
+        executor.close()
     return len(paths)

@@ -5,7 +5,7 @@ should not be reachable from the network unless asked for. So dalog starts the `
 command line itself: ``rerun --serve-grpc`` (or ``--serve-web`` for the web viewer, or
 the native viewer) with ``--bind`` (default ``127.0.0.1``), waits until its port answers,
 and logs into it with ``connect_grpc``. The child stops with :meth:`RerunProcess.stop`,
-at interpreter exit, and (Linux) when this process dies.
+at interpreter exit, and when this process dies (``setpriv --pdeathsig``, Linux).
 """
 
 from __future__ import annotations
@@ -14,10 +14,8 @@ import atexit
 import contextlib
 import os
 import shutil
-import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 from urllib.parse import quote
@@ -43,14 +41,18 @@ def rerun_executable() -> str:
     return found
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child
-    """Linux: the child gets SIGTERM when its parent dies."""
-    try:
-        import ctypes
+def _die_with_parent() -> list[str]:
+    """A command prefix that sends the child SIGTERM when this process dies (util-linux
+    ``setpriv --pdeathsig``; no ``preexec_fn``, which is unsafe with threads)."""
+    found = shutil.which("setpriv")
+    return [found, "--pdeathsig", "TERM", "--"] if found else []
 
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+
+def listening(host: str, port: int) -> bool:
+    """Whether something accepts connections on ``host:port``."""
+    with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=0.5):
+        return True
+    return False
 
 
 def _host(bind: str) -> str:
@@ -68,14 +70,14 @@ class RerunProcess:
     def __init__(self, args: list[str], *, bind: str, port: int, web_port: int | None = None,
                  detach: bool = False) -> None:
         env = {**os.environ, "CI": os.environ.get("CI", "1")} if not detach else None
-        cmd = [rerun_executable(), *args, "--bind", bind, "--port", str(port)]
+        cmd = [*([] if detach else _die_with_parent()), rerun_executable(), *args,
+               "--bind", bind, "--port", str(port)]
         self.bind, self.port, self.web_port = bind, port, web_port
         self.url = url_of(bind, port)
         self.proc = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL if detach else subprocess.PIPE, env=env,
-            start_new_session=detach,
-            preexec_fn=None if detach or sys.platform != "linux" else _die_with_parent)
+            start_new_session=detach)
         if not detach:
             atexit.register(self.stop)
 
@@ -94,8 +96,7 @@ class RerunProcess:
                     else ""
                 last = ([ln for ln in err.splitlines() if ln.strip()] or ["exited"])[-1]
                 raise DalogError(f"rerun on {self.bind}:{self.port}: {_plain(last)}")
-            with contextlib.suppress(OSError), socket.create_connection(
-                    (_host(self.bind), self.port), timeout=0.5):
+            if listening(_host(self.bind), self.port):
                 return
             time.sleep(0.1)
         self.stop()
@@ -134,11 +135,12 @@ def start_server(*, bind: str = DEFAULT_BIND, grpc_port: int = 9876, web: bool =
     return server
 
 
-def start_viewer(*, bind: str = DEFAULT_BIND, port: int = 9876) -> RerunProcess:
-    """The native viewer (needs a display), detached so it outlives this process."""
-    viewer = RerunProcess(["--expect-data-soon"], bind=bind, port=port, detach=True)
-    viewer.wait_ready()
-    return viewer
+def start_viewer(*, bind: str = DEFAULT_BIND, port: int = 9876) -> str:
+    """The address of a native viewer on ``port``: the one already running there, else a
+    new one (needs a display), detached so that it outlives this process."""
+    if not listening(_host(bind), port):
+        RerunProcess(["--expect-data-soon"], bind=bind, port=port, detach=True).wait_ready()
+    return url_of(bind, port)
 
 
 def has_display() -> bool:
