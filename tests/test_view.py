@@ -581,6 +581,7 @@ def test_server_stops_when_its_parent_is_killed() -> None:
             parent.kill()
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # a streamed .rrd has none
 def test_streaming_many_files_sends_one_recording_each(tmp_path: Path) -> None:
     import time
 
@@ -610,6 +611,7 @@ def test_streaming_many_files_sends_one_recording_each(tmp_path: Path) -> None:
 
 def test_view_serve_binds_loopback_and_stops_on_ctrl_c(tmp_path: Path) -> None:
     import signal
+    import time
 
     import psutil
 
@@ -632,8 +634,11 @@ def test_view_serve_binds_loopback_and_stops_on_ctrl_c(tmp_path: Path) -> None:
         assert listening == {("127.0.0.1", port)}
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=30) == 0
-        assert not any(s.is_running() and s.status() != psutil.STATUS_ZOMBIE
-                       for s in servers)
+        deadline = time.monotonic() + 15  # the pool's forkserver leaves on its own, later
+        while any(s.is_running() and s.status() != psutil.STATUS_ZOMBIE for s in servers):
+            assert time.monotonic() < deadline, [s.cmdline() for s in servers
+                                                 if s.is_running()]
+            time.sleep(0.2)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -84,7 +84,7 @@ def draw(curves: pl.DataFrame, actions: Sequence[str], info: dict[str, object], 
                    particle=particle, split=split, turns=turns,
                    letter=chr(ord("a") + i) if len(actions) > 1 else "")
             if i == 0:
-                ax.set_ylabel(f"selection probability, {block} block")
+                ax.set_ylabel("selection probability")
         figure_legend(fig)
         where = f"; {particle} split at turn {split}" if split is not None else "; no split"
         add_caption(fig, caption(info, what=f"Figs. 8-10: P(action | {particle}) of the "

@@ -104,8 +104,9 @@ def figure_legend(fig: Figure, *, ncols: int | None = None,
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             seen.setdefault(label, handle)
     if seen:
+        wide = fig.get_figwidth() > SINGLE + 0.1
         fig.legend(list(seen.values()), list(seen), loc="outside upper center",
-                   ncols=ncols or min(len(seen), 4))
+                   ncols=ncols or min(len(seen), 4 if wide else 2))
 
 
 def caption(info: Mapping[str, object], *, what: str = "", extra: str = "") -> str:

@@ -22,6 +22,7 @@ import rerun as rr
 
 from dalog import events as ev
 from dalog.errors import DalogError, OutputExistsError
+from dalog.parallel import Executor, make_executor
 from dalog.progress import describe_files
 from dalog.view.blueprint import blueprint
 from dalog.view.layout import Layout, of_messages
@@ -148,6 +149,13 @@ def targets_in(folder: Path, paths: Sequence[Path]) -> list[Path]:
 RECYCLE = 24
 
 
+def _executor(jobs: int | None, tasks: int) -> Executor:
+    """This process for one session; else worker processes replaced every RECYCLE."""
+    if tasks <= 1:
+        return make_executor(1)
+    return make_executor(jobs, max_tasks_per_child=RECYCLE)
+
+
 def _write_task(task: tuple[str, str, str | None, str]) -> str:
     """One .rrd of :func:`save_each` (a picklable task for a worker process)."""
     src, dst, compare, mode = task
@@ -163,7 +171,6 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
     """One .rrd per recording into ``folder`` (``<stem>.rrd``); every target is checked
     first. ``jobs`` worker processes (:func:`dalog.parallel.make_executor`; None: every
     core) each hold one session at a time."""
-    from dalog.parallel import make_executor
 
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
@@ -181,7 +188,7 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
     folder.mkdir(parents=True, exist_ok=True)
     tasks = [(str(s), str(d), str(compare) if compare is not None else None, mode.value)
              for s, d in zip(paths, targets, strict=True)]
-    executor = make_executor(jobs, max_tasks_per_child=RECYCLE)
+    executor = _executor(jobs, len(tasks))
     try:
         for _ in executor.map(_write_task, tasks):
             if advance is not None:
@@ -216,7 +223,6 @@ def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
     layout of the sessions' starts. Returns the number of sessions sent.
     """
     from dalog.mcap_io import session_start
-    from dalog.parallel import make_executor
     from dalog.view.layout import merged, of_start
 
     lays = [of_start(session_start(p)) for p in paths]
@@ -227,7 +233,7 @@ def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
     lay = merged(lays)
     tasks = [(url, str(p), str(compare) if compare is not None else None, mode.value, lay)
              for p in paths]
-    executor = make_executor(jobs, max_tasks_per_child=RECYCLE)
+    executor = _executor(jobs, len(tasks))
     try:
         for _ in executor.map(_stream_task, tasks):
             if advance is not None:
