@@ -54,6 +54,7 @@ batch form is one module with a :class:`~.kernel.Kernel`, named in :data:`KERNEL
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Final
 
@@ -67,7 +68,7 @@ from dalog.learners.batch.kernel import Kernel
 from dalog.learners.batch.params import LEARNERS, ParamSets
 from dalog.learners.batch.program import F64, Program, ReadChoices, compile_events
 from dalog.learners.batch.program import draws as _draws
-from dalog.learners.batch.result import BatchHistory, BatchResult
+from dalog.learners.batch.result import BatchHistory, BatchResult, concat
 
 #: The kernel of every learner the batch reducer knows, in :data:`LEARNERS` order.
 KERNELS: Final[Mapping[str, Kernel]] = {
@@ -109,13 +110,31 @@ def draws(program: Program, seeds: Sequence[int]) -> F64:
     return _draws(program, seeds, DRAW_BLOCKS[program.learner])
 
 
+#: Most parameter sets stepped together: a block's state (about 1.5 kB a set) stays in
+#: a core's cache while each turn touches only its rows.
+BLOCK: Final = 8192
+
+
+def blocks(size: int, block: int = BLOCK) -> list[tuple[int, int]]:
+    """``size`` parameter sets as consecutive (start, stop) blocks of at most ``block``
+    sets, of sizes as even as possible (a function of ``size`` and ``block`` only)."""
+    if size <= 0:
+        return []
+    count = -(-size // max(1, block))
+    edges = [size * b // count for b in range(count + 1)]
+    return list(itertools.pairwise(edges))
+
+
 def run(program: Program, params: ParamSets, *, seed: int | Sequence[int] | None = None,
-        threshold: float = DEFAULT_THRESHOLD, history: bool = False) -> BatchResult:
+        threshold: float = DEFAULT_THRESHOLD, history: bool = False,
+        decisions: bool = True, block: int = BLOCK) -> BatchResult:
     """Step every parameter set of ``params`` through ``program`` (teacher-forced).
 
     ``seed``: None for the recording's seed, an int for another seed (the same draws for
     every set), or one seed per parameter set. ``threshold``: of turns to criterion.
     ``history``: also keep every decision's probabilities and every reward's tables.
+    ``decisions``: keep the per-decision divergences and recall checks (memory D x P);
+    without, only their counts and first turns. Sets run in blocks of ``block``.
     """
     if params.learner != program.learner:
         raise ParameterError(f"parameter sets of '{params.learner}' for a recording of "
@@ -123,28 +142,39 @@ def run(program: Program, params: ParamSets, *, seed: int | Sequence[int] | None
     if not 0.0 < threshold < 1.0:
         raise ParameterError(f"criterion threshold {threshold!r} is out of range: allowed "
                              "(0, 1)")
+    per_set: list[int] | None = None
     if seed is None:
-        seeds: Sequence[int] = (program.seed,)
+        shared: int = program.seed
     elif isinstance(seed, int):
-        seeds = (seed,)
+        shared = seed
     else:
-        seeds = [int(s) for s in seed]
-        if len(seeds) != params.size:
-            raise ParameterError(f"{len(seeds)} seeds for {params.size} parameter sets")
-    dr = draws(program, seeds)
-    return kernel(program.learner).run(program, params, dr, threshold, history)
+        per_set = [int(s) for s in seed]
+        if len(per_set) != params.size:
+            raise ParameterError(f"{len(per_set)} seeds for {params.size} parameter sets")
+    k = kernel(program.learner)
+    dr = draws(program, (shared,)) if per_set is None else None
+    parts = []
+    for start, stop in blocks(params.size, block):
+        part = params.slice(start, stop) if (start, stop) != (0, params.size) else params
+        block_draws = dr if dr is not None else draws(program, per_set[start:stop])  # type: ignore[index]
+        parts.append(k.run(program, part, block_draws, threshold, history, decisions))
+    if not parts:
+        raise ParameterError("no parameter sets to run")
+    return concat(parts)
 
 
 def reduce_batch(events: Iterable[Event] | Program, params: ParamSets, *,
                  seed: int | Sequence[int] | None = None,
-                 threshold: float = DEFAULT_THRESHOLD, history: bool = False
-                 ) -> BatchResult:
+                 threshold: float = DEFAULT_THRESHOLD, history: bool = False,
+                 decisions: bool = True) -> BatchResult:
     """:func:`compile_recording` (unless given a Program) then :func:`run`."""
     prog = events if isinstance(events, Program) else compile_recording(events)
-    return run(prog, params, seed=seed, threshold=threshold, history=history)
+    return run(prog, params, seed=seed, threshold=threshold, history=history,
+               decisions=decisions)
 
 
 __all__ = [
+    "BLOCK",
     "CRITERION_BLOCKS",
     "DIVERGENCE_BLOCKS",
     "DRAW_BLOCKS",
@@ -157,6 +187,7 @@ __all__ = [
     "Kernel",
     "ParamSets",
     "Program",
+    "blocks",
     "compile_recording",
     "draws",
     "kernel",

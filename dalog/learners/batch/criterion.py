@@ -19,9 +19,7 @@ import numpy.typing as npt
 
 from dalog.analysis import CORRECT_RESPONSES
 
-F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
-Bool = npt.NDArray[np.bool_]
 
 #: (learner, block, particle) whose criterion needs the particle's state split.
 SPLIT_REQUIRED: Final[frozenset[tuple[str, str, str]]] = frozenset(
@@ -38,49 +36,20 @@ def _correct_table(learner: str, block: str, keys: Sequence[str],
     return out
 
 
-class Criterion:
-    """Running turns-to-criterion of one block, per particle and parameter set."""
-
-    def __init__(self, learner: str, block: str, particles: tuple[str, ...],
-                 keys: Sequence[str], actions: Sequence[str], size: int,
-                 threshold: float, splits: bool) -> None:
-        n = len(particles)
-        self.correct = _correct_table(learner, block, keys, actions)
-        self.threshold = threshold
-        self.n = n
-        self.splits = splits
-        self.required = [(learner, block, p) in SPLIT_REQUIRED for p in particles]
-        defined = []
-        for i in range(n):
-            ok = self.required[i] or self.correct[i] >= 0
-            if splits:
-                ok = ok and self.correct[n + 2 * i] >= 0 and self.correct[n + 2 * i + 1] >= 0
-            defined.append(ok)
-        self.defined = np.array(defined, dtype=np.bool_)
-        self.cond = np.zeros((n, size), dtype=np.bool_)
-        self.since = np.full((n, size), -1, dtype=np.int64)
-
-    def update(self, i: int, turn: int, p: F64, split: Bool | None, n_split: int) -> None:
-        if not self.defined[i]:
-            return
-        th = self.threshold
-        size = self.cond.shape[1]
-        if self.required[i] or n_split == size:
-            parent: Bool = np.zeros(size, dtype=np.bool_)
-        else:
-            parent = p[i, self.correct[i]] > th
-        if split is None or n_split == 0:
-            new = parent
-        else:
-            n = self.n
-            kids = ((p[n + 2 * i, self.correct[n + 2 * i]] > th)
-                    & (p[n + 2 * i + 1, self.correct[n + 2 * i + 1]] > th))
-            new = kids if n_split == size else np.where(split, kids, parent)
-        became = new & ~self.cond[i]
-        if became.any():
-            self.since[i][became] = turn
-        self.cond[i] = new
-
-    def result(self) -> I64:
-        return np.asarray(np.where(self.cond, self.since, -1), dtype=np.int64)
-
+def criterion_table(learner: str, block: str, particles: tuple[str, ...],
+                    keys: Sequence[str], actions: Sequence[str], splits: bool) -> I64:
+    """Per particle ``i`` of ``block``: (defined, required, correct action of the
+    particle's state, of its ``_yes`` child, of its ``_no`` child), shape (n, 5); an
+    action is -1 where the block has no correct response for the state. ``keys``: the
+    block's state keys (particles, then ``_yes``/``_no`` of each where ``splits``)."""
+    n = len(particles)
+    correct = _correct_table(learner, block, keys, actions)
+    out = np.full((n, 5), -1, dtype=np.int64)
+    for i, particle in enumerate(particles):
+        required = (learner, block, particle) in SPLIT_REQUIRED
+        ok = required or correct[i] >= 0
+        if splits:
+            ok = ok and correct[n + 2 * i] >= 0 and correct[n + 2 * i + 1] >= 0
+            out[i, 3:] = correct[n + 2 * i], correct[n + 2 * i + 1]
+        out[i, :3] = int(ok), int(required), correct[i]
+    return out

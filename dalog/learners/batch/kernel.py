@@ -14,9 +14,9 @@ from dalog.learners.batch.result import BatchResult
 
 F64 = npt.NDArray[np.float64]
 
-#: ``run(program, params, draws, threshold, history)``: draws of shape
+#: ``run(program, params, draws, threshold, history, decisions)``: draws of shape
 #: ``(D, len(draw_blocks), 1 or P)``.
-Runner = Callable[[Program, ParamSets, F64, float, bool], BatchResult]
+Runner = Callable[[Program, ParamSets, F64, float, bool, bool], BatchResult]
 
 
 @dataclass(frozen=True)

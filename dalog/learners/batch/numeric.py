@@ -85,3 +85,13 @@ def argmax(p: F64) -> I64:
     """The largest action of each set (ties to the first), as ``base.argmax``."""
     return np.asarray(np.argmax(p, axis=0), dtype=np.int64)
 
+
+
+def filled(rows: tuple[int, ...], actions: int, q0: F64, tau: F64) -> tuple[F64, F64]:
+    """Q tables ``rows + (actions, P)`` at ``q0`` and their softmax (the learners' start)."""
+    size = q0.shape[0]
+    q = np.empty((*rows, actions, size))
+    q[...] = q0
+    p = np.empty_like(q)
+    p[...] = softmax(np.broadcast_to(q0, (actions, size)).copy(), tau)
+    return q, p

@@ -90,8 +90,12 @@ class ParamSets:
         return out
 
     def slice(self, start: int, stop: int) -> ParamSets:
-        """Parameter sets ``start`` to ``stop`` (for chunking over workers)."""
-        return ParamSets(self.learner, {k: v[start:stop] for k, v in self.values.items()})
+        """Parameter sets ``start`` to ``stop`` (for chunking over workers; already
+        validated, so not validated again)."""
+        out = object.__new__(ParamSets)
+        object.__setattr__(out, "learner", self.learner)
+        object.__setattr__(out, "values", {k: v[start:stop] for k, v in self.values.items()})
+        return out
 
     @classmethod
     def from_dicts(cls, learner: str, rows: Sequence[Mapping[str, object]]) -> ParamSets:

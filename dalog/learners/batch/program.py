@@ -79,6 +79,31 @@ class Program:
     def rewards(self) -> int:
         return int(self.reward_turn.shape[0])
 
+    def decision_table(self) -> I64:
+        """(D, 8): turn, attempt, obj, word, particle, hidden, motion, speech."""
+        return np.ascontiguousarray(np.stack(
+            [self.turn, self.attempt, self.obj, self.word, self.particle, self.hidden,
+             self.motion, self.speech], axis=1), dtype=np.int64)
+
+    def turn_groups(self) -> list[tuple[int, int, int]]:
+        """The work as (first decision, end of decisions, reward): each reward with the
+        decisions since the previous one; trailing decisions have reward -1."""
+        out: list[tuple[int, int, int]] = []
+        start = 0
+        for op in self.ops:
+            if op < 0:
+                k = -op - 1
+                end = int(self.reward_decision[k]) + 1
+                out.append((start, end, k))
+                start = end
+        if start < self.decisions:
+            out.append((start, self.decisions, -1))
+        return out
+
+    def turn_group_table(self) -> I64:
+        """:meth:`turn_groups` as an int64 array (G, 3)."""
+        return np.array(self.turn_groups(), dtype=np.int64).reshape(-1, 3)
+
 
 
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -39,10 +39,12 @@ class BatchResult:
     speech: the particles, then ``<particle>_yes``/``_no`` of each; stepwise memory:
     ``object_word``; switching memory: the objects with the words as actions).
     ``q``/``p``/``visible``: the final tables and the rows the last QSnapshot would show.
-    ``divergence_bits`` (P, D): bit ``b`` set when block ``divergence_blocks[b]`` diverged
-    on decision ``d`` (``divergent`` unpacks it to (P, D, blocks)); switching only:
-    ``recall_probability`` (P, D, NaN after memorize) and ``verified`` (P, D) (stepwise:
-    shape (P, 0)); ``split_turn``/``split_probability``
+    ``divergence_total``/``divergence_first`` (P,): decisions with a divergent block,
+    turn of the first (-1: none). Per decision (``run(..., decisions=True)``, else
+    shape (P, 0)): ``divergence_bits`` (P, D), bit ``b`` set when block
+    ``divergence_blocks[b]`` diverged on decision ``d`` (``divergent`` unpacks it to
+    (P, D, blocks)); switching only: ``recall_probability`` (P, D, NaN after memorize)
+    and ``verified`` (P, D) (stepwise: shape (P, 0)). ``split_turn``/``split_probability``
     (P, len(split_blocks), particles); ``policy_turn`` (P,); ``criterion_turn`` (P,
     len(criterion_blocks), particles) where ``criterion_defined``. -1 = none.
     """
@@ -58,6 +60,8 @@ class BatchResult:
     decision_turn: I64
     decision_attempt: I64
     divergence_blocks: tuple[str, ...]
+    divergence_total: I64
+    divergence_first: I64
     divergence_bits: npt.NDArray[np.uint8]
     recall_probability: F64
     verified: Bool
@@ -80,18 +84,17 @@ class BatchResult:
 
     def divergence_count(self) -> I64:
         """Per parameter set, the decisions with at least one divergent block."""
-        return np.asarray((self.divergence_bits != 0).sum(axis=1), dtype=np.int64)
+        return self.divergence_total
 
     def first_divergence_turn(self) -> I64:
         """Per parameter set, the turn of the first divergent decision (-1: none)."""
-        any_ = self.divergence_bits != 0
-        if any_.shape[1] == 0:
-            return np.full(self.size, -1, dtype=np.int64)
-        first = self.decision_turn[np.argmax(any_, axis=1)]
-        return np.asarray(np.where(any_.any(axis=1), first, -1), dtype=np.int64)
+        return self.divergence_first
 
     def divergences(self, j: int) -> list[tuple[int, int, tuple[str, ...]]]:
-        """Parameter set ``j``'s divergences as (turn, attempt, blocks), in order."""
+        """Parameter set ``j``'s divergences as (turn, attempt, blocks), in order (needs
+        the per-decision bits: ``run(..., decisions=True)``)."""
+        if self.divergence_bits.shape[1] != len(self.decision_turn):
+            raise ValueError("this result keeps no per-decision divergences")
         out = []
         bits = self.divergence_bits[j]
         for d in np.flatnonzero(bits).tolist():
@@ -124,3 +127,30 @@ def to_p_first(x: npt.NDArray[Any]) -> npt.NDArray[Any]:
     """(..., P) -> (P, ...)."""
     return np.ascontiguousarray(np.moveaxis(x, -1, 0))
 
+
+
+_PER_SET: Final = ("divergence_total", "divergence_first", "divergence_bits",
+                   "recall_probability", "verified", "split_turn", "split_probability",
+                   "policy_turn", "criterion_turn")
+_PER_SET_MAPS: Final = ("q", "p", "visible")
+
+
+def _cat_maps(maps: Sequence[Mapping[str, npt.NDArray[Any]]]) -> dict[str, npt.NDArray[Any]]:
+    return {k: np.concatenate([m[k] for m in maps]) for k in maps[0]}
+
+
+def concat(parts: Sequence[BatchResult]) -> BatchResult:
+    """The results of consecutive blocks of parameter sets as one result."""
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    changes: dict[str, Any] = {k: np.concatenate([getattr(r, k) for r in parts])
+                               for k in _PER_SET}
+    changes |= {k: _cat_maps([getattr(r, k) for r in parts]) for k in _PER_SET_MAPS}
+    changes["size"] = sum(r.size for r in parts)
+    if first.history is not None:
+        hs = [r.history for r in parts]
+        changes["history"] = BatchHistory(**{
+            f.name: _cat_maps([getattr(h, f.name) for h in hs if h is not None])
+            for f in fields(BatchHistory)})
+    return replace(first, **changes)
