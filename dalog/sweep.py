@@ -1,9 +1,9 @@
-"""Parameter sweeps: every combination of a grid on every recording, one row each.
+"""Parameter sweeps: every combination of a grid on every recording.
 
 ``dalog sweep FILE... --grid alpha=0.05:0.3:6 --grid tau=0.08,0.16,0.32 -o results.parquet``
 re-reduces each recording teacher-forced (MODEL.md, last section) with every combination
-of the grid, with the batch reducer (:mod:`dalog.learners.batch`: all combinations of a file in
-one vectorized pass), and writes one row per (file, parameter set).
+of the grid, with the batch reducer (:mod:`dalog.learners.batch`: a block of parameter
+sets of a file in one compiled pass), and writes the rows as they are made.
 
 Grid syntax (one ``--grid`` per parameter, each parameter once):
 
@@ -11,55 +11,72 @@ Grid syntax (one ``--grid`` per parameter, each parameter once):
   inclusive (``numpy.linspace``); numeric parameters only.
 * ``NAME=V1,V2,...``: a comma list (numbers, or the names of an option parameter such as
   ``split_init=copy,zero``); ``NAME=V`` is a list of one.
+* At most :data:`MAX_SETS` combinations (10,000,000) per file, checked before any work.
 
 Parameters not in the grid keep each file's recorded values; the seed is the recording's.
-Combinations are in the order of the ``--grid`` options, the last varying fastest. Each
-file uses its own learner, so files of both learners mix; a grid parameter the learner of
-a file lacks is an error naming the file and the parameter. Everything is validated
-before any reduction: the grid's syntax, every name (an unknown one lists the valid
-names) and every value (its range or options, for each learner among the files), that
-every file opens with a session start, and that the output does not exist (``--force``).
-Nothing is written on an error; the output appears whole (written aside, then renamed).
+Combinations are in the order of the ``--grid`` options, the last varying fastest; ``set``
+numbers them from 0. Each file uses its own learner, so files of both learners mix; a
+grid parameter the learner of a file lacks is an error naming the file and the
+parameter. Everything is validated before any reduction: the grid's syntax and size,
+every name (an unknown one lists the valid names) and every value (its range or options,
+for each learner among the files), that every file opens with a session start, and that
+the output does not exist (``--force``) and is none of the inputs (same file, also
+through a link: refused even with ``--force``).
 
-Columns (:func:`columns`; the order is fixed; a column another file's learner lacks is
-null in this file's rows):
+Work and memory. The work is split into tasks of one file and one block of at most
+:data:`dalog.learners.batch.BLOCK` parameter sets; ``--jobs N`` runs them on N processes
+(default: the available cores), ``--cluster ADDRESS`` on a Dask cluster
+(:func:`dalog.parallel.make_executor`). Results come back in task order and each task's
+rows are one row group of the output, so the file is the same byte for byte whatever
+the executor. Memory is bounded by the tasks in flight (a block's tables and rows), not
+by the number of parameter sets or the length of the sessions (the kernel keeps no
+per-turn or per-decision arrays). The output is written into a temporary file in its
+folder (unpredictable name, never through a symlink) and renamed into place when
+complete; on an error nothing is written.
+
+Layout ``tidy`` (the default): one row per (file, parameter set, block, state, action),
+the same typed columns whatever the learner (:func:`dalog.sweep_output.tidy_columns`):
 
 * ``file`` (the path as given), ``participant``, ``learner``, ``seed``, ``turns``
-  (rewarded turns), ``decisions``.
+  (rewarded turns), ``decisions``, ``set`` (the combination's number);
 * every parameter of every learner, in registry order (``alpha``, ``tau``, ``q_init``,
   ``recall_threshold``, ``memory_update``, ``split_threshold``, ``split_init``,
-  ``consistency``): the value used (null where the file's learner lacks it).
-* ``divergences``: decisions where the new policy's own draw would have chosen otherwise
-  (``dalog.reduce.DivergenceReport.count``); ``first_divergence_turn``.
-* ``policy_change_turn``: turn of the memorization policy change (stepwise; null: none).
-* ``memory_right``: the fraction of the world's (object, word) pairs the final memory
-  judges right: stepwise P(consistent) > 0.5, switching recall would verify
-  (P(word | object) > recall_threshold), each iff the pair is true in the world.
-* ``split_<block>_<particle>`` (stepwise, blocks ``motion``, ``speech``): turn of the
-  split of that particle's state, null if none.
-* ``criterion_<block>_<particle>`` (stepwise ``motion``/``speech``, switching
-  ``process``/``speech``): turns to criterion, the first rewarded turn from which the
-  particle's correct response has probability above ``--criterion`` (0.9) at every later
-  rewarded turn; the correct responses are :data:`dalog.analysis.CORRECT_RESPONSES`; a
-  split particle needs both of its states right; stepwise motion ``ka`` needs
-  ``ka_yes`` -> nod and ``ka_no`` -> shake, so it meets the criterion only once split.
-  Null if never met (see :mod:`dalog.learners.batch`).
-* final probabilities, ``p_<block>_<state>_<action>``: stepwise ``p_motion_<state>_nod``,
-  ``_shake``, ``_none`` and ``p_speech_<state>_nee`` for every state (``yo``,
-  ``yo_yes``, ``yo_no``, ``ne``, ...), ``p_memory_<object>_<word>_consistent``;
-  switching ``p_process_<particle>_recall``, ``p_speech_<particle>_nee`` and
-  ``p_memory_<object>_<word>`` (P(word | object)). A state that does not exist at the end
-  (an unsplit particle's ``_yes``/``_no``) is null; a split parent keeps the value it
-  was frozen at, as in the learner's last QSnapshot.
+  ``consistency``): the value used (null where the file's learner lacks it);
+* the parameter set's outcomes: ``divergences`` (decisions where the set's own draw would
+  have chosen otherwise, ``dalog.reduce.DivergenceReport.count``),
+  ``first_divergence_turn``, ``policy_change_turn`` (stepwise memorization policy; null:
+  none), ``memory_right`` (the fraction of the world's (object, word) pairs the final
+  memory judges right: stepwise P(consistent) > 0.5, switching recall would verify, each
+  iff the pair is true in the world);
+* the row's ``block``, ``state``, ``action`` (stepwise blocks memory, motion, speech;
+  switching process, speech, memory with the objects as states and the words as
+  actions); ``q`` and ``p``: the final Q value and probability (null for a state that
+  does not exist at the end, an unsplit particle's ``_yes``/``_no``; a split parent keeps
+  the value it was frozen at, as in the learner's last QSnapshot); ``split_turn``: the
+  turn the state split (stepwise motion/speech particle states; else null);
+  ``criterion_turn`` (on the particle states of stepwise motion/speech and switching
+  process/speech): turns to criterion, the first rewarded turn from which the particle's
+  correct response has probability above ``--criterion`` (0.9) at every later rewarded
+  turn (the correct responses are :data:`dalog.analysis.CORRECT_RESPONSES`; a split
+  particle needs both of its states right; stepwise motion ``ka`` needs ``ka_yes`` ->
+  nod and ``ka_no`` -> shake, so it meets the criterion only once split), null if never.
+
+Layout ``wide`` (``--wide``): one row per (file, parameter set), the columns of
+:func:`dalog.sweep_output.columns` (the order is fixed; a column another file's learner
+lacks is null): the session and parameter columns and outcomes above, then
+``split_<block>_<particle>``, ``criterion_<block>_<particle>`` and the final
+probabilities ``p_<block>_<state>_<action>`` (stepwise motion every action, speech
+``nee``, memory ``consistent``; switching process ``recall``, speech ``nee``, memory
+P(word | object)).
 
 The output is Parquet (``pl.read_parquet``), or CSV when its name ends in ``.csv``.
 """
 
 from __future__ import annotations
 
+import gc
 import math
-import os
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final, Literal, get_args, get_origin
@@ -67,35 +84,27 @@ from typing import Any, Final, Literal, get_args, get_origin
 import msgspec
 import numpy as np
 import numpy.typing as npt
-import polars as pl
+import pyarrow as pa
 
 from dalog.errors import OutputExistsError, ParameterError
-from dalog.events import ParamValue, World
+from dalog.events import ParamValue
 from dalog.learners import get as get_learner
-from dalog.learners.batch import (
-    CRITERION_BLOCKS,
-    LEARNERS,
-    BatchResult,
-    ParamSets,
-    Program,
-    compile_recording,
-    run,
-)
+from dalog.learners.batch import BLOCK, LEARNERS, ParamSets, Program, blocks, compile_recording, run
 from dalog.learners.params import params_of
-from dalog.learners.stepwise import MOTION, pair_keys
+from dalog.sweep_output import (
+    Layout,
+    RowWriter,
+    arrow_schema,
+    columns,
+    conform,
+    tidy_columns,
+    tidy_frame,
+    wide_frame,
+)
 
-#: Parameter sets reduced together (bounds memory: about 1 kB per set and table row).
-CHUNK: Final = 16_384
+#: Most parameter sets of one file's grid (a larger grid is refused before any work).
+MAX_SETS: Final = 10_000_000
 DEFAULT_CRITERION: Final = 0.9
-
-SESSION_COLUMNS: Final[dict[str, pl.DataType]] = {
-    "file": pl.String(), "participant": pl.String(), "learner": pl.String(),
-    "seed": pl.Int64(), "turns": pl.Int64(), "decisions": pl.Int64(),
-}
-COMMON_OUTCOMES: Final[dict[str, pl.DataType]] = {
-    "divergences": pl.Int64(), "first_divergence_turn": pl.Int64(),
-    "policy_change_turn": pl.Int64(), "memory_right": pl.Float64(),
-}
 
 
 # --------------------------------------------------------------------------- grid
@@ -103,11 +112,18 @@ COMMON_OUTCOMES: Final[dict[str, pl.DataType]] = {
 
 @dataclass(frozen=True)
 class GridAxis:
-    """One ``--grid`` item: a name and its values as given (a range or a list)."""
+    """One ``--grid`` item: a name and its values as given, a list, or a range ``A:B:N``
+    (``range``; its values are made only for a block of combinations at a time)."""
 
     name: str
     values: tuple[ParamValue, ...]
     is_range: bool
+    range: tuple[float, float, int] | None = None
+
+    @property
+    def size(self) -> int:
+        """The number of values."""
+        return self.range[2] if self.range is not None else len(self.values)
 
 
 def _grid_error(item: str, why: str) -> ParameterError:
@@ -144,7 +160,12 @@ def parse_grid(items: Sequence[str]) -> list[GridAxis]:
                 raise _grid_error(item, "N of a range must be at least 1")
             if not (math.isfinite(a) and math.isfinite(b)):
                 raise _grid_error(item, "A and B of a range must be finite")
-            axes.append(GridAxis(name, tuple(float(x) for x in np.linspace(a, b, n)), True))
+            if n > MAX_SETS:
+                raise ParameterError(f"grid {item!r}: {n:,} values; at most {MAX_SETS:,} "
+                                     "combinations per file")
+            # the values are made per block; these are the ones shown and checked here
+            shown = tuple(float(x) for x in np.linspace(a, b, n)) if n <= 1000 else (a, b)
+            axes.append(GridAxis(name, shown, True, (a, b, n)))
         else:
             vals = [v.strip() for v in spec.split(",")]
             if any(not v for v in vals):
@@ -214,161 +235,102 @@ def typed_grid(axes: Sequence[GridAxis], learner: str, where: str = ""
 
 def combinations(axes: Sequence[GridAxis]) -> int:
     """Number of parameter sets of the grid."""
-    return math.prod(len(a.values) for a in axes)
+    return math.prod(a.size for a in axes)
 
 
-# --------------------------------------------------------------------------- columns
+# --------------------------------------------------------------------------- blocks
 
 
-def _stepwise_states(world: World) -> list[str]:
-    out: list[str] = []
-    for p in world.particles:
-        out += [p, f"{p}_yes", f"{p}_no"]
-    return out
+def grid_block(learner: str, base: Mapping[str, object], grid: Mapping[str, Sequence[ParamValue]],
+               ranges: Mapping[str, tuple[float, float, int]], start: int, stop: int
+               ) -> ParamSets:
+    """Combinations ``start`` to ``stop`` of ``grid`` (the last name fastest) on ``base``,
+    without materialising the others: ``ranges`` gives the ``A:B:N`` axes, whose values
+    are computed as ``numpy.linspace`` does."""
+    ptype = get_learner(learner).params_type
+    names = list(grid)
+    sizes = [ranges[k][2] if k in ranges else len(grid[k]) for k in names]
+    idx = np.arange(start, stop, dtype=np.int64)
+    digits: dict[str, npt.NDArray[np.int64]] = {}
+    for name, size in zip(reversed(names), reversed(sizes), strict=True):
+        digits[name] = idx % size
+        idx = idx // size
+    b = params_of(ptype, {k: v for k, v in base.items() if k not in grid}).to_dict()
+    values: dict[str, npt.NDArray[Any]] = {}
+    count = stop - start
+    for name in _param_fields(learner):
+        if name in ranges:
+            a, z, n = ranges[name]
+            values[name] = _linspace_at(a, z, n, digits[name])
+        elif name in grid:
+            values[name] = np.array(grid[name])[digits[name]]
+        else:
+            values[name] = np.array([b[name]] * count)
+    return ParamSets.trusted(learner, values)
 
 
-def outcome_columns(learner: str, world: World) -> dict[str, pl.DataType]:
-    """The learner-specific outcome columns of a file of ``learner`` in ``world``."""
-    f, i = pl.Float64(), pl.Int64()
-    cols: dict[str, pl.DataType] = {}
-    particles = world.particles
-    if learner == "stepwise":
-        for block in ("motion", "speech"):
-            cols |= {f"split_{block}_{p}": i for p in particles}
-    for block in CRITERION_BLOCKS[learner]:
-        cols |= {f"criterion_{block}_{p}": i for p in particles}
-    if learner == "stepwise":
-        states = _stepwise_states(world)
-        cols |= {f"p_motion_{s}_{a}": f for s in states for a in MOTION}
-        cols |= {f"p_speech_{s}_nee": f for s in states}
-        cols |= {f"p_memory_{k}_consistent": f for k in pair_keys(world)}
+def _linspace_at(a: float, b: float, n: int, k: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    """``numpy.linspace(a, b, n)[k]`` without the other values."""
+    if n == 1:
+        return np.full(k.shape, a, dtype=np.float64)
+    step = (b - a) / (n - 1)
+    out = k.astype(np.float64) * step + a if step != 0 else (k / (n - 1)) * (b - a) + a
+    out[k == n - 1] = b
+    return np.asarray(out, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- tasks
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """One file and one block of its grid's combinations (picklable)."""
+
+    path: str
+    label: str
+    grid: Mapping[str, Sequence[ParamValue]]
+    ranges: Mapping[str, tuple[float, float, int]]
+    start: int
+    stop: int
+    criterion: float
+    layout: Layout
+    columns: Mapping[str, Any]
+
+
+_PROGRAMS: dict[tuple[str, int, int], Program] = {}
+
+
+def _program(path: str) -> Program:
+    """The file's compiled program (the last one is kept: a file's blocks follow each other)."""
+    from dalog.mcap_io import read_events
+
+    st = Path(path).stat()
+    key = (path, st.st_mtime_ns, st.st_size)
+    got = _PROGRAMS.get(key)
+    if got is None:
+        enabled = gc.isenabled()
+        gc.disable()  # the events stream through; nothing built here forms cycles
+        try:
+            got = compile_recording(read_events(path))
+        finally:
+            if enabled:
+                gc.enable()
+        _PROGRAMS.clear()
+        _PROGRAMS[key] = got
+    return got
+
+
+def run_task(task: SweepTask) -> pa.Table:
+    """The rows of one task (pure but for reading the file)."""
+    program = _program(task.path)
+    params = grid_block(program.learner, program.params, task.grid, task.ranges, task.start,
+                        task.stop)
+    res = run(program, params, threshold=task.criterion, decisions=False)
+    if task.layout == "tidy":
+        df = tidy_frame(task.label, program, params, res, first_set=task.start)
     else:
-        cols |= {f"p_process_{p}_recall": f for p in particles}
-        cols |= {f"p_speech_{p}_nee": f for p in particles}
-        cols |= {f"p_memory_{o}_{w}": f for o in world.objects for w in world.words}
-    return cols
-
-
-def parameter_columns() -> dict[str, pl.DataType]:
-    """Every parameter's column: Float64 for numbers, String for options."""
-    out: dict[str, pl.DataType] = {}
-    for lrn in LEARNERS:
-        for k, typ in _param_fields(lrn).items():
-            if k not in out:
-                out[k] = pl.String() if get_origin(typ) is Literal else pl.Float64()
-    return out
-
-
-def columns(kinds: Iterable[tuple[str, World]]) -> dict[str, pl.DataType]:
-    """The columns of a sweep over files of these (learner, world) kinds, in order."""
-    cols = {**SESSION_COLUMNS, **parameter_columns(), **COMMON_OUTCOMES}
-    kinds = list(kinds)
-    for lrn in LEARNERS:  # learner-specific groups in registry order
-        for learner, world in kinds:
-            if learner == lrn:
-                cols |= {k: v for k, v in outcome_columns(learner, world).items()
-                         if k not in cols}
-    return cols
-
-
-def _int_or_null(x: npt.NDArray[np.int64]) -> pl.Series:
-    return pl.Series(values=x, dtype=pl.Int64()).set(pl.Series(x < 0), None)
-
-
-def _float(x: npt.NDArray[Any]) -> pl.Series:
-    return pl.Series(values=np.asarray(x, dtype=np.float64), dtype=pl.Float64(),
-                     nan_to_null=True)
-
-
-def _true_pairs(world: World) -> set[tuple[str, str]]:
-    return {(p.object, p.word) for p in world.true_pairs}
-
-
-def outcome_frame(file: str, program: Program, params: ParamSets, result: BatchResult
-                  ) -> pl.DataFrame:
-    """One row per parameter set of ``result`` (the columns of :func:`columns`)."""
-    size = result.size
-    world = program.world
-    data: dict[str, pl.Series] = {
-        "file": pl.Series(values=[file] * size, dtype=pl.String()),
-        "participant": pl.Series(values=[program.participant] * size, dtype=pl.String()),
-        "learner": pl.Series(values=[program.learner] * size, dtype=pl.String()),
-        "seed": pl.Series(values=[program.seed] * size, dtype=pl.Int64()),
-        "turns": pl.Series(values=[program.rewards] * size, dtype=pl.Int64()),
-        "decisions": pl.Series(values=[program.decisions] * size, dtype=pl.Int64()),
-    }
-    for k, v in params.values.items():
-        data[k] = (pl.Series(values=v.tolist(), dtype=pl.String()) if v.dtype.kind == "U"
-                   else _float(v))
-    data["divergences"] = pl.Series(values=result.divergence_count(), dtype=pl.Int64())
-    data["first_divergence_turn"] = _int_or_null(result.first_divergence_turn())
-    data["policy_change_turn"] = _int_or_null(result.policy_turn)
-    true = _true_pairs(world)
-    mem_p = result.p["memory"]
-    right = np.zeros(size)
-    pairs = [(o, w) for o in world.objects for w in world.words]
-    if program.learner == "stepwise":
-        for r, pair in enumerate(pairs):
-            right += (mem_p[:, r, 0] > 0.5) == (pair in true)
-    else:
-        thr = params.floats("recall_threshold")
-        for o, w in pairs:
-            judged = mem_p[:, world.objects.index(o), world.words.index(w)] > thr
-            right += judged == ((o, w) in true)
-    data["memory_right"] = _float(right / max(len(pairs), 1))
-    particles = world.particles
-    for b, block in enumerate(result.split_blocks):
-        for i, p in enumerate(particles):
-            data[f"split_{block}_{p}"] = _int_or_null(result.split_turn[:, b, i])
-    for b, block in enumerate(result.criterion_blocks):
-        for i, p in enumerate(particles):
-            if result.criterion_defined[b, i]:
-                data[f"criterion_{block}_{p}"] = _int_or_null(result.criterion_turn[:, b, i])
-
-    def prob(block: str, state: str, action: str) -> pl.Series:
-        keys, acts = result.states[block], result.actions[block]
-        r, a = keys.index(state), acts.index(action)
-        vals = np.where(result.visible[block][:, r], result.p[block][:, r, a], np.nan)
-        return _float(vals)
-
-    if program.learner == "stepwise":
-        for s in _stepwise_states(world):
-            for a in MOTION:
-                data[f"p_motion_{s}_{a}"] = prob("motion", s, a)
-            data[f"p_speech_{s}_nee"] = prob("speech", s, "nee")
-        for k in pair_keys(world):
-            data[f"p_memory_{k}_consistent"] = prob("memory", k, "consistent")
-    else:
-        for p in particles:
-            data[f"p_process_{p}_recall"] = prob("process", p, "recall")
-            data[f"p_speech_{p}_nee"] = prob("speech", p, "nee")
-        for o in world.objects:
-            for w in world.words:
-                data[f"p_memory_{o}_{w}"] = prob("memory", o, w)
-    return pl.DataFrame(data)
-
-
-def _conform(df: pl.DataFrame, cols: Mapping[str, pl.DataType]) -> pl.DataFrame:
-    return df.select([pl.col(c).cast(t) if c in df.columns else pl.lit(None, dtype=t).alias(c)
-                      for c, t in cols.items()])
-
-
-# --------------------------------------------------------------------------- running
-
-
-def sweep_program(file: str, program: Program, grid: Mapping[str, Sequence[ParamValue]], *,
-                  criterion: float = DEFAULT_CRITERION, chunk: int = CHUNK,
-                  on_chunk: Callable[[int], None] | None = None) -> pl.DataFrame:
-    """Every combination of ``grid`` on one compiled recording (pure; no I/O)."""
-    params = ParamSets.from_grid(program.learner, program.params, grid)
-    frames = []
-    for start in range(0, params.size, chunk):
-        part = params.slice(start, min(start + chunk, params.size))
-        res = run(program, part, threshold=criterion)
-        frames.append(outcome_frame(file, program, part, res))
-        if on_chunk is not None:
-            on_chunk(part.size)
-    return pl.concat(frames)
+        df = wide_frame(task.label, program, params, res)
+    return conform(df, task.columns).to_arrow()
 
 
 @dataclass(frozen=True)
@@ -383,25 +345,35 @@ class SweepSummary:
 
 def sweep_files(files: Sequence[str | Path], grid_items: Sequence[str], out: str | Path, *,
                 overwrite: bool = False, criterion: float = DEFAULT_CRITERION,
-                progress: bool = True) -> SweepSummary:
+                progress: bool = True, layout: Layout = "tidy", jobs: int | None = 1,
+                cluster: str | None = None, block: int = BLOCK) -> SweepSummary:
     """``dalog sweep``: validate everything, reduce every file with every combination,
-    write the rows to ``out`` (Parquet, or CSV for ``*.csv``). Nothing is written on an
-    error."""
-    from dalog.mcap_io import read_events, session_start
+    stream the rows into ``out`` (Parquet, or CSV for ``*.csv``). Nothing is written on
+    an error."""
+    from dalog.mcap_io import session_start
+    from dalog.parallel import make_executor
+    from dalog.progress import progress as bar
 
     axes = parse_grid(grid_items)
     check_axes(axes)
+    combos = combinations(axes)
+    if combos > MAX_SETS:
+        raise ParameterError(f"the grid has {combos:,} combinations; at most {MAX_SETS:,} "
+                             "per file")
     if not 0.0 < criterion < 1.0:
         raise ParameterError(f"criterion {criterion!r} is out of range: allowed (0, 1)")
     if not files:
         raise ParameterError("no recordings to sweep")
     out_p = Path(out)
-    if out_p.exists() and not overwrite:
-        raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
     paths = [Path(f) for f in files]
-    for p in paths:
-        if out_p.exists() and p.exists() and out_p.samefile(p):
-            raise OutputExistsError(f"{out}: is an input recording; choose another output")
+    if out_p.exists():
+        for p in paths:
+            if p.exists() and out_p.samefile(p):
+                raise OutputExistsError(f"{out}: is an input recording; choose another output")
+        if not overwrite:
+            raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
+    if not out_p.parent.is_dir():
+        raise OutputExistsError(f"{out}: the folder {out_p.parent} does not exist")
     starts = [session_start(p) for p in paths]
     grids: list[dict[str, list[ParamValue]]] = []
     for p, s in zip(paths, starts, strict=True):
@@ -409,44 +381,25 @@ def sweep_files(files: Sequence[str | Path], grid_items: Sequence[str], out: str
             raise ParameterError(f"{p}: learner '{s.learner}' cannot be swept (known: "
                                  f"{', '.join(LEARNERS)})")
         grids.append(typed_grid(axes, s.learner, str(p)))
-    combos = combinations(axes)
-    cols = columns((s.learner, s.world) for s in starts)
-    frames: list[pl.DataFrame] = []
+    cols = (tidy_columns() if layout == "tidy"
+            else columns((s.learner, s.world) for s in starts))
+    ranges = {a.name: a.range for a in axes if a.range is not None}
 
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
-    console = Console(stderr=True)
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeRemainingColumn(), console=console,
-                  disable=not (progress and console.is_terminal)) as bar:
-        task = bar.add_task("sweep", total=len(paths) * combos)
+    def tasks() -> Iterator[SweepTask]:
         for p, grid in zip(paths, grids, strict=True):
-            bar.update(task, description=f"sweep {p.name}")
-            program = compile_recording(read_events(p))
-            frames.append(_conform(sweep_program(
-                str(p), program, grid, criterion=criterion,
-                on_chunk=lambda k: bar.advance(task, k)), cols))
-    df = pl.concat(frames) if frames else pl.DataFrame(schema=cols)
-    _write(df, out_p)
-    return SweepSummary(out=str(out_p), files=len(paths), combinations=combos,
-                        rows=df.height)
+            for start, stop in blocks(combos, block):
+                yield SweepTask(str(p), str(p), grid, ranges, start, stop, criterion, layout,
+                                cols)
 
-
-def _write(df: pl.DataFrame, out: Path) -> None:
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    executor = make_executor(jobs, cluster)
     try:
-        if out.suffix.lower() == ".csv":
-            df.write_csv(tmp)
-        else:
-            df.write_parquet(tmp)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        with RowWriter(out_p, arrow_schema(cols)) as writer, \
+                bar(len(paths) * combos, "sweep", quiet=not progress) as advance:
+            for task, table in zip(tasks(), executor.map(run_task, tasks()), strict=True):
+                writer.write(table)
+                advance(task.stop - task.start)
+            writer.commit()
+    finally:
+        executor.close()
+    return SweepSummary(out=str(out_p), files=len(paths), combinations=combos,
+                        rows=writer.rows)

@@ -16,7 +16,8 @@ from dalog.events import Decision, Perception, Reward, SessionStart, StateSplit
 from dalog.mcap_io import read_events, write_recording
 from dalog.reduce import derive_with_report
 from dalog.replay import final_probabilities
-from dalog.sweep import columns, parse_grid, sweep_files
+from dalog.sweep import parse_grid, sweep_files
+from dalog.sweep_output import columns, tidy_columns
 from dalog.world import default_world
 
 from sessions import record_session
@@ -71,7 +72,8 @@ def test_one_row_per_file_and_combination_with_mixed_learners(
         files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "r.parquet"
     summary = sweep_files([files["stepwise"], files["switching"]],
-                          ["alpha=0.05:0.3:3", "tau=0.08,0.32"], out, progress=False)
+                          ["alpha=0.05:0.3:3", "tau=0.08,0.32"], out, progress=False,
+                          layout="wide")
     df = pl.read_parquet(out)
     assert summary.rows == df.height == 2 * 3 * 2
     assert df.select("file", "alpha", "tau").unique().height == 12
@@ -87,7 +89,8 @@ def test_rows_agree_with_the_scalar_teacher_forced_replay(files: dict[str, Path]
                                                           tmp_path: Path) -> None:
     path = files["stepwise"]
     out = tmp_path / "r.parquet"
-    sweep_files([path], ["alpha=0.1,0.25", "split_threshold=0.6,0.9"], out, progress=False)
+    sweep_files([path], ["alpha=0.1,0.25", "split_threshold=0.6,0.9"], out, progress=False,
+                layout="wide")
     df = pl.read_parquet(out)
     events = list(read_events(path))
     for row in df.iter_rows(named=True):
@@ -121,7 +124,7 @@ def test_split_threshold_above_every_chosen_probability_gives_null_split_columns
                         if isinstance(e, Decision)) for b in ("motion", "speech")]
     assert max(chosen) < high  # so no detection is possible at that threshold
     out = tmp_path / "r.parquet"
-    sweep_files([path], [f"split_threshold=0.6,{high}"], out, progress=False)
+    sweep_files([path], [f"split_threshold=0.6,{high}"], out, progress=False, layout="wide")
     df = pl.read_parquet(out).sort("split_threshold")
     split_cols = [c for c in df.columns if c.startswith(("split_motion_", "split_speech_"))]
     assert len(split_cols) == 6
@@ -137,7 +140,7 @@ def test_results_read_with_polars_and_have_the_documented_columns(
         files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "r.parquet"
     sweep_files([files["switching"], files["stepwise"]], ["alpha=0.1,0.2"], out,
-                progress=False)
+                progress=False, layout="wide")
     df = pl.read_parquet(out)
     world = default_world()
     assert df.columns == list(columns([("switching", world), ("stepwise", world)]))
@@ -159,7 +162,7 @@ def test_results_read_with_polars_and_have_the_documented_columns(
 def test_memory_right_counts_pairs_judged_as_the_world_says(files: dict[str, Path],
                                                             tmp_path: Path) -> None:
     out = tmp_path / "r.parquet"
-    sweep_files([files["stepwise"]], [], out, progress=False)
+    sweep_files([files["stepwise"]], [], out, progress=False, layout="wide")
     row = pl.read_parquet(out).row(0, named=True)
     true = {(p.object, p.word) for p in default_world().true_pairs}
     world = default_world()
@@ -170,7 +173,7 @@ def test_memory_right_counts_pairs_judged_as_the_world_says(files: dict[str, Pat
 
 def test_csv_output_when_the_name_ends_in_csv(files: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "r.csv"
-    sweep_files([files["stepwise"]], ["tau=0.1,0.2"], out, progress=False)
+    sweep_files([files["stepwise"]], ["tau=0.1,0.2"], out, progress=False, layout="wide")
     assert pl.read_csv(out).height == 2
 
 
@@ -189,10 +192,11 @@ def test_cli_writes_the_results_and_force_overwrites(files: dict[str, Path],
     proc = _cli(files["stepwise"], files["switching"], "--grid", "alpha=0.05:0.3:6",
                 "--grid", "tau=0.08,0.16,0.32", "-o", out)
     assert proc.returncode == 0, proc.stderr
-    assert "36 rows (2 files x 18 parameter sets)" in proc.stdout
+    # tidy rows: stepwise 57 (block, state, action) rows per set, switching 18
+    assert f"{18 * (57 + 18)} rows (2 files x 18 parameter sets)" in proc.stdout
     assert proc.stderr == ""
-    assert pl.read_parquet(out).height == 36
-    proc = _cli(files["stepwise"], "--grid", "tau=0.1", "-o", out, "--force")
+    assert pl.read_parquet(out).height == 18 * (57 + 18)
+    proc = _cli(files["stepwise"], "--grid", "tau=0.1", "-o", out, "--force", "--wide")
     assert proc.returncode == 0, proc.stderr
     assert pl.read_parquet(out).height == 1
 
@@ -245,3 +249,107 @@ def test_cli_refuses_an_existing_output_without_force(files: dict[str, Path],
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and "already exists (use --force" in lines[0]
     assert out.read_bytes() == b"keep me"
+
+
+# --------------------------------------------------------------------------- tidy, jobs, bounds
+
+
+def test_tidy_rows_have_one_fixed_schema_and_agree_with_the_wide_layout(
+        files: dict[str, Path], tmp_path: Path) -> None:
+    grid = ["alpha=0.1,0.3", "tau=0.08,0.16"]
+    tidy, wide = tmp_path / "t.parquet", tmp_path / "w.parquet"
+    sweep_files([files["stepwise"], files["switching"]], grid, tidy, progress=False)
+    sweep_files([files["stepwise"], files["switching"]], grid, wide, progress=False,
+                layout="wide")
+    t, w = pl.read_parquet(tidy), pl.read_parquet(wide)
+    assert dict(t.schema) == tidy_columns()  # whatever the learners
+    world = default_world()
+    per_set = {"stepwise": len(world.objects) * len(world.words) * 2 + 9 * 3 + 9 * 2,
+               "switching": 3 * 2 + 3 * 2 + len(world.objects) * len(world.words)}
+    assert t.group_by("learner", "set").len().sort("learner", "set")["len"].to_list() == \
+        [per_set["stepwise"]] * 4 + [per_set["switching"]] * 4
+    # every row of a set carries that set's parameters and outcomes
+    assert t.group_by("file", "set").agg(pl.col("alpha").n_unique(),
+                                         pl.col("divergences").n_unique()
+                                         ).select(pl.exclude("file", "set")).max().row(0) \
+        == (1, 1)
+    for row in w.iter_rows(named=True):
+        mine = t.filter((pl.col("file") == row["file"]) & (pl.col("alpha") == row["alpha"])
+                        & (pl.col("tau") == row["tau"]))
+        assert mine["divergences"].unique().to_list() == [row["divergences"]]
+        if row["learner"] == "stepwise":
+            got = mine.filter((pl.col("block") == "motion") & (pl.col("state") == "ka_yes")
+                              & (pl.col("action") == "nod"))["p"].item()
+            assert got == row["p_motion_ka_yes_nod"]
+            split = mine.filter((pl.col("block") == "motion") & (pl.col("state") == "yo")
+                                )["split_turn"].unique().to_list()
+            assert split == [row["split_motion_yo"]]
+        else:
+            got = mine.filter((pl.col("block") == "process") & (pl.col("state") == "ne")
+                              & (pl.col("action") == "recall"))["p"].item()
+            assert got == row["p_process_ne_recall"]
+            crit = mine.filter((pl.col("block") == "speech") & (pl.col("state") == "ne")
+                               )["criterion_turn"].unique().to_list()
+            assert crit == [row["criterion_speech_ne"]]
+
+
+@pytest.mark.parametrize("layout", ["tidy", "wide"])
+def test_two_worker_processes_write_the_same_bytes_as_one(
+        files: dict[str, Path], tmp_path: Path, layout: str) -> None:
+    grid = ["alpha=0.05:0.3:7", "q_init=0,-0.2"]
+    args = ([files["stepwise"], files["switching"]], grid)
+    one, two = tmp_path / "1.parquet", tmp_path / "2.parquet"
+    # blocks of 3 sets: 5 tasks per file, so the two workers interleave
+    sweep_files(*args, one, progress=False, jobs=1, block=3,  # type: ignore[arg-type]
+                layout=layout)  # type: ignore[arg-type]
+    sweep_files(*args, two, progress=False, jobs=2, block=3,  # type: ignore[arg-type]
+                layout=layout)  # type: ignore[arg-type]
+    assert one.read_bytes() == two.read_bytes()
+    assert pl.read_parquet(one).height > 0
+
+
+def test_blocks_of_a_file_give_the_rows_of_one_block(files: dict[str, Path],
+                                                     tmp_path: Path) -> None:
+    grid = ["alpha=0.05:0.3:5", "tau=0.1,0.2,0.3"]
+    a, b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    sweep_files([files["stepwise"]], grid, a, progress=False, block=4)
+    sweep_files([files["stepwise"]], grid, b, progress=False, block=1000)
+    assert pl.read_parquet(a).equals(pl.read_parquet(b))
+
+
+def test_a_grid_over_the_maximum_is_one_line_before_any_work(files: dict[str, Path],
+                                                            tmp_path: Path) -> None:
+    out = tmp_path / "r.parquet"
+    proc = _cli(files["stepwise"], "--grid", "alpha=0.01:1:1000000000", "-o", out)
+    assert proc.returncode != 0
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and "at most 10,000,000" in lines[0], proc.stderr
+    proc = _cli(files["stepwise"], "--grid", "alpha=0.01:1:5000", "--grid",
+                "tau=0.01:1:5000", "-o", out)
+    assert proc.returncode != 0 and "25,000,000 combinations" in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_force_never_writes_onto_an_input_not_even_through_a_hard_link(
+        files: dict[str, Path], tmp_path: Path) -> None:
+    src = tmp_path / "in.mcap"
+    src.write_bytes(files["stepwise"].read_bytes())
+    link = tmp_path / "link.parquet"
+    os.link(src, link)
+    before = src.read_bytes()
+    proc = _cli(src, "--grid", "alpha=0.1", "-o", link, "--force")
+    assert proc.returncode != 0 and "is an input recording" in proc.stderr
+    assert src.read_bytes() == before
+
+
+def test_an_output_that_is_a_symlink_is_replaced_not_written_through(
+        files: dict[str, Path], tmp_path: Path) -> None:
+    victim = tmp_path / "victim.txt"
+    victim.write_text("keep me")
+    out = tmp_path / "r.parquet"
+    out.symlink_to(victim)
+    proc = _cli(files["stepwise"], "--grid", "alpha=0.1", "-o", out, "--force")
+    assert proc.returncode == 0, proc.stderr
+    assert victim.read_text() == "keep me"
+    assert not out.is_symlink() and pl.read_parquet(out).height == 57
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet", "victim.txt"]

@@ -25,6 +25,11 @@ def compiled(fn: F) -> F:
     return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True)(fn))
 
 
+def compiled_with_numpy(fn: F) -> F:
+    """``fn`` compiled by numba, holding the GIL: it calls numpy (``numba.objmode``)."""
+    return cast(F, numba.njit(cache=True, error_model="numpy")(fn))
+
+
 @compiled
 def diverges2(p0: float, p1: float, d: float, a: int, greedy: int) -> int:
     """1 if the own choice among two actions is not ``a``: the sampled action

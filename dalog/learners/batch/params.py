@@ -92,9 +92,18 @@ class ParamSets:
     def slice(self, start: int, stop: int) -> ParamSets:
         """Parameter sets ``start`` to ``stop`` (for chunking over workers; already
         validated, so not validated again)."""
-        out = object.__new__(ParamSets)
-        object.__setattr__(out, "learner", self.learner)
-        object.__setattr__(out, "values", {k: v[start:stop] for k, v in self.values.items()})
+        return ParamSets.trusted(self.learner,
+                                 {k: v[start:stop] for k, v in self.values.items()})
+
+    @classmethod
+    def trusted(cls, learner: str, values: Mapping[str, npt.NDArray[Any]]) -> ParamSets:
+        """Parameter sets whose values the caller has validated (every name present,
+        floats as float64, options as strings): no check, no copy."""
+        out = object.__new__(cls)
+        object.__setattr__(out, "learner", learner)
+        object.__setattr__(out, "values", {
+            k: np.asarray(v, dtype=np.str_ if np.asarray(v).dtype.kind == "U" else np.float64)
+            for k, v in values.items()})
         return out
 
     @classmethod

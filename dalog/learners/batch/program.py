@@ -23,6 +23,7 @@ from dalog.events import (
     ParamValue,
     Reward,
     SessionStart,
+    Undo,
     Utterance,
     World,
     is_input,
@@ -30,7 +31,15 @@ from dalog.events import (
 from dalog.learners import get as get_learner
 from dalog.learners.base import check_forced, missing_forced
 from dalog.learners.params import CommonParams, params_of
-from dalog.protocol import DECIDE, REWARD, START, TurnCursor, advance, require_start
+from dalog.protocol import (
+    DECIDE,
+    REWARD,
+    START,
+    TurnCursor,
+    advance,
+    protocol_error,
+    require_start,
+)
 from dalog.rng import V1, uniforms_array
 
 F64 = npt.NDArray[np.float64]
@@ -117,9 +126,16 @@ class _Compiler:
         self.decisions: list[tuple[int, int, int, int, int, int, int, int]] = []
         self.rewards: list[tuple[int, float, int]] = []
         self.ops: list[int] = []
+        # the last reward (its seq and the cursor before it) while an Undo may take it back
+        self.undoable: tuple[int, TurnCursor] | None = None
 
     def step(self, event: Event, forced: Decision | None) -> None:
+        if isinstance(event, Undo):
+            self._undo(event)
+            return
+        before = self.cursor
         cursor, step = advance(self.cursor, event, self.world)
+        self.undoable = (event.seq, before) if step == REWARD else None
         if step == DECIDE:
             self._decide(cast("Utterance | Correction", event), cursor, forced)
         elif step == REWARD:
@@ -127,6 +143,21 @@ class _Compiler:
             self.rewards.append((event.turn, float(cast("Reward", event).value),
                                  len(self.decisions) - 1))
         self.cursor = cursor
+
+    def _undo(self, event: Undo) -> None:
+        """Take back the last reward (CONTRACTS.md): its op is dropped and the turn awaits
+        a new reward, as if the reward had not come."""
+        if self.cursor.ended:
+            raise protocol_error(event, "the session has already ended")
+        last = self.undoable
+        if last is None or last[0] != event.undone_seq or event.turn != self.cursor.turn:
+            raise protocol_error(
+                event, f"undoes seq {event.undone_seq}, which is not the reward of the last "
+                "turn (an undo follows its reward before the next perception)")
+        self.ops.pop()
+        self.rewards.pop()
+        self.cursor = last[1]
+        self.undoable = None
 
     def _decide(self, event: Utterance | Correction, cursor: TurnCursor,
                 forced: Decision | None) -> None:

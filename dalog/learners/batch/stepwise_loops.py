@@ -14,7 +14,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from dalog.learners.batch.jit import compiled, diverges2, diverges3
+from dalog.learners.batch.jit import compiled, compiled_with_numpy, diverges2, diverges3
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -224,7 +224,7 @@ def tables(mo_q: F64, mo_p: F64, sp_q: F64, sp_p: F64, fmo_q: F64, fmo_p: F64,
                         out[1, n + 2 * i + c, a, j] = p[i, c, a, j]
 
 
-@compiled
+@compiled_with_numpy
 def program(groups: I64, r_val: F64, r_turn: I64, dec: I64, dr: F64, alpha: F64, tau: F64,
             thr: F64, flags: U8, nw: int, mo_q: F64, mo_p: F64, sp_q: F64, sp_p: F64,
             mem_q: F64, mem_p: F64, fmo_q: F64, fmo_p: F64, fsp_q: F64, fsp_p: F64,

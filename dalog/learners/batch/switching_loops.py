@@ -12,7 +12,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-from dalog.learners.batch.jit import compiled, diverges2
+from dalog.learners.batch.jit import compiled, compiled_with_numpy, diverges2
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -125,7 +125,7 @@ def reward(dec: I64, d: int, always: U8, pr_p: F64, sp_p: F64, mem_p: F64, x: F6
             cond[blk, i, j] = new
 
 
-@compiled
+@compiled_with_numpy
 def program(groups: I64, r_val: F64, r_turn: I64, dec: I64, dr: F64, alpha: F64, tau: F64,
             rthr: F64, always: U8, pr_q: F64, pr_p: F64, sp_q: F64, sp_p: F64, mem_q: F64,
             mem_p: F64, ndiv: I64, first: I64, bits: U8, rp_all: F64, ver_all: U8,
