@@ -411,3 +411,63 @@ def test_a_recorded_decision_without_its_hidden_choice_is_refused(
     events[i] = msgspec.structs.replace(d, blocks={"speech": d.blocks["speech"]})
     with pytest.raises(ProtocolError, match="shows no process"):
         compile_recording(events)
+
+
+# --------------------------------------------------------------------------- undo
+
+
+def _with_undone_rewards(events: list[Event], turns: set[int]) -> list[Event]:
+    """``events`` with, before the Reward of each turn in ``turns``, a mis-keyed Reward of
+    the other sign that an Undo takes back (renumbered: seq in write order)."""
+    from dalog.events import Undo
+
+    out: list[Event] = []
+    for e in events:
+        if isinstance(e, Reward) and e.turn in turns:
+            wrong = Reward(seq=0, turn=e.turn, value=-e.value, judged_turn=e.turn)  # type: ignore[arg-type]
+            out += [wrong, Undo(seq=0, turn=e.turn, undone_seq=0)]
+        out.append(e)
+    renumbered: list[Event] = []
+    last_reward = 0
+    for i, e in enumerate(out):
+        e = msgspec.structs.replace(e, seq=i)
+        if isinstance(e, Reward):
+            last_reward = i
+        elif type(e).__name__ == "Undo":
+            e = msgspec.structs.replace(e, undone_seq=last_reward)
+        renumbered.append(e)
+    return renumbered
+
+
+def test_an_undone_reward_does_not_count(recorded: dict[str, list[Event]]) -> None:
+    """Hand-made stream (until the scalar learners read Undo): the mis-keyed rewards an
+    Undo takes back leave every outcome as in the stream without them."""
+    for learner, grid in (("stepwise", STEPWISE_GRID), ("switching", SWITCHING_GRID)):
+        events = recorded[learner]
+        turns = {3, 10, 11, 40}
+        undone = _with_undone_rewards(events, turns)
+        assert sum(type(e).__name__ == "Undo" for e in undone) == len(turns)
+        ps = ParamSets.from_grid(learner, events[0].params, grid)  # type: ignore[attr-defined]
+        a, b = compile_recording(events), compile_recording(undone)
+        assert a.ops == b.ops and np.array_equal(a.reward_value, b.reward_value)
+        ra, rb = run(a, ps), run(b, ps)
+        for k, v in _arrays(ra).items():
+            np.testing.assert_array_equal(v, _arrays(rb)[k], err_msg=k)
+
+
+def test_an_undo_that_is_not_of_the_last_reward_is_a_protocol_error(
+        recorded: dict[str, list[Event]]) -> None:
+    from dalog.events import Undo
+
+    events = _with_undone_rewards(recorded["stepwise"], {5})
+    i = next(k for k, e in enumerate(events) if isinstance(e, Undo))
+    undo = events[i]
+    assert isinstance(undo, Undo)
+    bad = [*events[:i], msgspec.structs.replace(undo, undone_seq=undo.undone_seq - 1),
+           *events[i + 1:]]
+    with pytest.raises(ProtocolError, match="not the reward of the last turn"):
+        compile_recording(bad)
+    twice = [*events[:i + 1], msgspec.structs.replace(undo, seq=undo.seq + 1),
+             *events[i + 1:]]
+    with pytest.raises(ProtocolError, match="not the reward of the last turn"):
+        compile_recording(twice)
