@@ -1,36 +1,39 @@
-"""Sweep throughput: the vectorized batch reducer against P scalar forced replays.
+"""Sweep kernel: compiled batch kernel against the previous numpy kernel, and sweep memory.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--quick]``. Prints a markdown table.
 
-For each learner, one simulated recording of ``--turns`` (200) turns (persona ``patient``
-for stepwise, ``staged`` for switching: splits, a policy change, corrections) is swept
-in memory with P random parameter sets (alpha, tau, and split_threshold or
-recall_threshold) for P = 1, 100, 10,000: compile the recording, run the batch reducer,
-build the outcome rows (``dalog.sweep.outcome_frame``), best of ``--repeat`` runs by wall
-clock. Throughput is (rewarded turns x parameter sets) / s. The scalar baseline,
-measured in the same run, is ``dalog.reduce.derive_with_report(..., forced=True)`` on
-``--scalar-sets`` parameter sets, extrapolated per parameter set (its cost is linear in
-P), so the ratio is batch / (P scalar replays). Targets at the largest P: >= 5,000,000
-turn-parameter steps/s and >= 100x the scalar reducer.
+Throughput: one simulated recording per learner (``--turns`` 200; persona ``patient`` for
+stepwise, ``staged`` for switching: splits, a policy change, corrections), P random
+parameter sets (alpha, tau, and split_threshold or recall_threshold); the kernel
+(``dalog.learners.batch.run(..., decisions=False)``) against the previous kernel kept in
+``benchmarks/baseline_batch.py`` (copied, not imported), interleaved, best of
+``--repeat``. Rate = rewarded turns x parameter sets per second. Target at P = 10,000:
+>= 3x the baseline.
+
+Memory: peak RSS (ru_maxrss) of one ``sweep_files`` call (tidy rows, ``--jobs 1``) in a
+fresh process, for a 100-turn recording at P = 10^4, 10^5, 10^6, and for a 100,000-turn
+recording at P = 16,384 (target: under 1 GB; flat in P).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from baseline_batch import run_baseline
 
-from dalog.events import Event
 from dalog.learners.batch import ParamSets, compile_recording, run
-from dalog.reduce import derive_with_report
 from dalog.simulate import events_of, simulate
-from dalog.sweep import outcome_frame
 
-TARGET_RATE = 5_000_000
-TARGET_RATIO = 100.0
 PERSONAS = {"stepwise": "patient", "switching": "staged"}
+TARGET_RATIO = 3.0
 
 
 def param_sets(learner: str, base: dict[str, Any], size: int, seed: int = 0) -> ParamSets:
@@ -45,30 +48,73 @@ def param_sets(learner: str, base: dict[str, Any], size: int, seed: int = 0) -> 
     return ParamSets(learner, vals)
 
 
-def sweep_seconds(events: list[Event], learner: str, size: int, repeat: int) -> float:
-    best = float("inf")
-    base = compile_recording(events).params
-    ps = param_sets(learner, dict(base), size)
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        prog = compile_recording(events)
-        res = run(prog, ps)
-        outcome_frame("bench.mcap", prog, ps, res)
-        best = min(best, time.perf_counter() - t0)
-    return best
+def throughput(turns: int, sizes: tuple[int, ...], repeat: int) -> list[str]:
+    rows = []
+    for learner, persona in PERSONAS.items():
+        prog = compile_recording(events_of(simulate(persona, learner, seed=1, turns=turns)))
+        for size in sizes:
+            ps = param_sets(learner, dict(prog.params), size)
+            run(prog, ps.slice(0, 2), decisions=False)  # load the compiled loops
+            new = old = float("inf")
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                res = run(prog, ps, decisions=False)
+                new = min(new, time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                base = run_baseline(prog, ps)
+                old = min(old, time.perf_counter() - t0)
+            gap = max(float(np.nanmax(np.abs(np.where(
+                res.visible[b][..., None], res.p[b] - base["p"][b], 0.0)))) for b in res.p)
+            steps = prog.rewards * size
+            ratio = old / new
+            mark = ""
+            if size == 10_000:
+                mark = "met" if ratio >= TARGET_RATIO else "**missed**"
+            rows.append(f"| {learner} | {size:,} | {steps / old / 1e6:,.1f} | "
+                        f"{steps / new / 1e6:,.1f} | {new / steps * 1e9:.1f} | "
+                        f"{ratio:.2f}x | {gap:.0e} | {mark} |")
+    return rows
 
 
-def scalar_seconds_per_set(events: list[Event], learner: str, sets: int, repeat: int
-                           ) -> float:
-    base = compile_recording(events).params
-    ps = param_sets(learner, dict(base), sets, seed=1)
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for j in range(sets):
-            derive_with_report(events, params=ps.row(j), forced=True)
-        best = min(best, time.perf_counter() - t0)
-    return best / sets
+_CHILD = """
+import json, resource, sys, time
+from dalog.sweep import sweep_files
+path, grid, out = sys.argv[1], sys.argv[2:-1], sys.argv[-1]
+t0 = time.perf_counter()
+s = sweep_files([path], grid, out, progress=False, jobs=1, overwrite=True)
+print(json.dumps({"rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+                  "rows": s.rows, "seconds": time.perf_counter() - t0}))
+"""
+
+
+def sweep_memory(path: Path, sets: int, out: Path) -> dict[str, float]:
+    a = max(1, round(sets ** 0.5))
+    b = -(-sets // a)
+    grid = [f"alpha=0.05:0.3:{a}", f"tau=0.08:0.32:{b}"]
+    proc = subprocess.run([sys.executable, "-c", _CHILD, str(path), *grid, str(out)],
+                          capture_output=True, text=True, check=True)
+    got: dict[str, float] = json.loads(proc.stdout.strip().splitlines()[-1])
+    got["sets"] = a * b
+    return got
+
+
+def memory(quick: bool) -> list[str]:
+    from dalog.mcap_io import write_recording
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        cases = [(100, s) for s in ((1_000, 10_000) if quick else (10_000, 100_000, 1_000_000))]
+        cases.append((2_000 if quick else 100_000, 1_024 if quick else 16_384))
+        for turns, sets in cases:
+            path = tmp / f"s{turns}.mcap"
+            if not path.exists():
+                write_recording(path, simulate("patient", "stepwise", seed=2, turns=turns))
+            got = sweep_memory(path, sets, tmp / "out.parquet")
+            ok = "" if turns < 100_000 else ("met" if got["rss"] < 2**30 else "**missed**")
+            rows.append(f"| {turns:,} | {int(got['sets']):,} | {int(got['rows']):,} | "
+                        f"{got['rss'] / 2**20:,.0f} | {got['seconds']:.1f} | {ok} |")
+    return rows
 
 
 def main() -> None:
@@ -76,41 +122,30 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="smaller sizes, for a smoke run")
     ap.add_argument("--turns", type=int, default=None)
     ap.add_argument("--repeat", type=int, default=None)
-    ap.add_argument("--scalar-sets", type=int, default=None)
     args = ap.parse_args()
     turns = args.turns or (100 if args.quick else 200)
     repeat = args.repeat or (2 if args.quick else 3)
-    scalar_sets = args.scalar_sets or (3 if args.quick else 20)
-    sizes = (1, 100, 1_000) if args.quick else (1, 100, 10_000)
+    sizes = (100, 1_000) if args.quick else (1_000, 10_000)
     lines = [
-        "## Sweep: vectorized batch reducer vs scalar forced replay",
+        "## Sweep kernel: compiled batch kernel vs the previous numpy kernel",
         "",
         f"One simulated {turns}-turn recording per learner, P random parameter sets; "
-        "sweep = compile + batch reduce + outcome rows, best of "
-        f"{repeat}; scalar = `derive_with_report(forced=True)` on {scalar_sets} sets, "
-        "extrapolated per set. Steps = rewarded turns x parameter sets. Targets at the "
-        f"largest P: >= {TARGET_RATE:,} steps/s and >= {TARGET_RATIO:.0f}x scalar.",
+        f"best of {repeat}, interleaved; M steps/s = million rewarded turns x parameter "
+        f"sets per second; max |dp|: largest difference of a final probability. Target at "
+        f"P = 10,000: >= {TARGET_RATIO:.0f}x the previous kernel.",
         "",
-        "| learner | P | sweep (ms) | steps/s | scalar steps/s | ratio vs P scalar replays "
-        "| target |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        "| learner | P | previous M steps/s | new M steps/s | new ns/step | ratio | "
+        "max abs dp | target |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+        *throughput(turns, sizes, repeat),
+        "",
+        "Peak RSS of one `sweep_files` call (tidy rows, jobs 1) in a fresh process; target "
+        "for the 100,000-turn recording at P = 16,384: under 1 GB; flat in P.",
+        "",
+        "| turns | P | rows written | peak RSS (MB) | seconds | target |",
+        "|---:|---:|---:|---:|---:|---|",
+        *memory(args.quick),
     ]
-    for learner, persona in PERSONAS.items():
-        events = events_of(simulate(persona, learner, seed=1, turns=turns))
-        steps = compile_recording(events).rewards
-        scalar = steps / scalar_seconds_per_set(events, learner, scalar_sets, repeat)
-        for size in sizes:
-            rep = repeat if size > 1 else repeat * 5
-            sec = sweep_seconds(events, learner, size, rep)
-            rate = steps * size / sec
-            ratio = rate / scalar
-            target = ""
-            if size == sizes[-1]:
-                ok = rate >= TARGET_RATE and ratio >= TARGET_RATIO
-                target = ("not judged (--quick: smaller P)" if args.quick
-                          else "met" if ok else "**missed**")
-            lines.append(f"| {learner} | {size:,} | {sec * 1e3:.1f} | {rate:,.0f} | "
-                         f"{scalar:,.0f} | {ratio:,.1f}x | {target} |")
     print("\n".join(lines))
 
 
