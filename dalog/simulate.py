@@ -19,7 +19,9 @@ session starts at a fixed epoch derived from the seed (2020-01-01 UTC plus up to
 and ends with ``SessionEnd(reason="completed")`` at the end of the last turn.
 
 The teacher and the learner share the session seed; their draws are keyed in different
-domains (``dalog/teacher`` vs ``dalog.rng.v1``), so they are independent.
+domains (:data:`dalog.teachers.TEACHER_DRAWS` and :data:`dalog.rng.LEARNER`), so they
+are independent. :mod:`dalog.teachers.batch` runs the same closed loop for many sessions at
+once and gives, session by session, the same decisions, rewards and Q values.
 """
 
 from __future__ import annotations
@@ -72,8 +74,8 @@ def simulate(persona: str | Path | Persona, learner_name: str, *,
     """The complete event stream of a simulated session, with log times in ns.
 
     ``persona``: a built-in name, a persona JSON file or a Persona; ``persona_overrides``
-    replace its fields; ``turns`` (default: the persona's) is the number of turns; the
-    last stage simply goes on past the persona's own length. ``params``: the learner's
+    replace its fields; ``turns`` (default: the persona's) is the number of turns (the
+    persona's counts scaled to it, :func:`dalog.teachers.scaled_counts`). ``params``: the learner's
     parameters (a params Struct or a mapping of overrides; None: MODEL.md defaults).
     ``participant`` defaults to ``sim-<persona>-<seed>``. The SessionStart's metadata
     holds ``teacher`` (the persona name), ``teacher_params`` (the whole persona) and
@@ -100,6 +102,7 @@ def simulate(persona: str | Path | Persona, learner_name: str, *,
         out.extend((e, at_ns) for e in events)
         return next((e for e in reversed(events) if isinstance(e, Decision)), None)
 
+    judged = teacher.initial_state()
     for turn in range(1, per.turns + 1):
         plan = teacher.plan(turn)
         mis = plan.misrecognition
@@ -118,7 +121,7 @@ def simulate(persona: str | Path | Persona, learner_name: str, *,
             decision = record(fix, at)
         if decision is None:  # pragma: no cover - a learner bug, not a user error
             raise AssertionError(f"learner '{learner_name}' made no decision")
-        value = teacher.reward(plan, decision.motion, decision.speech)
+        value, judged = teacher.reward(plan, decision.motion, decision.speech, judged)
         record(core.reward(value, latency_s=plan.latency_s), at + _ns(plan.latency_s))
         t_ns += _ns(plan.duration_s)
     record(core.end("completed"), t_ns)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from dalog.learners import names as learner_names
 from dalog.simulation_files import simulate_files
-from dalog.teachers import persona_names
+from dalog.teachers import example_personas
 
 HERE = Path(__file__).resolve().parent
 SEED = 1
@@ -23,11 +23,11 @@ SEED = 1
 def main() -> None:
     for old in HERE.glob("*.mcap"):
         old.unlink()
-    for persona in persona_names():
+    for persona in example_personas():
         for learner in learner_names():
             out = HERE / f"{persona}-{learner}.mcap"
             simulate_files(out, persona=persona, learner=learner, turns=None, seed=SEED,
-                           runs=None, params=[], persona_overrides=[])
+                           runs=None, params=[], persona_overrides=[], overwrite=True)
             print(f"{out.relative_to(HERE.parent)}  {out.stat().st_size / 1024:.0f} KiB")
 
 

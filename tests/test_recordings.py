@@ -11,14 +11,14 @@ from dalog.learners import names as learner_names
 from dalog.mcap_io import open_recording, read_events
 from dalog.replay import verify_file
 from dalog.simulate import simulate
-from dalog.teachers import persona_names
+from dalog.teachers import example_personas
 
 RECORDINGS = Path(__file__).resolve().parent.parent / "recordings"
 FILES = sorted(RECORDINGS.glob("*.mcap"))
 
 
 def test_there_is_one_recording_per_persona_and_learner() -> None:
-    expected = {f"{p}-{lrn}.mcap" for p in persona_names() for lrn in learner_names()}
+    expected = {f"{p}-{lrn}.mcap" for p in example_personas() for lrn in learner_names()}
     assert {f.name for f in FILES} == expected
 
 

@@ -6,6 +6,7 @@ import itertools
 import statistics
 from collections.abc import Sequence
 
+import numpy as np
 import pytest
 
 from dalog.events import (
@@ -17,13 +18,13 @@ from dalog.events import (
     Reward,
     SessionEnd,
     SessionStart,
-    StateSplit,
     Utterance,
     is_input,
 )
 from dalog.lexicon import Parse, parse
 from dalog.simulate import EPOCH_NS, TimedEvent, events_of, simulate
-from dalog.teachers import load_persona, persona_names
+from dalog.teachers.batch import simulate_batch
+from dalog.teachers import example_personas, load_persona
 from dalog.world import default_world, label
 
 WORLD = default_world()
@@ -50,7 +51,7 @@ def test_same_seed_same_stream(learner: str) -> None:
 
 
 @pytest.mark.parametrize("learner", LEARNERS)
-@pytest.mark.parametrize("name", persona_names())
+@pytest.mark.parametrize("name", [*example_personas(), "P11", "S12"])
 def test_stream_follows_the_contracts(learner: str, name: str) -> None:
     stream = simulate(name, learner, seed=3)
     persona = load_persona(name)
@@ -60,9 +61,9 @@ def test_stream_follows_the_contracts(learner: str, name: str) -> None:
     assert times == sorted(times) and times[0] >= EPOCH_NS
     start = events[0]
     assert isinstance(start, SessionStart) and start.learner == learner and start.seed == 3
-    assert start.metadata["teacher"] == name and start.metadata["simulated"] is True
+    assert start.metadata["teacher"] == persona.name and start.metadata["simulated"] is True
     assert start.metadata["teacher_params"]["turns"] == persona.turns
-    assert start.participant == f"sim-{name}-3"
+    assert start.participant == f"sim-{persona.name}-3"
     end = events[-1]
     assert isinstance(end, SessionEnd) and end.reason == "completed"
     assert end.turns == end.turn == persona.turns
@@ -141,49 +142,41 @@ def test_derived_events_equal_a_fold_of_the_inputs(learner: str, name: str) -> N
 
 
 # --------------------------------------------------------------------------- paper behaviour
-
-
-def _ka_learned_turn(stream: Sequence[TimedEvent]) -> int | None:
-    """First turn after which ka's motion state is split and P(nod | ka_yes) and
-    P(shake | ka_no) both exceed 0.9."""
-    split = False
-    for ev, _ in stream:
-        if isinstance(ev, StateSplit) and ev.block == "motion" and ev.parent == "ka":
-            split = True
-        if split and isinstance(ev, QSnapshot) and ev.block == "motion":
-            st = ev.states
-            if st["ka_yes"]["nod"].p > 0.9 and st["ka_no"]["shake"].p > 0.9:
-                return ev.turn
-    return None
+# Statistical versions over 100 seeds, with the batch closed loop (equal to simulate
+# session by session: tests/test_batch_closed_loop.py).
 
 
 def test_long_tightening_and_patient_sessions_learn_ka_eventually() -> None:
-    """Sec. III-D-3 (S1, S9): given 300 turns, both learn ka (nod to Yes, shake to No) in
-    most of 20 sessions.
+    """Sec. III-D-3 (S1, S9): given 300 turns, both learn ka (nod to Yes, shake to No, both
+    above 0.9 to the end) in at least 90 of 100 sessions each.
 
-    Which of the two gets there sooner is not asserted here: over 20 seeds it depends on
-    the seeds and the reward rule (a claim for the censored, paired comparison of the
-    tightening ablation, not for a unit test).
-    """
-    never = 10**6
-    reach: dict[str, list[int]] = {}
+    Which of the two gets there sooner is not asserted here (the censored, paired
+    tightening ablation of analysis/personas.py reports it with its interval)."""
     for name in ("tightening", "patient"):
-        turns = [_ka_learned_turn(simulate(name, "stepwise", seed=s, turns=300))
-                 for s in range(20)]
-        reach[name] = [never if t is None else t for t in turns]
-    assert sum(t < never for t in reach["tightening"]) >= 18
-    assert sum(t < never for t in reach["patient"]) >= 18
+        res = simulate_batch(load_persona(name, {"turns": 300}), seeds=np.arange(100),
+                             criteria=True)
+        ka = res.arrays["criterion"][0, :, 0, WORLD.particles.index("ka")]
+        assert (ka > 0).sum() >= 90, name
 
 
 def test_yes_only_ends_nodding_to_yo_and_ka() -> None:
-    """Sec. III-D-1: a short Yes-only session ends with nods to yo and ka."""
-    nod: dict[str, list[float]] = {"yo": [], "ka": []}
+    """Sec. III-D-1: a short Yes-only session ends with nods to yo and ka: median
+    P(nod) above 0.8 and nod the likelier response in at least 90 of 100 sessions."""
+    res = simulate_batch(load_persona("yes-only"), seeds=np.arange(100))
+    for particle in ("yo", "ka"):
+        nod = res.used("motion", particle, "yes", "nod")[0]
+        assert statistics.median(nod) > 0.8, particle
+        assert (nod > 0.5).sum() >= 90, particle
+
+
+def test_the_scalar_simulate_holds_the_same_statistics() -> None:
+    """The same measure from 20 scalar sessions lies where the batch puts it."""
+    nods = []
     for seed in range(20):
         stream = simulate("yes-only", "stepwise", seed=seed)
         last = [e for e, _ in stream if isinstance(e, QSnapshot) and e.block == "motion"][-1]
-        for particle in nod:
-            key = f"{particle}_yes" if f"{particle}_yes" in last.states else particle
-            nod[particle].append(last.states[key]["nod"].p)
-    for particle, values in nod.items():
-        assert statistics.median(values) > 0.8, (particle, values)
-        assert sum(v > 0.5 for v in values) >= 16, (particle, values)
+        key = "ka_yes" if "ka_yes" in last.states else "ka"
+        nods.append(last.states[key]["nod"].p)
+    batch = simulate_batch(load_persona("yes-only"), seeds=np.arange(20)).used(
+        "motion", "ka", "yes", "nod")[0]
+    assert nods == pytest.approx(batch.tolist(), abs=1e-12)

@@ -32,7 +32,7 @@ def test_a_simulated_file_is_a_finished_recording_that_verifies(tmp_path: Path) 
     events = [m.event for m in rec.messages()]
     assert rec.finished
     start = events[0]
-    assert isinstance(start, ev.SessionStart) and start.metadata["teacher"] == "tightening"
+    assert isinstance(start, ev.SessionStart) and start.metadata["teacher"] == "S1"  # alias
     assert start.seed == 7 and start.learner == "stepwise"
     assert sum(isinstance(e, ev.Reward) for e in events) == 40
     assert {e.source for e in events if isinstance(e, ev.Perception)} == {"simulated"}
@@ -65,6 +65,14 @@ def test_runs_write_one_seeded_file_each(tmp_path: Path) -> None:
     (["--teacher-set", "turns=abc"], "turns"),
     (["--teacher-set", "colour=red"], "colour"),
     (["--learner", "deep"], "stepwise"),
+    (["--teacher", "P15"], "unknown persona 'P15'"),
+    (["--turns", str(10**20)], "--turns must be in [1, 1,000,000]"),
+    (["--teacher-set", "turns=1e30"], "$.turns"),
+    (["--teacher-set", "counts={}"], "field 'counts' sum to 0"),
+    (["--runs", str(10**9), "--turns", "100"], "--runs must be in"),
+    (["--runs", "200000", "--turns", "100000"], "session-turns"),
+    (["--seed", str(2**53 - 2), "--runs", "5"], "leaves [0, 2**53)"),
+    (["--jobs", "0", "--runs", "2"], "--jobs"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, args: list[str],
                                                   message: str) -> None:
@@ -83,3 +91,36 @@ def test_simulate_refuses_to_overwrite(tmp_path: Path) -> None:
     assert f.read_bytes() == b"mine"
     assert _run("-o", str(f), "--force", "--turns", "5").returncode == 0
     assert open_recording(f).finished
+
+
+def test_runs_into_a_table_use_the_batch_and_equal_the_recordings(tmp_path: Path) -> None:
+    """One row per session; its final probabilities are those of the scalar recordings."""
+    import polars as pl
+
+    table = tmp_path / "t.parquet"
+    proc = _run("--teacher", "P11", "--learner", "switching", "--runs", "4", "--seed", "2",
+                "-o", str(table))
+    assert proc.returncode == 0, proc.stderr
+    df = pl.read_parquet(table)
+    assert df["seed"].to_list() == [2, 3, 4, 5] and set(df["persona"]) == {"P11"}
+    d = tmp_path / "files"
+    assert _run("--teacher", "P11", "--learner", "switching", "--runs", "4", "--seed", "2",
+                "-o", str(d)).returncode == 0
+    for row, f in zip(df.iter_rows(named=True), sorted(d.glob("*.mcap")), strict=True):
+        events = list(read_events(f))
+        last = [e for e in events if isinstance(e, ev.QSnapshot) and e.block == "process"][-1]
+        assert abs(last.states["ka"]["recall"].p - row["p_process_ka_recall"]) < 1e-12
+
+
+def test_jobs_do_not_change_a_byte(tmp_path: Path) -> None:
+    outs = {}
+    for jobs in ("1", "2"):
+        d = tmp_path / f"j{jobs}"
+        t = tmp_path / f"j{jobs}.csv"
+        assert _run("--teacher", "S6", "--runs", "3", "-o", str(d), "--jobs", jobs,
+                    "--quiet").returncode == 0
+        assert _run("--teacher", "S6", "--runs", "5000", "-o", str(t), "--jobs", jobs
+                    ).returncode == 0
+        outs[jobs] = ([hashlib.sha256(f.read_bytes()).hexdigest()
+                       for f in sorted(d.glob("*.mcap"))], t.read_bytes())
+    assert outs["1"] == outs["2"] and len(outs["1"][0]) == 3

@@ -9,6 +9,6 @@ from __future__ import annotations
 from typing import Final
 
 VERBS: Final[tuple[str, ...]] = (
-    "record", "simulate", "info", "verify", "replay", "diff", "sweep",
+    "record", "simulate", "replicate", "fit", "info", "verify", "replay", "diff", "sweep",
     "view", "table", "export", "schemas", "recover",
 )

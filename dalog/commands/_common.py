@@ -10,3 +10,8 @@ import typer
 FilesArg = Annotated[
     list[Path], typer.Argument(help="Recordings (.mcap).", show_default=False)]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output.")]
+JobsOpt = Annotated[int | None, typer.Option(
+    "--jobs", "-j", help="Worker processes (default: the available cores).", min=1)]
+ClusterOpt = Annotated[str | None, typer.Option(
+    "--cluster", help="A dask.distributed scheduler address, or 'local' (dalog[cluster]).")]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
