@@ -52,7 +52,7 @@ from dalog.replicate import (
     table2,
 )
 from dalog.sweep import GridAxis, combinations, parse_grid, typed_grid
-from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamArrays
+from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamSets, grid
 from dalog.teachers.persona import builtin_personas, participant_names
 
 F64 = npt.NDArray[np.float64]
@@ -95,7 +95,7 @@ class ExperimentFit:
     experiment: int
     learner: str
     axes: tuple[GridAxis, ...]
-    grid: ParamArrays  # P sets, the last is the defaults
+    grid: ParamSets  # P sets, the last is the defaults
     fit: I64
     held_out: I64
     total: I64
@@ -194,20 +194,20 @@ def plan(experiments: Sequence[int], grid: Sequence[str], seeds: int, first_seed
     return out
 
 
-def _grid(learner: str, axes: Sequence[GridAxis]) -> ParamArrays:
+def _grid(learner: str, axes: Sequence[GridAxis]) -> ParamSets:
     """Every combination (the last axis fastest), then the defaults as the last set."""
-    sets = ParamArrays.grid(learner, {a.name: a.values for a in axes})
-    default = ParamArrays.from_dicts(learner, [{}])
-    return ParamArrays(learner, {k: np.concatenate([v, default.values[k]])
+    sets = grid(learner, {a.name: list(a.values) for a in axes})
+    default = ParamSets.from_dicts(learner, [{}])
+    return ParamSets(learner, {k: np.concatenate([v, default.values[k]])
                                  for k, v in sets.values.items()})
 
 
 def fit_experiment(experiment: int, axes: Sequence[GridAxis], seeds: int, first_seed: int,
                    executor: Executor, quiet: bool = True) -> ExperimentFit:
     learner = EXPERIMENT_LEARNER[experiment]
-    grid = _grid(learner, axes)
+    params = _grid(learner, axes)
     names = participant_names(experiment)
-    runs = run(names, {learner: grid}, first_seed, seeds, executor, quiet=quiet,
+    runs = run(names, {learner: params}, first_seed, seeds, executor, quiet=quiet,
                label=f"fitting experiment {experiment}")
     scores: dict[Half | None, I64] = {}
     if experiment == 1:
@@ -225,9 +225,9 @@ def fit_experiment(experiment: int, axes: Sequence[GridAxis], seeds: int, first_
             if half == "fit":
                 tiebreak = np.mean([c.margin for c in checks], axis=0)
         of = (sizes[1], sizes[2], sizes[0])
-    sets = grid.size - 1
+    sets = params.size - 1
     key = np.lexsort((np.arange(sets), -tiebreak[:sets], -scores["fit"][:sets]))
-    return ExperimentFit(experiment=experiment, learner=learner, axes=tuple(axes), grid=grid,
+    return ExperimentFit(experiment=experiment, learner=learner, axes=tuple(axes), grid=params,
                          fit=scores["fit"], held_out=scores["held-out"], total=scores[None],
                          tiebreak=tiebreak, of=of, best=int(key[0]))
 

@@ -39,7 +39,7 @@ from dalog.learners import get as get_learner
 from dalog.learners import params_from_mapping
 from dalog.parallel import Executor, make_executor
 from dalog.progress import progress
-from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamArrays, simulate_batch
+from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamSets, simulate_batch
 from dalog.teachers.persona import TABLE2_CELLS, builtin_personas, participant_names
 
 F64 = npt.NDArray[np.float64]
@@ -100,7 +100,7 @@ class Task:
     """One persona's sessions: every parameter set of ``params`` x the seeds."""
 
     persona: str
-    params: ParamArrays
+    params: ParamSets
     first_seed: int
     seeds: int
 
@@ -114,7 +114,7 @@ def run_task(task: Task) -> dict[str, F64]:
     return cl.measures(res)
 
 
-def run(names: Sequence[str], params: Mapping[str, ParamArrays], first_seed: int,
+def run(names: Sequence[str], params: Mapping[str, ParamSets], first_seed: int,
         seeds: int, executor: Executor, *, quiet: bool = True, label: str = "simulating"
         ) -> dict[str, dict[str, F64]]:
     """Measures of every persona in ``names`` (results in the order of ``names``)."""
@@ -276,7 +276,7 @@ def replicate(*, seeds: int = DEFAULT_SEEDS, first_seed: int = 0,
         if e not in EXPERIMENT_LEARNER:
             raise ParameterError(f"unknown experiment {e} (experiments: 1, 2)")
     params = learner_params(overrides or {})
-    arrays = {lrn: ParamArrays.from_dicts(lrn, [p]) for lrn, p in params.items()}
+    arrays = {lrn: ParamSets.from_dicts(lrn, [p]) for lrn, p in params.items()}
     names = [n for e in experiments for n in participant_names(e)]
     own = executor is None
     ex = make_executor(jobs, cluster) if executor is None else executor

@@ -33,7 +33,7 @@ from dalog.parallel import make_executor
 from dalog.progress import progress
 from dalog.simulate import simulate
 from dalog.teachers import MAX_TURNS, Persona, load_persona
-from dalog.teachers.batch import ClosedLoopResult, ParamArrays, learner_of, simulate_batch
+from dalog.teachers.batch import ClosedLoopResult, ParamSets, learner_of, simulate_batch
 
 #: Bounds checked before any work: runs per call, and session-turns per call.
 MAX_RUNS: Final = 10_000_000
@@ -190,7 +190,7 @@ class _TableTask:
 
 def _table_part(task: _TableTask) -> pl.DataFrame:
     res = simulate_batch(task.persona, task.learner,
-                         ParamArrays.from_dicts(task.learner, [task.params]),
+                         ParamSets.from_dicts(task.learner, [task.params]),
                          np.arange(*task.seeds), criteria=True)
     return session_table(res)
 

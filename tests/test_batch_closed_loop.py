@@ -16,7 +16,7 @@ from dalog.export import tables
 from dalog.simulate import simulate
 from dalog.teachers import batch as batch_mod
 from dalog.teachers import judge, load_persona, participant_names, schedule
-from dalog.teachers.batch import ClosedLoopResult, ParamArrays, simulate_batch
+from dalog.teachers.batch import ClosedLoopResult, ParamSets, grid, simulate_batch
 from dalog.teachers.rules import MOTIONS, SPEECHES
 from dalog.teachers.tightening import BatchJudge, judge_batch
 from dalog.world import default_world
@@ -87,9 +87,9 @@ def test_batch_equals_scalar_on_hypothesis_chosen_personas_seeds_and_parameters(
     seeds = data.draw(st.lists(st.integers(0, 2**53 - 1), min_size=1, max_size=3,
                                unique=True))
     rows = data.draw(st.lists(_param_sets(learner), min_size=1, max_size=2))
-    res = simulate_batch(persona, learner, ParamArrays.from_dicts(learner, rows), seeds,
+    res = simulate_batch(persona, learner, ParamSets.from_dicts(learner, rows), seeds,
                          trace=True)
-    full = ParamArrays.from_dicts(learner, rows)
+    full = ParamSets.from_dicts(learner, rows)
     for j in range(full.size):
         for s in range(len(seeds)):
             assert_session_equals_scalar(res, j, s, full.row(j))
@@ -138,7 +138,7 @@ def test_checkpoints_and_criteria_equal_the_scalar_stream() -> None:
 
 def test_results_do_not_depend_on_chunking(monkeypatch: pytest.MonkeyPatch) -> None:
     persona = load_persona("P4")
-    ps = ParamArrays.grid("switching", {"recall_threshold": [0.2, 0.4, 0.6]})
+    ps = grid("switching", {"recall_threshold": [0.2, 0.4, 0.6]})
     whole = simulate_batch(persona, params=ps, seeds=np.arange(10), criteria=True)
     monkeypatch.setattr(batch_mod, "CHUNK_CELLS", 27 * 3)
     monkeypatch.setattr(batch_mod, "CHUNK_SESSIONS", 4)
@@ -183,11 +183,10 @@ def test_param_arrays_validate_like_the_scalar_learner() -> None:
     from dalog.errors import ParameterError
 
     with pytest.raises(ParameterError, match="split_threshold"):
-        ParamArrays.from_dicts("stepwise", [{"split_threshold": 1.5}])
+        ParamSets.from_dicts("stepwise", [{"split_threshold": 1.5}])
     with pytest.raises(ParameterError, match="unknown parameter 'recall_threshold'"):
-        ParamArrays("stepwise", {**ParamArrays.from_dicts("stepwise", [{}]).values,
+        ParamSets("stepwise", {**ParamSets.from_dicts("stepwise", [{}]).values,
                                  "recall_threshold": np.asarray([0.4])})
-    grid = ParamArrays.grid("switching", {"q_init": [0.0, 0.1], "recall_threshold": [0.3,
-                                                                                      0.5]})
-    assert [grid.row(j)["recall_threshold"] for j in range(4)] == [0.3, 0.5, 0.3, 0.5]
+    sets = grid("switching", {"q_init": [0.0, 0.1], "recall_threshold": [0.3, 0.5]})
+    assert [sets.row(j)["recall_threshold"] for j in range(4)] == [0.3, 0.5, 0.3, 0.5]
     assert msgspec.structs.asdict(load_persona("S1"))["name"] == "S1"

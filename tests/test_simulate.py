@@ -23,8 +23,8 @@ from dalog.events import (
 )
 from dalog.lexicon import Parse, parse
 from dalog.simulate import EPOCH_NS, TimedEvent, events_of, simulate
-from dalog.teachers.batch import simulate_batch
 from dalog.teachers import example_personas, load_persona
+from dalog.teachers.batch import simulate_batch
 from dalog.world import default_world, label
 
 WORLD = default_world()

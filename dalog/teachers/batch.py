@@ -17,14 +17,12 @@ memory stays bounded (about :data:`CHUNK_CELLS` numbers per array).
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from types import ModuleType
-from typing import Any, Final, Literal, get_origin
+from typing import Any, Final
 
-import msgspec
 import numpy as np
 import numpy.typing as npt
 
@@ -32,7 +30,7 @@ from dalog import rng
 from dalog.errors import ParameterError
 from dalog.events import MAX_SAFE_INT, ParamValue, World
 from dalog.learners import get as get_learner
-from dalog.learners.params import params_of
+from dalog.learners.batch.params import ParamSets
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, state_keys
 from dalog.learners.switching import PROCESS, SPEECH
 from dalog.teachers import closed_stepwise, closed_switching
@@ -69,84 +67,24 @@ def learner_of(persona: Persona, learner: str | None = None) -> str:
 # --------------------------------------------------------------------------- parameters
 
 
-def _fields(learner: str) -> dict[str, Any]:
-    return {f.name: f.type for f in msgspec.structs.fields(get_learner(learner).params_type)}
+def grid(learner: str, axes: Mapping[str, Sequence[ParamValue]],
+         base: Mapping[str, object] | None = None) -> ParamSets:
+    """Every combination of ``axes`` (the last varying fastest) over ``base`` (the
+    defaults fill the rest)."""
+    return ParamSets.from_grid(learner, base or {}, axes)
 
 
-@dataclass(frozen=True)
-class ParamArrays:
-    """P parameter sets of one learner: one array (P,) per parameter, every parameter.
-
-    Numbers are float64 arrays, options string arrays; each distinct value is validated
-    as the scalar learner validates it (a ParameterError naming it).
-    """
-
-    learner: str
-    values: Mapping[str, npt.NDArray[Any]]
-
-    def __post_init__(self) -> None:
-        fields = _fields(self.learner)
-        extra = sorted(set(self.values) - set(fields))
-        if extra:
-            raise ParameterError(f"unknown parameter '{extra[0]}' for learner "
-                                 f"'{self.learner}': valid names are {', '.join(fields)}")
-        missing = [k for k in fields if k not in self.values]
-        if missing:
-            raise ParameterError(f"parameter sets lack {', '.join(missing)}")
-        shapes = {np.shape(v) for v in self.values.values()}
-        if len(shapes) != 1 or len(next(iter(shapes))) != 1:
-            raise ParameterError("every parameter array must have the same shape (P,)")
-        ptype = get_learner(self.learner).params_type
-        fixed: dict[str, npt.NDArray[Any]] = {}
-        for name, typ in fields.items():
-            arr = np.asarray(self.values[name])
-            arr = arr.astype(np.str_) if get_origin(typ) is Literal else arr.astype(np.float64)
-            for v in np.unique(arr).tolist():
-                params_of(ptype, {name: v})
-            fixed[name] = arr
-        object.__setattr__(self, "values", fixed)
-
-    @property
-    def size(self) -> int:
-        return int(next(iter(self.values.values())).shape[0])
-
-    def row(self, j: int) -> dict[str, ParamValue]:
-        """Parameter set ``j`` as a flat mapping (as ``SessionStart.params``)."""
-        return {k: (str(v[j]) if v.dtype.kind == "U" else float(v[j]))
-                for k, v in self.values.items()}
-
-    def take(self, index: npt.ArrayLike) -> ParamArrays:
-        idx = np.asarray(index, dtype=np.int64)
-        return ParamArrays(self.learner, {k: v[idx] for k, v in self.values.items()})
-
-    @classmethod
-    def from_dicts(cls, learner: str, rows: Sequence[Mapping[str, object]]) -> ParamArrays:
-        """One parameter set per mapping (missing names take the learner's defaults)."""
-        ptype = get_learner(learner).params_type
-        full = [params_of(ptype, dict(r)).to_dict() for r in rows]
-        if not full:
-            raise ParameterError("no parameter sets")
-        return cls(learner, {k: np.asarray([r[k] for r in full]) for k in full[0]})
-
-    @classmethod
-    def grid(cls, learner: str, axes: Mapping[str, Sequence[ParamValue]],
-             base: Mapping[str, object] | None = None) -> ParamArrays:
-        """Every combination of ``axes`` (the last varying fastest) over ``base``."""
-        names = list(axes)
-        combos = itertools.product(*(axes[n] for n in names))
-        return cls.from_dicts(learner, [{**(base or {}), **dict(zip(names, c, strict=True))}
-                                        for c in combos])
-
-    def per_session(self, seeds: int, flags: Mapping[str, tuple[str, str]]
-                    ) -> dict[str, npt.NDArray[np.generic]]:
-        """The kernel's parameters, each repeated for ``seeds`` seeds (N = P * S)."""
-        out: dict[str, npt.NDArray[np.generic]] = {}
-        for k, v in self.values.items():
-            if v.dtype.kind != "U":
-                out[k] = np.repeat(v, seeds)
-        for flag, (name, option) in flags.items():
-            out[flag] = np.repeat(self.values[name] == option, seeds)
-        return out
+def per_session(ps: ParamSets, seeds: int, flags: Mapping[str, tuple[str, str]]
+                ) -> dict[str, npt.NDArray[np.generic]]:
+    """The kernel's parameters, each repeated for ``seeds`` seeds (N = P * S): numbers as
+    they are, options as the boolean ``flags`` a kernel names."""
+    out: dict[str, npt.NDArray[np.generic]] = {}
+    for k, v in ps.values.items():
+        if v.dtype.kind != "U":
+            out[k] = np.repeat(v, seeds)
+    for flag, (name, option) in flags.items():
+        out[flag] = np.repeat(ps.option_is(name, option), seeds)
+    return out
 
 
 # --------------------------------------------------------------------------- draws
@@ -195,7 +133,7 @@ class ClosedLoopResult:
 
     persona: Persona
     learner: str
-    params: ParamArrays
+    params: ParamSets
     seeds: npt.NDArray[np.uint64]
     world: World
     arrays: Mapping[str, npt.NDArray[Any]]
@@ -251,7 +189,7 @@ class ClosedLoopResult:
 
 
 def simulate_batch(persona: Persona, learner: str | None = None,
-                   params: ParamArrays | None = None, seeds: npt.ArrayLike = (0,), *,
+                   params: ParamSets | None = None, seeds: npt.ArrayLike = (0,), *,
                    world: World | None = None, checkpoints: Sequence[int] = (),
                    criteria: bool = False, threshold: float = 0.9,
                    trace: bool = False) -> ClosedLoopResult:
@@ -261,7 +199,7 @@ def simulate_batch(persona: Persona, learner: str | None = None,
     ``criteria``: turns to criterion (``threshold``); ``trace``: every turn's choices."""
     w = default_world() if world is None else world
     lrn = learner_of(persona, learner)
-    ps = params if params is not None else ParamArrays.from_dicts(lrn, [{}])
+    ps = params if params is not None else ParamSets.from_dicts(lrn, [{}])
     if ps.learner != lrn:
         raise ParameterError(f"parameter sets of '{ps.learner}' given to learner '{lrn}'")
     s = check_seeds(seeds)
@@ -285,10 +223,10 @@ def simulate_batch(persona: Persona, learner: str | None = None,
         set_chunk = max(1, CHUNK_SESSIONS // len(chunk))
         row: list[dict[str, npt.NDArray[Any]]] = []
         for plo in range(0, ps.size, set_chunk):
-            sub = ps.take(np.arange(plo, min(ps.size, plo + set_chunk)))
+            sub = ps.slice(plo, min(ps.size, plo + set_chunk))
             loop = Loop(schedule=sched, draws=draws, noise=noise,
                         reward_noise=persona.reward_noise, judge=judge,
-                        params=sub.per_session(len(chunk), kernel.FLAGS), sets=sub.size,
+                        params=per_session(sub, len(chunk), kernel.FLAGS), sets=sub.size,
                         world=w, checkpoints=keep, criteria=criteria, threshold=threshold,
                         trace=trace)
             out = kernel.run(loop)
@@ -300,3 +238,7 @@ def simulate_batch(persona: Persona, learner: str | None = None,
                                  for row in parts], axis=1) for k in names}
     return ClosedLoopResult(persona=persona, learner=lrn, params=ps, seeds=s, world=w,
                             arrays=arrays)
+
+
+__all__ = ["EXPERIMENT_LEARNER", "KERNELS", "ClosedLoopResult", "ParamSets", "check_seeds",
+           "grid", "learner_of", "per_session", "simulate_batch"]

@@ -127,7 +127,7 @@ def run(loop: Loop) -> Arrays:
         no = loop.per_session(sched.no[:, i])
         pmem = softmax_rows(qmem[ar, pair], tau)
         sampled = sample_rows(pmem, loop.per_session(loop.draws[0, :, i]))
-        belief = np.where(greedy, (pmem[:, 1] > pmem[:, 0]).astype(np.int64), sampled)
+        belief = np.where(greedy, (pmem[1] > pmem[0]).astype(np.int64), sampled)
         mrow = np.where(msplit[ar, part], n_p + 2 * part + belief, part)
         srow = np.where(ssplit[ar, part], n_p + 2 * part + belief, part)
         pmo = softmax_rows(qmo[ar, mrow], tau)
@@ -138,9 +138,9 @@ def run(loop: Loop) -> Arrays:
         if hits.any():
             tightened[hits.T & (tightened < 0)] = turn
         learn(qmo, ar, mrow, mo, r, alpha)
-        det_m = _detect(qmo, msplit, ar, mrow, part, pmo[ar, mo], r, threshold, zero, n_p)
+        det_m = _detect(qmo, msplit, ar, mrow, part, pmo[mo, ar], r, threshold, zero, n_p)
         learn(qsp, ar, srow, sp, r, alpha)
-        det_s = _detect(qsp, ssplit, ar, srow, part, psp[ar, sp], r, threshold, zero, n_p)
+        det_s = _detect(qsp, ssplit, ar, srow, part, psp[sp, ar], r, threshold, zero, n_p)
         for b, det in enumerate((det_m, det_s)):
             if det.any():
                 split_turn[det, b, part[det]] = turn

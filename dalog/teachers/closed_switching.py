@@ -78,7 +78,7 @@ def run(loop: Loop) -> Arrays:
         proc = sample_rows(softmax_rows(qp[ar, part], tau),
                            loop.per_session(loop.draws[0, :, i]))
         sp = sample_rows(softmax_rows(qs[ar, part], tau), loop.per_session(loop.draws[1, :, i]))
-        recall_p = softmax_rows(qm[ar, obj], tau)[ar, word]
+        recall_p = softmax_rows(qm[ar, obj], tau)[word, ar]
         motion = np.where((proc == _RECALL) & ~(recall_p > threshold), SHAKE, NOD)
         r, hits = loop.reward(counts, i, no, part, motion, sp)
         if hits.any():

@@ -5,13 +5,11 @@ Sessions are the flat axis ``n = j * S + s`` (parameter set ``j`` of ``P``, seed
 ``S``); a per-seed array of the teacher or of the draws is repeated ``P`` times
 (:meth:`Loop.per_session`). Tables are ``(N, rows, actions)``.
 
-Numerics (:func:`softmax_rows`, :func:`sample_rows`): eq. (2) exactly as
-:func:`dalog.learners.base.softmax` (the row's maximum subtracted, ``exp((q - m) / tau)``,
-the sum taken left to right) and the first action whose cumulative probability exceeds
-the draw, as :func:`dalog.learners.base.sample` (if rounding leaves the total below the
-draw, the last action with a non-zero probability). numpy's ``exp`` may differ from
-``math.exp`` in the last bit, so a probability may differ from the scalar learner's by an
-ulp; a choice could differ only for a draw within an ulp of a boundary (never seen).
+Numerics are the batch reducer's (:mod:`dalog.learners.batch.numeric`, on the rows
+transposed to (actions, N)): eq. (2) and sampling in the scalar learners' order. numpy's
+``exp`` may differ from ``math.exp`` in the last bit, so a probability may differ from the
+scalar learner's by an ulp; a choice could differ only for a draw within an ulp of a
+boundary (never seen).
 """
 
 from __future__ import annotations
@@ -24,6 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dalog.events import World
+from dalog.learners.batch.numeric import sample, softmax
 from dalog.teachers.schedule import Schedule
 from dalog.teachers.tightening import BatchJudge, judge_batch
 
@@ -86,41 +85,21 @@ class Loop:
 
 
 def softmax_rows(q: F64, tau: F64) -> F64:
-    """Eq. (2) of every row of ``q`` (N, A) with per-session ``tau`` (N,)."""
-    m = q[:, 0]
-    for a in range(1, q.shape[1]):  # faster than q.max(axis=1) on a few columns
-        m = np.maximum(m, q[:, a])
-    e = np.exp((q - m[:, None]) / tau[:, None])
-    s = e[:, 0].copy()
-    for a in range(1, q.shape[1]):
-        s += e[:, a]
-    out: F64 = e / s[:, None]
-    return out
+    """Eq. (2) of every row of ``q`` (N, A) with per-session ``tau`` (N,), as (A, N)
+    (:func:`dalog.learners.batch.numeric.softmax` over the transposed rows)."""
+    return softmax(q.T, tau)
 
 
 def softmax_table(q: F64, tau: F64) -> F64:
-    """Eq. (2) of every row of every session's table (N, R, A)."""
+    """Eq. (2) of every row of every session's table (N, R, A), as (N, R, A)."""
     n, r, a = q.shape
-    return softmax_rows(q.reshape(n * r, a), np.repeat(tau, r)).reshape(n, r, a)
+    out: F64 = softmax(q.reshape(n * r, a).T, np.repeat(tau, r)).T.reshape(n, r, a)
+    return out
 
 
 def sample_rows(p: F64, draw: F64) -> I64:
-    """Per row of ``p`` (N, A): the first action whose cumulative probability exceeds the
-    row's draw; if none does, the last action with a non-zero probability."""
-    n, a = p.shape
-    choice = np.full(n, -1, dtype=np.int64)
-    cum = np.zeros(n)
-    for j in range(a):
-        cum = cum + p[:, j]
-        choice[(choice < 0) & (draw < cum)] = j
-    left = choice < 0
-    if left.any():
-        for j in range(a - 1, -1, -1):
-            pick = left & (p[:, j] > 0.0)
-            choice[pick] = j
-            left &= ~pick
-        choice[left] = a - 1
-    return choice
+    """The sampled action of each session from probabilities (A, N) and draws (N,)."""
+    return sample(p, draw)
 
 
 def learn(table: F64, ar: I64, row: I64, action: I64, target: F64, alpha: F64,
