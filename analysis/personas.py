@@ -1,99 +1,117 @@
-"""Simulated personas over many seeds: does tightening of evaluation speed up ka learning?
+"""The tightening ablation: does tightening of evaluation speed up ka learning?
 
-Checks the paper's claim (Sec. III-D-3, Figs. 9-10): with tightening of evaluation (S1)
-the stepwise learner splits ``ka`` and learns nod for Yes- and shake for No-questions
-almost completely within about 70-100 turns; without it (S9) learning is slower. For each
-condition and seed it simulates a session with :func:`dalog.simulate.simulate` and
-reports, over the seeds, the tightenings found in the data, how often motion/ka split and
-when, how often ka was learned (P(nod | ka_yes) and P(shake | ka_no) both above
-``--threshold`` to the end) and the median turn it was. Conditions:
+The paper (Sec. III-D-3, Figs. 9-10) suggests that S1 learned ka sooner than S9 and S12
+because S1 tightened the evaluation. The ablation keeps everything of S1's persona but
+the tightening, on the same seeds (paired), with a common horizon of ``--turns`` turns
+(every persona's counts scaled to it), the stepwise learner at its defaults:
 
-* ``tightening``: the built-in S1 persona (lenient rewards until turn 20, then strict);
-* ``tightening-never-tightened``: the same persona, strict ("motion" rule) from turn 1,
-  the ablation that isolates the tightening;
-* ``patient``: the built-in S9 persona (strict from the start, more ka No-questions).
+* ``tightening``: S1 (lenient rewards, four situations tightened after three + each);
+* ``documented tightening only``: S1 with only the tightening Sec. III-C documents (a
+  Yes-question answered with no motion and nee); the other three are guesses, two of them
+  punish a nod because of its nee;
+* ``never tightened``: S1 with no tightening (lenient throughout);
+* ``tightened from the start``: S1 with every tightening at 0 (its final criterion from
+  the first turn);
+* ``patient``: S9 (strict from the start, never tightened).
 
-Run: ``.venv/bin/python analysis/personas.py [FOLDER] [-o OUT.md] [--seeds N]
-[--turns T] [--learner L] [--save]``. FOLDER (default ``recordings/``) is only used with
-``--save``, which writes every simulated session there as ``persona-<cond>-<seed>.mcap``.
+Per condition, over ``--seeds`` seeds: the fraction that reached the ka criterion
+(ka_score = min(P(nod | Yes-state), P(shake | No-state)) above 0.9 from some turn to the
+end) within the horizon, the Kaplan-Meier median turn (sessions that never reach it are
+censored at the horizon, not dropped), the restricted mean turn to criterion (censored at
+the horizon) and the median ka_score at turns 68 and 94 with its 5-95 % interval. Then
+the paired differences ``tightening - other`` with 90 % paired-bootstrap intervals (over
+seeds).
+
+Run: ``.venv/bin/python analysis/personas.py [-o OUT.md] [--seeds N] [--turns T]``.
 """
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import msgspec
-import polars as pl
-from _common import emit, parser, run
-from curves import ka_summary
+import numpy as np
+from _common import emit, run
 
-from dalog import analysis as an
-from dalog.export import concat_tables, tables
+from dalog import stats
+from dalog.claims import CHECKPOINTS, measures
 from dalog.teachers import Persona, load_persona
+from dalog.teachers.batch import simulate_batch
+
+F64 = np.ndarray
 
 
-def conditions() -> dict[str, Persona]:
-    tight = load_persona("tightening")
-    strict = msgspec.structs.replace(
-        tight, name="tightening-never-tightened",
-        stages=tuple(msgspec.structs.replace(s, reward="motion") for s in tight.stages))
-    return {"tightening": tight, "tightening-never-tightened": strict,
-            "patient": load_persona("patient")}
+def conditions(turns: int) -> dict[str, Persona]:
+    s1 = load_persona("S1", {"turns": turns})
+    return {
+        "tightening": s1,
+        "documented tightening only": msgspec.structs.replace(
+            s1, tightenings=s1.tightenings[:1]),
+        "never tightened": msgspec.structs.replace(s1, tightenings=()),
+        "tightened from the start": msgspec.structs.replace(s1, tightenings=tuple(
+            msgspec.structs.replace(t, after=0) for t in s1.tightenings)),
+        "patient": load_persona("S9", {"turns": turns}),
+    }
 
 
-def simulate_all(seeds: int, turns: int, learner: str, save: Path | None = None
-                 ) -> dict[str, pl.DataFrame]:
-    from dalog.simulate import simulate
-
-    per = []
-    for name, persona in conditions().items():
-        for seed in range(1, seeds + 1):
-            stream = simulate(persona, learner, seed=seed, turns=turns,
-                              participant=f"{name}-{seed:03d}")
-            file = f"persona-{name}-{seed:03d}.mcap"
-            if save is not None:
-                from dalog.mcap_io import write_recording
-
-                save.mkdir(parents=True, exist_ok=True)
-                write_recording(save / file, stream, overwrite=True)
-            per.append(tables(stream, file=file))
-    return concat_tables(per)
+def simulate_all(seeds: int, turns: int) -> dict[str, dict[str, F64]]:
+    """Per condition: ka criterion turns and ka_score at 68 / 94 (one value per seed)."""
+    out: dict[str, dict[str, F64]] = {}
+    for name, persona in conditions(turns).items():
+        res = simulate_batch(persona, "stepwise", seeds=np.arange(seeds),
+                             checkpoints=CHECKPOINTS, criteria=True)
+        m = measures(res)
+        out[name] = {"criterion": res.arrays["criterion"][0, :, 0, 2],
+                     "ka@68": m["ka@68"][0], "ka@94": m["ka@94"][0]}
+    return out
 
 
-def build_from(tabs: dict[str, pl.DataFrame], *, turns: int, learner: str,
-               threshold: float = an.DEFAULT_THRESHOLD) -> str:
-    summary = ka_summary(tabs, threshold=threshold).with_columns(
-        condition=pl.col("participant").str.replace(r"-\d+$", ""))
-    agg = (summary.group_by("condition", maintain_order=True)
-           .agg(pl.len().alias("sessions"),
-                pl.col("tightenings").mean().alias("tightenings/session"),
-                pl.col("split_ka").is_not_null().mean().alias("ka split"),
-                pl.col("split_ka").median().alias("median split turn"),
-                pl.col("ka_learned").is_not_null().mean().alias("ka learned"),
-                pl.col("ka_learned").median().alias("median turn learned"),
-                pl.col("ka_yes.nod@68").median().alias("P(nod|ka_yes)@68"),
-                pl.col("ka_no.shake@68").median().alias("P(shake|ka_no)@68"),
-                pl.col("ka_no.shake@end").median().alias("P(shake|ka_no)@end")))
-    return (f"## Personas: ka learning of the {learner} learner over "
-            f"{summary.height // max(agg.height, 1)} seeds, {turns} turns each\n\n"
-            f"'ka learned': P(nod | ka_yes) and P(shake | ka_no) both above {threshold} "
-            "to the end; turns and probabilities are medians over the sessions where "
-            "they exist.\n\n" + an.to_markdown(agg, digits=2))
+def _km(t: F64, horizon: int) -> str:
+    rows = stats.censored_rows(t, horizon)
+    median = stats.km_median(rows[:, 0], rows[:, 1] > 0)
+    return f">{horizon} (not reached by half)" if median is None else f"{median:.0f}"
+
+
+def build_from(sims: dict[str, dict[str, F64]], *, turns: int) -> str:
+    n = len(next(iter(sims.values()))["criterion"])
+    lines = [f"## Tightening ablation: ka learning of the stepwise learner, {n} seeds "
+             f"(paired), {turns} turns\n",
+             "ka criterion: ka_score above 0.9 from some turn to the end. Sessions that "
+             "never reach it are censored at the horizon.\n",
+             "| condition | seeds | reached | KM median turn | restricted mean turn | "
+             "ka_score@68 median [5 %, 95 %] | ka_score@94 median [5 %, 95 %] |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, s in sims.items():
+        rows = stats.censored_rows(s["criterion"], turns)
+        lines.append(
+            f"| {name} | {n} | {stats.reached_of_rows(rows):.2f} | {_km(s['criterion'], turns)} "
+            f"| {stats.rmst_of_rows(turns)(rows):.1f} | {stats.interval(s['ka@68'])} | "
+            f"{stats.interval(s['ka@94'])} |")
+    lines += ["", "Paired differences, tightening - other, with 90 % paired-bootstrap "
+              "intervals over seeds (an interval that excludes 0 is a difference):\n",
+              "| other condition | reached | restricted mean turn | mean ka_score@68 | "
+              "mean ka_score@94 |", "|---|---:|---:|---:|---:|"]
+    base = sims["tightening"]
+    for name, s in sims.items():
+        if name == "tightening":
+            continue
+        a, b = (stats.censored_rows(x["criterion"], turns) for x in (base, s))
+        cells = [stats.paired_bootstrap(a, b, stats.reached_of_rows),
+                 stats.paired_bootstrap(a, b, stats.rmst_of_rows(turns)),
+                 stats.paired_bootstrap(base["ka@68"], s["ka@68"]),
+                 stats.paired_bootstrap(base["ka@94"], s["ka@94"])]
+        lines.append(f"| {name} | " + " | ".join(str(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
-    ap = parser(__doc__)
-    ap.add_argument("--seeds", type=int, default=20)
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("-o", "--out", type=Path, default=None)
+    ap.add_argument("--seeds", type=int, default=200)
     ap.add_argument("--turns", type=int, default=150)
-    ap.add_argument("--learner", default="stepwise")
-    ap.add_argument("--threshold", type=float, default=an.DEFAULT_THRESHOLD)
-    ap.add_argument("--save", action="store_true",
-                    help="also write the simulated sessions into FOLDER")
     args = ap.parse_args()
-    tabs = simulate_all(args.seeds, args.turns, args.learner,
-                        save=args.folder if args.save else None)
-    emit(build_from(tabs, turns=args.turns, learner=args.learner,
-                    threshold=args.threshold), args.out)
+    emit(build_from(simulate_all(args.seeds, args.turns), turns=args.turns), args.out)
 
 
 if __name__ == "__main__":

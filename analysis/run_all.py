@@ -3,11 +3,14 @@
 Reproduces, from the recordings in FOLDER (default ``recordings/``): Table I
 (``table1.md``), Table II at the end and after turn 68 (``table2.md``), Fig. 3
 (``fig3.md`` and the series ``fig3_walk.csv``, ``fig3_recall.csv``), Figs. 8-10
-(``curves.md``, ``curves_ka.csv``), and, by simulation (not from FOLDER), the persona
-summary on tightening of evaluation (``personas.md``; ``--seeds``, ``--turns``).
+(``curves.md``, ``curves_ka.csv``), and, by simulation (not from FOLDER): the tightening
+ablation (``personas.md``; ``--seeds``, ``--turns``) and the replication of the paper
+under the default and the fitted parameters (``replication.md``, ``replication.parquet``;
+``--replicate-seeds``, ``--fit-seeds``, ``--quick``).
 
 Run: ``.venv/bin/python analysis/run_all.py [FOLDER] [--out-dir DIR] [--seeds N]
-[--turns T] [--no-personas]`` (default DIR: ``analysis/out/``).
+[--turns T] [--replicate-seeds N] [--fit-seeds M] [--quick] [--no-personas]
+[--no-replication]`` (default DIR: ``analysis/out/``).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from pathlib import Path
 import curves
 import fig3
 import personas
+import replication
 import table1
 import table2
 from _common import DEFAULT_FOLDER, load, run
@@ -30,9 +34,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("folder", nargs="?", type=Path, default=DEFAULT_FOLDER)
     ap.add_argument("--out-dir", type=Path, default=Path(__file__).parent / "out")
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--turns", type=int, default=150)
-    ap.add_argument("--no-personas", action="store_true", help="skip the simulation")
+    ap.add_argument("--seeds", type=int, default=200, help="seeds of the ablation")
+    ap.add_argument("--turns", type=int, default=150, help="horizon of the ablation")
+    ap.add_argument("--replicate-seeds", type=int, default=100)
+    ap.add_argument("--fit-seeds", type=int, default=50)
+    ap.add_argument("--quick", action="store_true", help="a two-value fit grid (tests)")
+    ap.add_argument("--no-personas", action="store_true", help="skip the ablation")
+    ap.add_argument("--no-replication", action="store_true", help="skip replicate and fit")
     args = ap.parse_args()
     out: Path = args.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -45,9 +53,11 @@ def main() -> None:
         "curves.md": curves.build(tabs, data=out),
     }
     if not args.no_personas:
-        sims = personas.simulate_all(args.seeds, args.turns, "stepwise")
-        results["personas.md"] = personas.build_from(sims, turns=args.turns,
-                                                     learner="stepwise")
+        sims = personas.simulate_all(args.seeds, args.turns)
+        results["personas.md"] = personas.build_from(sims, turns=args.turns)
+    if not args.no_replication:
+        results["replication.md"] = replication.build(
+            args.replicate_seeds, args.fit_seeds, args.quick, None, out)
     for name, text in results.items():
         (out / name).write_text(text)
         print(out / name)

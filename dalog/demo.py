@@ -6,7 +6,10 @@
    ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
 2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
 3. replays the recording with a changed parameter and prints ``dalog diff``;
-4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``.
+4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``;
+5. replicates the paper under the default parameters (every participant persona, 100
+   seeds, the batch closed loop: a few seconds) and prints the score; the whole report
+   goes to ``OUTDIR/replication.md``.
 
 Each step is printed as the ``dalog`` command it is, so the demo is also a tour.
 """
@@ -54,6 +57,8 @@ def main(argv: list[str] | None = None) -> None:
     if recordings:
         run("table", "utterances", *recordings)
         run("table", "outcomes", *recordings)
+    run("replicate", "--seeds", "100", "--jobs", "1", "--summary", "-o",
+        str(out / "replication.md"), "--force")
     rerun = Path(sys.executable).with_name("rerun")
     console.print(f"\n[bold]Open the timeline:[/bold] {shlex.quote(str(rerun))} "
                   f"{shlex.quote(str(rrd))}")

@@ -7,7 +7,7 @@ Pure: no I/O, no clock. The MCAP adapter and the CLI feed events in and write ev
   stream: the (possibly changed) SessionStart, each input followed by its freshly derived
   events, all renumbered ``seq`` 0, 1, 2, ... Recorded derived events are dropped, except
   that under ``forced=True`` the recorded Decision following an input is the source of the
-  choices kept in teacher-forced mode (MODEL.md, last section).
+  choices kept in teacher-forced mode (docs/MODEL.md, "Re-reduction").
 * :func:`derive_with_report` also returns, per decision whose blocks' own draws would have
   chosen otherwise than the (kept) action, a :class:`Divergence`. :func:`derive_groups`
   is the same re-reduction one input at a time (the input, its derived events, where it
@@ -16,7 +16,7 @@ Pure: no I/O, no clock. The MCAP adapter and the CLI feed events in and write ev
 * :func:`fold` steps a start and its inputs and returns the derived events with the
   inputs' own seq numbers (CONTRACTS.md), so a recording's fold equals its derived events.
 
-Decisions where MODEL.md is silent:
+Decisions where docs/MODEL.md is silent:
 
 * ``learner``/``params``/``seed`` all None: the SessionStart is kept as recorded (only
   ``seq`` renumbered), so an unchanged re-reduction reproduces the recording exactly.

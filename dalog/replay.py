@@ -5,7 +5,7 @@ event lists; the ``*_file`` functions read and write MCAP through :mod:`dalog.mc
 
 Decisions (where the issue is silent):
 
-* ``replay`` is teacher-forced (MODEL.md, last section): every choice the recording shows
+* ``replay`` is teacher-forced (docs/MODEL.md, "Re-reduction"): every choice the recording shows
   was made is kept, because the person's reward answered it; probabilities, Q values,
   verification, splits and policy changes are re-derived. Inputs keep their log times;
   derived events take the log time of their input, so the output has no wall clock and

@@ -75,12 +75,13 @@ def check_seeds(seeds: int, first_seed: int) -> None:
                              f"{first_seed}")
 
 
-def learner_params(overrides: Mapping[str, object]) -> dict[str, dict[str, ParamValue]]:
-    """``--set`` overrides split by learner: each name goes to every learner that has it
-    (alpha, tau, q_init to both); a name no learner has is an error."""
+def learner_params(overrides: Mapping[str, object], experiments: Sequence[int] = (1, 2)
+                   ) -> dict[str, dict[str, ParamValue]]:
+    """``--set`` overrides split by the learners of ``experiments``: each name goes to
+    every one that has it (alpha, tau, q_init to both); a name none has is an error."""
     out: dict[str, dict[str, ParamValue]] = {}
     names: set[str] = set()
-    for lrn in EXPERIMENT_LEARNER.values():
+    for lrn in (EXPERIMENT_LEARNER[e] for e in experiments):
         fields = set(get_learner(lrn).params_type.__struct_fields__)
         names |= fields
         mine = {k: v for k, v in overrides.items() if k in fields}
@@ -258,6 +259,21 @@ class Replication:
             parts.append(f"Experiment 2 claims that hold: {s['claims'][0]}/{s['claims'][1]}")
         return "; ".join(parts)
 
+    def summary(self) -> str:
+        """The score, per half, and which claims hold (a few lines)."""
+        s = self.scores()
+        lines = [f"Replication under {self.label}, {self.seeds} seeds: {self.score_line()}"]
+        halves = [f"{k}: {v[0]}/{v[1]}" for k, v in s.items() if "(" in k]
+        if halves:
+            lines.append("  by half: " + "; ".join(halves))
+        checks = self.claims.get(None, [])
+        if checks:
+            lines.append("  claims reproduced: " + (", ".join(
+                c.claim.key for c in checks if c.holds[0]) or "none"))
+            lines.append("  not reproduced: " + (", ".join(
+                c.claim.key for c in checks if not c.holds[0]) or "none"))
+        return "\n".join(lines)
+
     def markdown(self, heading: str = "##") -> str:
         from dalog.replicate_report import replication_markdown
 
@@ -275,7 +291,7 @@ def replicate(*, seeds: int = DEFAULT_SEEDS, first_seed: int = 0,
     for e in experiments:
         if e not in EXPERIMENT_LEARNER:
             raise ParameterError(f"unknown experiment {e} (experiments: 1, 2)")
-    params = learner_params(overrides or {})
+    params = learner_params(overrides or {}, experiments)
     arrays = {lrn: ParamSets.from_dicts(lrn, [p]) for lrn, p in params.items()}
     names = [n for e in experiments for n in participant_names(e)]
     own = executor is None
@@ -290,8 +306,7 @@ def replicate(*, seeds: int = DEFAULT_SEEDS, first_seed: int = 0,
     if 2 in experiments:
         for half in (None, *HALVES):
             checks[half] = check_claims(runs, half)
-    used = {EXPERIMENT_LEARNER[e]: params[EXPERIMENT_LEARNER[e]] for e in experiments}
-    return Replication(seeds=seeds, first_seed=first_seed, params=used, table=table,
+    return Replication(seeds=seeds, first_seed=first_seed, params=params, table=table,
                        claims=checks, label=label)
 
 

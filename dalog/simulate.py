@@ -76,7 +76,7 @@ def simulate(persona: str | Path | Persona, learner_name: str, *,
     ``persona``: a built-in name, a persona JSON file or a Persona; ``persona_overrides``
     replace its fields; ``turns`` (default: the persona's) is the number of turns (the
     persona's counts scaled to it, :func:`dalog.teachers.scaled_counts`). ``params``: the learner's
-    parameters (a params Struct or a mapping of overrides; None: MODEL.md defaults).
+    parameters (a params Struct or a mapping of overrides; None: the defaults of docs/MODEL.md).
     ``participant`` defaults to ``sim-<persona>-<seed>``. The SessionStart's metadata
     holds ``teacher`` (the persona name), ``teacher_params`` (the whole persona) and
     ``simulated: True``.

@@ -1,7 +1,7 @@
 """Parameter sweeps: every combination of a grid on every recording, one row each.
 
 ``dalog sweep FILE... --grid alpha=0.05:0.3:6 --grid tau=0.08,0.16,0.32 -o results.parquet``
-re-reduces each recording teacher-forced (MODEL.md, last section) with every combination
+re-reduces each recording teacher-forced (docs/MODEL.md, "Re-reduction") with every combination
 of the grid, with the batch reducer (:mod:`dalog.learners.batch`: all combinations of a file in
 one vectorized pass), and writes one row per (file, parameter set).
 

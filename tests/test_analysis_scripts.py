@@ -13,11 +13,20 @@ def test_run_all_writes_every_table_from_the_recordings(tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, str(ROOT / "analysis" / "run_all.py"),
                            str(ROOT / "recordings"), "--out-dir", str(out), "--seeds", "3",
-                           "--turns", "60"], capture_output=True, text=True, timeout=300)
+                           "--turns", "60", "--replicate-seeds", "5", "--fit-seeds", "3",
+                           "--quick"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    for name in ("table1.md", "table2.md", "fig3.md", "curves.md", "personas.md"):
+    for name in ("table1.md", "table2.md", "fig3.md", "curves.md", "personas.md",
+                 "replication.md"):
         text = (out / name).read_text()
         assert "|" in text, name
     table1 = (out / "table1.md").read_text()
     assert "tightening-stepwise.mcap" in table1 and "ka_no" in table1
     assert "patient" in (out / "personas.md").read_text()
+    report = (out / "replication.md").read_text()
+    assert "Replication under default parameters" in report and "held-out" in report
+    assert "Replication under the fitted parameters" in report
+    import polars as pl
+
+    assert pl.read_parquet(out / "replication.parquet").columns == [
+        "participant", "cell", "paper", "median", "lo", "hi"]

@@ -1,4 +1,4 @@
-"""The paper's expected behaviour, with scripted closed-loop teachers and MODEL.md defaults.
+"""The paper's expected behaviour: scripted closed-loop teachers, docs/MODEL.md defaults.
 
 Finding (stepwise, Yes-only teacher, 30 turns): the criterion "P(nod | yo) and
 P(nod | ka) > 0.8 by turn 30" holds in 94% of sessions (283 of seeds 0..299). It fails

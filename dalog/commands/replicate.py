@@ -28,6 +28,9 @@ def replicate(
     table: Annotated[Path | None, typer.Option(
         "--table", help="Write Table II's rows (participant, cell, paper, median, lo, hi) "
                         "as Parquet here.")] = None,
+    summary: Annotated[bool, typer.Option(
+        "--summary", help="Print only the score and the claims reproduced or not.")]
+    = False,
     jobs: JobsOpt = None,
     cluster: ClusterOpt = None,
     quiet: QuietOpt = False,
@@ -54,7 +57,7 @@ def replicate(
               experiments=tuple(experiment or (1, 2)), jobs=jobs, cluster=cluster,
               quiet=quiet)
     text = rep.markdown()
-    typer.echo(text)
+    typer.echo(rep.summary() if summary else text)
     if out is not None:
         out.write_text(text)
     if table is not None:

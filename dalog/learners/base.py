@@ -9,7 +9,7 @@ A learner is a pure reducer over events::
 input state (states are frozen msgspec Structs holding only tuples, so they are hashable
 and cannot be mutated in place). The only randomness is :func:`dalog.rng.uniform`.
 
-Shared decisions (where MODEL.md is silent):
+Shared decisions (where docs/MODEL.md is silent):
 
 * Turn protocol (CONTRACTS.md) enforced by ``step`` through :func:`dalog.protocol.advance`,
   the one implementation every consumer of inputs shares: a refused input raises

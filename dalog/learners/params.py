@@ -1,4 +1,4 @@
-"""Typed, frozen, validated parameters of the learners (defaults from ``MODEL.md``).
+"""Typed, frozen, validated parameters of the learners (defaults: docs/MODEL.md).
 
 One msgspec Struct per learner. Constructing one validates it: a bad value raises
 :class:`dalog.errors.ParameterError` naming the parameter and its allowed range or
@@ -7,7 +7,7 @@ options. ``params_from_mapping`` builds one from a mapping whose values may be s
 ones; ``to_dict`` gives the flat ``dict[str, bool | int | float | str]`` stored in
 ``SessionStart.params``.
 
-Decisions where MODEL.md is silent:
+Decisions where docs/MODEL.md is silent:
 
 * ``q_init`` may be any finite float; ``alpha`` is in (0, 1]; ``tau`` is a finite number
   > 0; the thresholds are in the open interval (0, 1). NaN and infinities are rejected.

@@ -1,4 +1,4 @@
-"""Learner 2, ``stepwise`` (Experiment 2, Figs. 6-7 of the paper; MODEL.md "Learner 2").
+"""Learner 2, ``stepwise`` (Experiment 2, Figs. 6-7 of the paper; docs/MODEL.md "Learner 2").
 
 Blocks:
 
@@ -21,7 +21,7 @@ learns +1 whatever the reward; after it r' = -r if the motion was ``shake`` else
 ``consistent`` (r' > 0) or ``inconsistent`` (r' < 0) learns +1 (``memory_update = both``:
 the other action also learns -1).
 
-Decisions where MODEL.md is silent:
+Decisions where docs/MODEL.md is silent:
 
 * Split children start as copies of the parent's Q *after* this turn's update
   (``split_init = copy``), or at 0.0 (``zero``; not ``q_init``).

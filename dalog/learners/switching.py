@@ -1,4 +1,4 @@
-"""Learner 1, ``switching`` (Experiment 1, Fig. 2 of the paper; MODEL.md "Learner 1").
+"""Learner 1, ``switching`` (Experiment 1, Fig. 2 of the paper; docs/MODEL.md "Learner 1").
 
 Blocks (each a Q table with softmax, eqs. (1) and (2)):
 
@@ -13,7 +13,7 @@ P(word heard | object) of the memory softmax; verified iff it *exceeds* (strictl
 of the particle learn r; ``memory(object, word)`` learns r, or -r when the motion was
 ``shake``; under ``memory_update = memorize_only`` the memory learns only after memorize.
 
-Decisions where MODEL.md is silent:
+Decisions where docs/MODEL.md is silent:
 
 * Decision.blocks holds ``process`` and ``speech`` (the memory block is not sampled);
   ``recall_probability`` and ``verified`` are None after memorize; ``belief`` is None.

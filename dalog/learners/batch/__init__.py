@@ -5,7 +5,7 @@ parameter sets through one recording together. Every table carries the parameter
 (internally ``(rows, actions, P)``, so that the row of a turn is one contiguous slice;
 results are returned as ``(P, rows, actions)``), split flags and the memorization policy
 are per parameter set. It is **teacher-forced** exactly as the scalar learners' forced
-mode (MODEL.md, last section): the recording's choices are kept (stepwise: belief,
+mode (docs/MODEL.md, "Re-reduction"): the recording's choices are kept (stepwise: belief,
 motion, speech; switching: process, speech, motion) and the draws are the recording's
 seed's :func:`dalog.rng.uniform` draws, the same for every parameter set unless a seed
 override is given. For every parameter set the derived numbers equal those of
