@@ -19,8 +19,7 @@ Per condition, over ``--seeds`` seeds: the fraction that reached the ka criterio
 end) within the horizon, the Kaplan-Meier median turn (sessions that never reach it are
 censored at the horizon, not dropped), the restricted mean turn to criterion (censored at
 the horizon) and the median ka_score at turns 68 and 94 with its 5-95 % interval. Then
-the paired differences ``tightening - other`` with 90 % paired-bootstrap intervals (over
-seeds).
+the paired differences of :data:`PAIRS` with 90 % paired-bootstrap intervals (over seeds).
 
 Run: ``.venv/bin/python analysis/personas.py [-o OUT.md] [--seeds N] [--turns T]``.
 """
@@ -40,6 +39,13 @@ from dalog.teachers import Persona, load_persona
 from dalog.teachers.batch import simulate_batch
 
 F64 = np.ndarray
+
+
+#: The comparisons printed: each tightening variant against never tightened, and S1
+#: against S9 (the paper's contrast).
+PAIRS = (("tightening", "never tightened"), ("documented tightening only", "never tightened"),
+         ("tightened from the start", "never tightened"), ("tightening", "patient"),
+         ("documented tightening only", "patient"))
 
 
 def conditions(turns: int) -> dict[str, Persona]:
@@ -88,20 +94,18 @@ def build_from(sims: dict[str, dict[str, F64]], *, turns: int) -> str:
             f"| {name} | {n} | {stats.reached_of_rows(rows):.2f} | {_km(s['criterion'], turns)} "
             f"| {stats.rmst_of_rows(turns)(rows):.1f} | {stats.interval(s['ka@68'])} | "
             f"{stats.interval(s['ka@94'])} |")
-    lines += ["", "Paired differences, tightening - other, with 90 % paired-bootstrap "
+    lines += ["", "Paired differences (first - second) with 90 % paired-bootstrap "
               "intervals over seeds (an interval that excludes 0 is a difference):\n",
-              "| other condition | reached | restricted mean turn | mean ka_score@68 | "
-              "mean ka_score@94 |", "|---|---:|---:|---:|---:|"]
-    base = sims["tightening"]
-    for name, s in sims.items():
-        if name == "tightening":
-            continue
-        a, b = (stats.censored_rows(x["criterion"], turns) for x in (base, s))
+              "| first | second | reached | restricted mean turn | mean ka_score@68 | "
+              "mean ka_score@94 |", "|---|---|---:|---:|---:|---:|"]
+    for first, second in PAIRS:
+        x, y = sims[first], sims[second]
+        a, b = (stats.censored_rows(z["criterion"], turns) for z in (x, y))
         cells = [stats.paired_bootstrap(a, b, stats.reached_of_rows),
                  stats.paired_bootstrap(a, b, stats.rmst_of_rows(turns)),
-                 stats.paired_bootstrap(base["ka@68"], s["ka@68"]),
-                 stats.paired_bootstrap(base["ka@94"], s["ka@94"])]
-        lines.append(f"| {name} | " + " | ".join(str(c) for c in cells) + " |")
+                 stats.paired_bootstrap(x["ka@68"], y["ka@68"]),
+                 stats.paired_bootstrap(x["ka@94"], y["ka@94"])]
+        lines.append(f"| {first} | {second} | " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
 
