@@ -17,10 +17,10 @@ results in task order).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import IO, Any, Final
 
 import msgspec
 import numpy as np
@@ -200,8 +200,7 @@ def simulate_table(out: Path, persona: Persona, learner: str | None, params: dic
                    jobs: int | None = 1, cluster: str | None = None) -> Path:
     """``runs`` sessions (seeds ``seed ..``) by the batch closed loop, one row each."""
     lrn = learner_of(persona, learner)
-    if out.exists() and not overwrite:
-        raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
+    check_target(out, overwrite)
     tasks = [_TableTask(persona, lrn, params, (lo, min(seed + runs, lo + TABLE_TASK)))
              for lo in range(seed, seed + runs, TABLE_TASK)]
     executor = make_executor(jobs, cluster) if len(tasks) > 1 else make_executor(1)
@@ -217,9 +216,17 @@ def simulate_table(out: Path, persona: Persona, learner: str | None, params: dic
     return out
 
 
-def write_frame(df: pl.DataFrame, out: Path) -> None:
-    """``df`` as Parquet (CSV for ``.csv``), written to an unpredictable temporary file in
-    the same folder and renamed into place only when complete."""
+def check_target(out: Path, overwrite: bool) -> None:
+    """One-line errors for an output that exists (without --force) or has no folder."""
+    if out.exists() and not overwrite:
+        raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
+    if not out.parent.is_dir():
+        raise OutputExistsError(f"{out}: its folder {out.parent} does not exist")
+
+
+def _atomic(out: Path, write: Callable[[IO[bytes]], None]) -> None:
+    """``write`` into an unpredictable temporary file in ``out``'s folder, renamed into
+    place only when complete."""
     import os
     import tempfile
 
@@ -229,10 +236,22 @@ def write_frame(df: pl.DataFrame, out: Path) -> None:
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as stream:
-            if out.suffix == ".csv":
-                df.write_csv(stream)
-            else:
-                df.write_parquet(stream)
+            write(stream)
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_frame(df: pl.DataFrame, out: Path) -> None:
+    """``df`` as Parquet (CSV for ``.csv``), written whole or not at all."""
+    _atomic(out, df.write_csv if out.suffix == ".csv" else df.write_parquet)
+
+
+def write_text(text: str, out: Path) -> None:
+    """``text`` (UTF-8), written whole or not at all."""
+    data = text.encode("utf-8")
+
+    def write(stream: IO[bytes]) -> None:
+        stream.write(data)
+
+    _atomic(out, write)

@@ -166,6 +166,8 @@ def test_cli_replicate_writes_report_and_table(tmp_path: Path) -> None:
     (["fit", "--grid", "recall_threshold=0:2:3"], "recall_threshold"),
     (["fit", "-e", "1", "--grid", "alpha=0.5"], "outside the band"),
     (["fit", "-e", "1", "--grid", "q_init=-1:1:1000000000"], "exceed the limit"),
+    (["replicate", "-o", "/nonexistent/dir/r.md"], "does not exist"),
+    (["fit", "-o", "/nonexistent/dir/f.md"], "does not exist"),
 ])
 def test_cli_bad_input_is_one_line(args: list[str], message: str) -> None:
     proc = _run(*args)

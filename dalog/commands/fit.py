@@ -39,14 +39,14 @@ def fit(
     even-numbered (held-out) half beside it, with a sensitivity table. alpha and tau may
     only move within 20 % of the paper's values.
     """
-    from dalog.errors import OutputExistsError
     from dalog.fit import fit as run
+    from dalog.simulation_files import check_target, write_text
 
-    if out is not None and out.exists() and not force:
-        raise OutputExistsError(f"{out}: already exists (use --force to overwrite)")
+    if out is not None:
+        check_target(out, force)
     result = run(experiments=tuple(experiment or (1, 2)), grid=grid or [], seeds=seeds,
                  first_seed=first_seed, jobs=jobs, cluster=cluster, quiet=quiet)
     text = result.markdown()
     typer.echo(text)
     if out is not None:
-        out.write_text(text)
+        write_text(text, out)

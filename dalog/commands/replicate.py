@@ -45,20 +45,19 @@ def replicate(
     (cells inside the interval, claims that hold), overall and per half of the
     participants (the split dalog fit uses). Same arguments, same report.
     """
-    from dalog.errors import OutputExistsError
     from dalog.learners import parse_set
     from dalog.replicate import replicate as run
-    from dalog.simulation_files import write_frame
+    from dalog.simulation_files import check_target, write_frame, write_text
 
     for target in (out, table):
-        if target is not None and target.exists() and not force:
-            raise OutputExistsError(f"{target}: already exists (use --force to overwrite)")
+        if target is not None:
+            check_target(target, force)
     rep = run(seeds=seeds, first_seed=first_seed, overrides=parse_set(set_ or []),
               experiments=tuple(experiment or (1, 2)), jobs=jobs, cluster=cluster,
               quiet=quiet)
     text = rep.markdown()
     typer.echo(rep.summary() if summary else text)
     if out is not None:
-        out.write_text(text)
+        write_text(text, out)
     if table is not None:
         write_frame(rep.table2_frame(), table)
