@@ -86,7 +86,16 @@ def replication_markdown(rep: Replication, heading: str = "##") -> str:
         out.append(f"Reproduced ({len(held)}): {', '.join(held) or 'none'}.  \n"
                    f"Not reproduced ({len(failed)}): {', '.join(failed) or 'none'}.\n")
     if rep.table is not None:
-        inside = rep.table.inside[0]
+        t = rep.table
+        inside = t.inside[0]
+        gap = np.maximum(np.maximum(t.lo[0] - t.paper, t.paper - t.hi[0]), 0.0)
+        near = int(((gap > 0) & (gap <= 0.01)).sum())
+        far = [f"{p} {c} (paper {t.paper[i]:.3f}, simulated {t.median[0, i]:.3f} "
+               f"[{t.lo[0, i]:.3f}, {t.hi[0, i]:.3f}])"
+               for i, (p, c) in enumerate(zip(t.participants, t.cells, strict=True))
+               if gap[i] > 0.1]
         out.append(f"Table II: {int(inside.sum())} of {inside.size} cells reproduced "
-                   f"(inside the 90 % interval), {inside.size - int(inside.sum())} not.\n")
+                   f"(inside the 90 % interval), {inside.size - int(inside.sum())} not; of "
+                   f"those, {near} miss the interval by at most 0.01 and {len(far)} by more "
+                   f"than 0.1: {'; '.join(far) or 'none'}.\n")
     return "\n".join(out)
