@@ -8,10 +8,15 @@ Writes into DIR (default ``analysis/out/``):
   learner with the ``no-from-start`` (after S12), ``tightening`` (S1) and ``patient``
   (S9) teachers;
 * ``table2``: Table II as a heat map over every recording in FOLDER;
-* ``learning`` (only with simulated sessions, see ``run_all.py``): P(correct response)
-  across seeds, median and 5-95 % band per persona.
+* ``learning``: P(correct response) of the stepwise learner across ``--learning-seeds``
+  simulated sessions (seeds 1 ..) of the ``tightening`` (S1) and ``patient`` (S9)
+  personas, median and 5-95 % band per turn (0 seeds: no figure);
+* ``replication`` (``replication_fitted``): when DIR holds ``replication.parquet``
+  (``replication_fitted.parquet``) from ``analysis/replication.py``, each Table II cell's
+  paper value against the simulated median and 5-95 % interval.
 
-Run: ``.venv/bin/python analysis/figures.py [FOLDER] [--out-dir DIR] [--format pdf,png]``.
+Run: ``.venv/bin/python analysis/figures.py [FOLDER] [--out-dir DIR] [--format pdf,png]
+[--learning-seeds N] [--turns T]``.
 """
 
 from __future__ import annotations
@@ -26,7 +31,10 @@ from _common import DEFAULT_FOLDER, recordings, run
 from dalog import figures as fg
 from dalog.commands.table import read_tables
 from dalog.errors import DalogError
+from dalog.figures.data import read_replication
 
+LEARNING_PERSONAS = ("tightening", "patient")
+LEARNING_SEEDS = 20  # the learning figure's seeds in run_all (at most its --seeds)
 #: figure -> (recording in FOLDER, builder arguments); the paper's Figs. 3 and 8-10.
 SESSIONS: Mapping[str, tuple[str, dict[str, object]]] = {
     "fig3": ("staged-switching.mcap", {}),
@@ -36,8 +44,19 @@ SESSIONS: Mapping[str, tuple[str, dict[str, object]]] = {
 }
 
 
+def simulated_sessions(seeds: int, turns: int) -> dict[str, pl.DataFrame]:
+    """The export tables of ``seeds`` stepwise sessions of each learning-curve persona."""
+    from dalog.export import concat_tables, tables
+    from dalog.simulate import simulate
+
+    return concat_tables(
+        tables(simulate(persona, "stepwise", seed=seed, turns=turns,
+                        participant=f"{persona}-{seed:03d}"), file=f"{persona}-{seed:03d}.mcap")
+        for persona in LEARNING_PERSONAS for seed in range(1, seeds + 1))
+
+
 def build(folder: Path, out_dir: Path, *, formats: Sequence[str] = ("pdf", "png"),
-          simulated: dict[str, pl.DataFrame] | None = None) -> list[Path]:
+          learning_seeds: int = 20, turns: int = 150) -> list[Path]:
     """Write every figure; returns the files written."""
     files = recordings(folder)
     by_name = {f.name: f for f in files}
@@ -51,9 +70,16 @@ def build(folder: Path, out_dir: Path, *, formats: Sequence[str] = ("pdf", "png"
                else fg.fig_curves(tabs, **kwargs))  # type: ignore[arg-type]
         written += fg.save(fig, fg.outputs(out_dir / name, formats))
     written += fg.save(fg.table2(read_tables(files)), fg.outputs(out_dir / "table2", formats))
-    if simulated is not None:
-        written += fg.save(fg.learning_curves(simulated),
+    if learning_seeds > 0:
+        written += fg.save(fg.learning_curves(simulated_sessions(learning_seeds, turns)),
                            fg.outputs(out_dir / "learning", formats))
+    for name, note in (("replication", "default parameters (docs/MODEL.md)"),
+                       ("replication_fitted", "fitted parameters (dalog fit)")):
+        table = out_dir / f"{name}.parquet"
+        if table.is_file():
+            fig = fg.replication(read_replication(str(table)), source=table.name,
+                                 note=f"simulated under the {note}")
+            written += fg.save(fig, fg.outputs(out_dir / name, formats))
     return written
 
 
@@ -62,8 +88,11 @@ def main() -> None:
     ap.add_argument("folder", nargs="?", type=Path, default=DEFAULT_FOLDER)
     ap.add_argument("--out-dir", type=Path, default=Path(__file__).parent / "out")
     ap.add_argument("--format", default="pdf,png")
+    ap.add_argument("--learning-seeds", type=int, default=20)
+    ap.add_argument("--turns", type=int, default=150)
     args = ap.parse_args()
-    for p in build(args.folder, args.out_dir, formats=args.format.split(",")):
+    for p in build(args.folder, args.out_dir, formats=args.format.split(","),
+                   learning_seeds=args.learning_seeds, turns=args.turns):
         print(p)
 
 

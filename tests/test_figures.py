@@ -288,3 +288,18 @@ def test_fixed_process_is_the_views(tmp_path: Path) -> None:
     from dalog.view.layout import FIXED_PROCESS
 
     assert dict(data.FIXED_PROCESS) == FIXED_PROCESS
+
+
+def test_analysis_figures_script_writes_every_figure(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    replication_frame().write_parquet(out / "replication.parquet")
+    proc = subprocess.run([sys.executable, str(ROOT / "analysis" / "figures.py"),
+                           str(ROOT / "recordings"), "--out-dir", str(out),
+                           "--learning-seeds", "2", "--turns", "30"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("fig3", "fig8", "fig9", "fig10", "table2", "learning", "replication"):
+        for suffix in ("pdf", "png"):
+            assert (out / f"{name}.{suffix}").stat().st_size > 1000, (name, suffix)
+    assert not (out / "replication_fitted.png").exists()
