@@ -176,7 +176,8 @@ def test_table2_heat_map_has_the_papers_cells_and_values() -> None:
     np.testing.assert_allclose(grid, want.select(cols).to_numpy())
     texts = {t.get_text() for t in sw.texts}
     assert f"{want['ne.nee'][0]:.3f}" in texts
-    assert any("(150 U.)" in t.get_text() for t in sw.get_yticklabels())
+    rows = [t.get_text() for t in sw.get_yticklabels()]
+    assert rows == [f"{p} ({n} U.)" for p, n in want.select("participant", "turns").rows()]
     bar = [ax for ax in fig.axes if not ax.images]
     assert bar and bar[0].get_ylabel() == "selection probability"
     assert "10 sessions" in fg.caption_of(fig)
@@ -190,10 +191,13 @@ def test_learning_curves_show_median_and_band_per_turn(
     fig = fg.learning_curves(seeds)
     assert len(fig.axes) == 2 * 3  # two personas, three particles
     curves = data.correct_curves(seeds, block="motion")
-    ka_yes = curves.filter((pl.col("group") == "patient") & (pl.col("particle") == "ka")
+    groups = data.session_groups(seeds)
+    patient = groups.filter(pl.col("file") == "patient-1.mcap")["group"][0]
+    first = curves["group"].unique(maintain_order=True).sort()[0]  # rows in group order
+    ka_yes = curves.filter((pl.col("group") == patient) & (pl.col("particle") == "ka")
                            & (pl.col("label") == "yes") & (pl.col("turn") == 30))
     assert ka_yes.height == 4  # one value per seed
-    ax = fig.axes[2]  # patient, ka
+    ax = fig.axes[2 if patient == first else 5]  # the patient persona's ka panel
     (median,) = [ln for ln in ax.get_lines() if ln.get_label() == "Yes-utterances: median"]
     got = dict(xy(median))
     assert got[30] == pytest.approx(float(np.median(ka_yes["p"].to_numpy())))

@@ -74,7 +74,7 @@ def _panel(ax: Axes, rows: pl.DataFrame, cell: str, participants: list[str]) -> 
     k = rows.filter((pl.col("paper") >= pl.col("lo")) & (pl.col("paper") <= pl.col("hi")))
     ax.set_title(f"{cell} ({k.height}/{rows.height} inside)", loc="left")
     ax.set_ylim(-0.03, 1.03)
-    short = max(len(p) for p in participants) <= 3
-    ax.set_xticks(range(len(participants)), participants, rotation=0 if short else 90)
+    fits = len(participants) * max(len(p) for p in participants) <= 24  # ~chars per panel
+    ax.set_xticks(range(len(participants)), participants, rotation=0 if fits else 90)
     ax.set_xlim(-0.6, len(participants) - 0.4)
     ax.set_xlabel("participant")
