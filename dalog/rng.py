@@ -29,11 +29,12 @@ recording still verifies; it has no vectorised form (a loop over hashlib).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache, lru_cache
 from hashlib import blake2b
-from typing import Final, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -98,22 +99,25 @@ def philox4x32_array(c0: npt.ArrayLike, c1: npt.ArrayLike, c2: npt.ArrayLike,
                      c3: npt.ArrayLike, k0: npt.ArrayLike, k1: npt.ArrayLike
                      ) -> tuple[U64, U64, U64, U64]:
     """:func:`philox4x32` over numpy arrays of 32-bit words (held as uint64), broadcast."""
-    arrays = np.broadcast_arrays(
-        *(np.asarray(x, dtype=np.uint64) for x in (c0, c1, c2, c3, k0, k1)))
-    shape = arrays[0].shape
-    flat = [a.reshape(-1) for a in arrays]
-    n = flat[0].size
+    inputs = [np.asarray(x, dtype=np.uint64) for x in (c0, c1, c2, c3, k0, k1)]
+    shape = np.broadcast_shapes(*(a.shape for a in inputs))
+    # A word that is the same everywhere (a domain, a group) stays a scalar: only the
+    # words that vary are laid out element by element.
+    flat: list[U64 | np.uint64] = [
+        np.uint64(a.reshape(-1)[0]) if a.size == 1 else
+        np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in inputs]
+    n = math.prod(shape)
     out = [np.empty(n, dtype=np.uint64) for _ in range(4)]
     for lo in range(0, n, _BLOCK):
         hi = min(n, lo + _BLOCK)
-        words = _philox_block(*(a[lo:hi] for a in flat))
+        words = _philox_block(*(a if isinstance(a, np.uint64) else a[lo:hi] for a in flat))
         for o, w in zip(out, words, strict=True):
             o[lo:hi] = w
     return (out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape),
             out[3].reshape(shape))
 
 
-def _philox_block(c0: U64, c1: U64, c2: U64, c3: U64, k0: U64, k1: U64
+def _philox_block(c0: Any, c1: Any, c2: Any, c3: Any, k0: Any, k1: Any
                   ) -> tuple[U64, U64, U64, U64]:
     m0, m1 = np.uint64(_M0), np.uint64(_M1)
     w0, w1 = np.uint64(_W0), np.uint64(_W1)
