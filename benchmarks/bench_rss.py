@@ -3,7 +3,8 @@
 Recordings of 10^4, 10^5 and 10^6 turns (a stepwise learner answering a fixed teacher, 7
 messages a turn, written bulk, group by group as they are made: the generator streams
 too). Each command runs in its own child process (``python -m dalog ...``); its peak RSS
-is the child's ``ru_maxrss`` (``os.wait4``). A streaming command's peak stays flat: the
+is the child's ``ru_maxrss``, taken by ``benchmarks/peak_rss.py`` (which starts it, so
+that the benchmark's own memory is not counted in it). A streaming command's peak stays flat: the
 interpreter, its imports and a bounded working set, whatever the file's size; one that
 holds the session grows with it. ``python -c pass`` with dalog's imports is the floor.
 
@@ -18,7 +19,6 @@ Run: ``.venv/bin/python benchmarks/bench_rss.py [--quick] [--turns 10000,100000,
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -56,17 +56,16 @@ def make_recording(path: Path, turns: int) -> None:
 
 
 def peak_rss_mb(args: list[str], cwd: Path) -> tuple[float, float, int]:
-    """(peak RSS in MB, seconds, exit status) of ``python -m dalog ARGS`` in a child."""
+    """(peak RSS in MB, seconds, exit status) of ``python ARGS`` in a child, started
+    through ``benchmarks/peak_rss.py`` (so this process's own size is not counted)."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, *args], cwd=cwd, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("peak_rss.py")),
+                           sys.executable, *args], cwd=cwd, capture_output=True, text=True)
     took = time.perf_counter() - t0
-    code = os.waitstatus_to_exitcode(status)
-    if code != 0 and proc.stderr is not None:
-        print(f"{' '.join(args)}: exit {code}: {proc.stderr.read().decode()[-300:]}",
-              file=sys.stderr)
-    return usage.ru_maxrss / 1024, took, code
+    kb, code = (int(x) for x in proc.stdout.split())
+    if code != 0:
+        print(f"{' '.join(args)}: exit {code}: {proc.stderr[-300:]}", file=sys.stderr)
+    return kb / 1024, took, code
 
 
 def commands(path: Path, out: Path) -> dict[str, list[str]]:

@@ -37,6 +37,7 @@ from dalog.mcap import records as r
 from mcap_live_writer import groups
 
 PERCEPTION = b'{"kind":"perception","object":"apple","source":"camera","seq":1,"turn":1}'
+PEAK_RSS = Path(__file__).resolve().parents[1] / "benchmarks" / "peak_rss.py"
 
 
 def _head(profile: str = "dalog") -> bytes:
@@ -74,16 +75,6 @@ def _one_line_error(path: Path, *fragments: str) -> str:
     for fragment in fragments:
         assert fragment in message, message
     return message
-
-
-def _cli(*args: str) -> tuple[subprocess.CompletedProcess[str], int]:
-    """Run dalog in a child; its peak RSS (kB) from wait4."""
-    proc = subprocess.Popen([sys.executable, "-m", "dalog", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    out, err = proc.communicate(timeout=120)
-    _, _, usage = os.wait4(proc.pid, os.WNOHANG) if proc.returncode is None else (0, 0, None)
-    rss = usage.ru_maxrss if usage is not None else 0
-    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), rss
 
 
 def _refused_by_cli(path: Path, *fragments: str) -> None:
@@ -125,13 +116,12 @@ def test_a_zstd_bomb_fails_fast_in_bounded_memory(
     path = tmp_path / "bomb.mcap"
     path.write_bytes(_head() + _chunk(frame, declared) + _tail())
     _one_line_error(path, "bad chunk", fragment)
-    proc = subprocess.Popen([sys.executable, "-m", "dalog", "info", str(path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _, status, usage = os.wait4(proc.pid, 0)
-    err = proc.stderr.read() if proc.stderr is not None else ""
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    assert proc.returncode == 2 and fragment in err and "Traceback" not in err
-    assert usage.ru_maxrss < 250_000, f"peak RSS {usage.ru_maxrss} kB"
+    # through benchmarks/peak_rss.py: a child's ru_maxrss would count this process too
+    proc = subprocess.run([sys.executable, str(PEAK_RSS), sys.executable, "-m", "dalog",
+                           "info", str(path)], capture_output=True, text=True, timeout=120)
+    peak_kb, status = (int(x) for x in proc.stdout.split())
+    assert status == 2 and fragment in proc.stderr and "Traceback" not in proc.stderr
+    assert peak_kb < 250_000, f"peak RSS {peak_kb} kB"
 
 
 def test_a_declared_chunk_size_over_the_limit_is_refused_before_decompressing(
