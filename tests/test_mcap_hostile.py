@@ -36,7 +36,6 @@ from dalog.mcap import records as r
 
 from mcap_live_writer import groups
 
-PERCEPTION = b'{"kind":"perception","object":"apple","source":"camera","seq":1,"turn":1}'
 PEAK_RSS = Path(__file__).resolve().parents[1] / "benchmarks" / "peak_rss.py"
 
 
