@@ -228,12 +228,14 @@ def table_work(events: Iterator[ev.Event], path: Path) -> int:
 
 def sweep_work(events: Iterator[ev.Event], path: Path) -> int:
     """``dalog sweep``'s per-file work: compile the recording, run 100 parameter sets."""
-    from dalog.learners.batch import compile_recording
-    from dalog.sweep import sweep_program
+    from dalog.learners.batch import compile_recording, run
+    from dalog.sweep import grid_block
 
     program = compile_recording(events)
     grid = {"alpha": [0.05 * i for i in range(1, 11)], "tau": [0.1 * i for i in range(1, 11)]}
-    return sweep_program(path.name, program, grid).height
+    params = grid_block(program.learner, program.params, grid, {}, 0, 100)
+    run(program, params, threshold=0.9, decisions=False)
+    return params.size
 
 
 def before_module(rev: str, folder: Path) -> ModuleType | None:
