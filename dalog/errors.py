@@ -43,6 +43,11 @@ class OutputExistsError(DalogError):
     """Refusing to overwrite an existing file (or the input itself)."""
 
 
+class StorageError(DalogError):
+    """A file cannot be written: a missing folder, a full disk, a file too large, an I/O
+    error (names the file and the cause)."""
+
+
 class VerificationError(DalogError):
     """A recording's derived events differ from a re-reduction."""
 

@@ -3,10 +3,12 @@
 CONTRACTS.md: a turn is Perception (opens turn ``t + 1``, only after turn ``t`` was
 rewarded) -> Utterance (needs the turn's perception and no utterance yet) -> Decision ->
 [Correction -> Decision (attempt + 1)]* -> Reward (needs a decision of the open turn,
-``judged_turn == turn``; closes the turn). A Correction needs an open turn; one of the
-utterance also needs the utterance (a perception correction before it only replaces the
-object). Nothing comes after the SessionEnd, and the stream starts with its only
-SessionStart.
+``judged_turn == turn``; closes the turn) -> [Undo -> [Correction -> Decision]* -> Reward]*.
+A Correction needs an open turn; one of the utterance also needs the utterance (a
+perception correction before it only replaces the object). An Undo takes back the turn's
+Reward (``undone_seq`` = its seq) before the next Perception, at most once per reward: the
+turn is open again and awaits a new Reward for its last decision. Nothing comes after the
+SessionEnd, and the stream starts with its only SessionStart.
 
 Pure and immutable. Every consumer of inputs uses this module: ``Learner.step``, the
 batch compiler (``dalog.batch``) and the live :class:`dalog.session.SessionCore`.
@@ -17,17 +19,20 @@ batch compiler (``dalog.batch``) and the live :class:`dalog.session.SessionCore`
   so the last turn's state stays known).
 * :func:`advance` checks one input event against a cursor and returns the next cursor and
   the :data:`Step` (what the event means: opened a turn, amended its perception, decide,
-  reward, end), or raises :class:`ProtocolError` (naming kind, turn and seq) or, for names
+  reward, undo, end), or raises :class:`ProtocolError` (naming kind, turn and seq) or, for names
   the world does not know, :class:`dalog.errors.WorldError`.
 * :data:`RULES` / :func:`refusal` say which turn input may come in which phase, as a
   :data:`Reason`; :func:`advance` phrases reasons for recordings, a live session phrases
   them for its operator.
 * :func:`require_start`: a stream's first event must be its SessionStart.
+* :func:`without_undone` / :func:`kept_rewards`: a stream without its undone rewards (and
+  their Undo events, and the events derived from either), for consumers that count or
+  fold only what the person finally meant (analyses, the batch compiler).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Final, Literal
 
 import msgspec
@@ -40,8 +45,10 @@ from dalog.events import (
     Reward,
     SessionEnd,
     SessionStart,
+    Undo,
     Utterance,
     World,
+    is_input,
 )
 from dalog.world import check_object, check_particle, check_word
 
@@ -57,6 +64,7 @@ AMEND: Final[Step] = 1  # a perception Correction before the utterance: the obje
 DECIDE: Final[Step] = 2  # decide on the cursor's (obj, word, particle), its attempt
 REWARD: Final[Step] = 3  # the open turn's last decision is judged; the turn is closed
 END: Final[Step] = 4  # the SessionEnd
+UNDO: Final[Step] = 5  # the turn's Reward is taken back; the turn awaits a new one
 
 
 class TurnCursor(msgspec.Struct, frozen=True):
@@ -69,6 +77,8 @@ class TurnCursor(msgspec.Struct, frozen=True):
     particle: int = -1
     attempt: int = -1
     ended: bool = False
+    #: seq of the Reward that closed the turn, while it may be undone (-1: none)
+    reward_seq: int = -1
 
 
 #: The cursor before the first turn.
@@ -80,16 +90,19 @@ _replace = msgspec.structs.replace
 
 #: Why a turn input is refused.
 Reason = Literal["has_perception", "awaits_reward", "no_perception", "has_utterance",
-                 "not_open", "no_utterance", "judged", "no_decision"]
+                 "not_open", "no_utterance", "judged", "no_decision", "no_reward",
+                 "turn_begun"]
 #: The turn inputs (a Correction by its target).
 Kind = Literal["perception", "utterance", "perception_correction", "utterance_correction",
-               "reward"]
+               "reward", "undo"]
 
 _PERCEPTION: Final[tuple[Reason | None, ...]] = (None, "has_perception", "awaits_reward")
 _UTTERANCE: Final[tuple[Reason | None, ...]] = ("no_perception", None, "has_utterance")
 _PERCEPTION_CORRECTION: Final[tuple[Reason | None, ...]] = ("not_open", None, None)
 _UTTERANCE_CORRECTION: Final[tuple[Reason | None, ...]] = ("not_open", "no_utterance", None)
 _REWARD: Final[tuple[Reason | None, ...]] = ("judged", "no_decision", None)
+#: (IDLE: only while the turn's reward may still be undone, see :func:`refused`)
+_UNDO: Final[tuple[Reason | None, ...]] = (None, "turn_begun", "no_reward")
 
 #: ``RULES[kind][phase]``: None if input ``kind`` may come in ``phase``, else why not.
 #: An input of another turn than the cursor's finds no turn open (phase IDLE); a
@@ -100,15 +113,25 @@ RULES: Final[Mapping[Kind, tuple[Reason | None, ...]]] = {
     "perception_correction": _PERCEPTION_CORRECTION,
     "utterance_correction": _UTTERANCE_CORRECTION,
     "reward": _REWARD,
+    "undo": _UNDO,
 }
 
 
 def refusal(phase: int, kind: Kind) -> Reason | None:
     """Why input ``kind`` may not come in ``phase`` (None: it may).
 
-    The end of the session is not a phase: check ``TurnCursor.ended`` as well.
+    The end of the session is not a phase: check ``TurnCursor.ended`` as well. An undo
+    also needs a reward that may still be undone: :func:`refused` checks both.
     """
     return RULES[kind][phase]
+
+
+def refused(cursor: TurnCursor, kind: Kind) -> Reason | None:
+    """Why input ``kind`` may not come at ``cursor`` (None: it may); ``ended`` aside."""
+    reason = RULES[kind][cursor.phase]
+    if reason is None and kind == "undo" and cursor.reward_seq < 0:
+        return "no_reward"
+    return reason
 
 
 #: How a recording's refused input is described (``{turn}``: the cursor's turn).
@@ -123,6 +146,10 @@ _RECORDING_TEXT: Final[Mapping[Reason, str]] = {
     "no_utterance": "no utterance in this turn to correct",
     "judged": "no decision in this turn to reward",
     "no_decision": "no decision in this turn to reward",
+    "no_reward": "no reward to undo (a reward can be undone once, before the next "
+                 "perception)",
+    "turn_begun": "the next turn has begun; a reward can only be undone before the next "
+                  "perception",
 }
 
 
@@ -204,7 +231,17 @@ def advance(cursor: TurnCursor, event: Event, world: World) -> tuple[TurnCursor,
             raise protocol_error(
                 event, f"judges turn {event.judged_turn}; only the open turn "
                 f"{turn} can be rewarded (no delayed rewards)")
-        return _replace(cursor, phase=IDLE), REWARD
+        return _replace(cursor, phase=IDLE, reward_seq=event.seq), REWARD
+    if isinstance(event, Undo):
+        reason = refused(cursor, "undo") if event.turn == turn else (
+            "no_reward" if event.turn > turn else "turn_begun")
+        if reason is not None:
+            raise _refused(event, reason, turn)
+        if event.undone_seq != cursor.reward_seq:
+            raise protocol_error(
+                event, f"undoes seq {event.undone_seq}, but the reward of turn {turn} is "
+                f"seq {cursor.reward_seq}")
+        return _replace(cursor, phase=DECIDED, reward_seq=-1), UNDO
     if isinstance(event, Correction):
         rule = _PERCEPTION_CORRECTION if event.target == "perception" else _UTTERANCE_CORRECTION
         reason = rule[phase]
@@ -237,3 +274,50 @@ def require_start(first: Event | None) -> SessionStart:
             f"stream starts with a {type(first).__struct_config__.tag} at turn "
             f"{first.turn} (seq {first.seq}), not a session start")
     return first
+
+
+# --------------------------------------------------------------------------- undone rewards
+
+
+def without_undone(events: Iterable[Event]) -> Iterator[Event]:
+    """``events`` without the rewards that were undone, their Undo events and the events
+    derived from either (lazily, holding at most one reward's group).
+
+    Every other event is kept as it is (seq included). The inputs that remain follow the
+    turn protocol, and folding them gives the derived events of the original stream minus
+    those of the undone rewards and of their Undo events. Only a stream whose Undo events
+    each follow the group of the reward they undo (as :func:`advance` requires) is
+    filtered exactly; an Undo elsewhere is kept.
+    """
+    held: list[Event] = []  # a Reward and the derived events after it, until the next input
+    dropping = False  # inside an Undo's group: its derived events go too
+    for e in events:
+        if not is_input(e):
+            if dropping:
+                continue
+            if held:
+                held.append(e)
+            else:
+                yield e
+            continue
+        dropping = False
+        if held:
+            first = held[0]
+            if isinstance(e, Undo) and e.undone_seq == first.seq:
+                held.clear()
+                dropping = True
+                continue
+            yield from held
+            held.clear()
+        if isinstance(e, Reward):
+            held.append(e)
+        else:
+            yield e
+    yield from held
+
+
+def kept_rewards(events: Iterable[Event]) -> Iterator[Reward]:
+    """The rewards of ``events`` that were not undone, in order."""
+    for e in without_undone(events):
+        if isinstance(e, Reward):
+            yield e

@@ -26,6 +26,12 @@ Decisions where MODEL.md is silent:
 * Under ``forced=True`` every Decision needs a recorded Decision between its input and the
   next input (else ProtocolError); the first one there is used.
 * Errors name the recorded (input) ``seq``, so they can be found in the file.
+* An Undo names the seq of the Reward it takes back; when the stream is renumbered, its
+  ``undone_seq`` follows that Reward's new seq.
+* Under ``forced=True``, a stream whose very last event is an input that needed a
+  decision (an Utterance, or a Correction after it) and has none is a recording cut
+  between the utterance and its decision (a killed session: the decision was never sent):
+  that open input is left out and named in :attr:`Tally.open_input`, instead of failing.
 """
 
 from __future__ import annotations
@@ -41,11 +47,13 @@ from dalog.events import (
     Decision,
     DerivedEvent,
     Event,
+    Reward,
     SessionStart,
+    Undo,
     is_input,
 )
 from dalog.learners import check_seed, get
-from dalog.learners.base import Learner, missing_forced
+from dalog.learners.base import Learner, MissingForcedError, missing_forced
 from dalog.learners.params import params_of
 from dalog.protocol import require_start
 
@@ -112,11 +120,14 @@ _replace = msgspec.structs.replace
 class Tally:
     """Collects the divergences of :func:`derive_groups` while its groups are consumed."""
 
-    __slots__ = ("decisions", "divergences")
+    __slots__ = ("decisions", "divergences", "open_input")
 
     def __init__(self) -> None:
         self.decisions = 0
         self.divergences: list[Divergence] = []
+        #: the last input, left out of a forced re-reduction: the stream ends before the
+        #: decision it needed (None: nothing left out)
+        self.open_input: Event | None = None
 
     def report(self) -> DivergenceReport:
         """The report so far (complete once the groups are exhausted)."""
@@ -142,9 +153,11 @@ def _groups(events: Iterable[Event], learner: str | None, params: Mapping[str, A
     pending: Event | None = None
     pos = 0
     recorded: Decision | None = None
+    trailing = 0  # events after the pending input
+    reward = (-1, -1)  # the last Reward's recorded and new seq
 
     def run(ev: Event, rec: Decision | None, pos: int) -> Group:
-        nonlocal state, n
+        nonlocal state, n, reward
         state, derived = step(state, ev, rec if forced else None)
         if (forced and rec is None) or tally is not None:
             for d in derived:
@@ -157,6 +170,11 @@ def _groups(events: Iterable[Event], learner: str | None, params: Mapping[str, A
                         if blocks:
                             tally.divergences.append(
                                 Divergence(turn=d.turn, attempt=d.attempt, blocks=blocks))
+        cls = type(ev)
+        if cls is Reward:
+            reward = (ev.seq, n)
+        elif isinstance(ev, Undo) and ev.undone_seq == reward[0] != reward[1]:
+            ev = _replace(ev, undone_seq=reward[1])
         if ev.seq != n:
             ev = _replace(ev, seq=n)
             derived = tuple(_replace(d, seq=n + 1 + k) for k, d in enumerate(derived))
@@ -168,11 +186,20 @@ def _groups(events: Iterable[Event], learner: str | None, params: Mapping[str, A
         if cls in inputs or (cls not in known and is_input(ev)):
             if pending is not None:
                 yield run(pending, recorded, pos)
-            pending, recorded, pos = ev, None, i
-        elif forced and recorded is None and isinstance(ev, Decision):
-            recorded = ev
+            pending, recorded, pos, trailing = ev, None, i, 0
+        else:
+            trailing += 1
+            if forced and recorded is None and isinstance(ev, Decision):
+                recorded = ev
     if pending is not None:
-        yield run(pending, recorded, pos)
+        try:
+            group = run(pending, recorded, pos)
+        except MissingForcedError:
+            if trailing or tally is None:
+                raise
+            tally.open_input = pending  # cut between the input and its decision
+            return
+        yield group
 
 
 def _flat(groups: Iterator[Group]) -> Iterator[Event]:

@@ -106,6 +106,9 @@ def print_replay_summary(s: ReplaySummary, out: str, console: Console) -> None:
     console.print(f"divergences: {s.divergences} (first: {first})"
                   + (f"; by block: {blocks}" if blocks else ""))
     console.print(f"splits: old {_splits_text(s.splits_old)}; new {_splits_text(s.splits_new)}")
+    if s.open_input:
+        console.print(f"left out: the source's last input, {s.open_input}: the recording ends "
+                      "before its decision (an interrupted session)")
     moved = [r for r in s.final if r[3] is None or r[4] is None or abs(r[3] - r[4]) >= 5e-4]
     if not moved:
         console.print(f"final selection probabilities: all {len(s.final)} unchanged")
@@ -122,6 +125,8 @@ def print_replay_summary(s: ReplaySummary, out: str, console: Console) -> None:
 def print_verify(results: list[VerifyResult], console: Console) -> None:
     for r in results:
         status = "finished" if r.finished else "unfinished"
+        if r.cut_before:
+            status += f", cut before the {r.cut_before}"
         if r.ok:
             console.print(f"{r.file}: OK ({r.events} events, {status})")
         else:

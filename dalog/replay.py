@@ -21,7 +21,14 @@ Decisions (where the issue is silent):
   actions included, must come out identical, so a changed action is caught where it
   stands. A replay (its start has ``metadata["replay"]``) kept its source's choices, so it
   is re-reduced teacher-forced, as it was made. For an unfinished file, the recording
-  must be a prefix of the re-reduction (its last turn may be cut).
+  must be a prefix of the re-reduction (its last turn may be cut). A recording whose
+  session was never closed (no SessionEnd: a killed session, also after ``dalog recover``
+  gave it a footer) is unfinished in this sense, and the result says where it was cut.
+* Undo: an undone reward stays in the file with its derived events, and so does the Undo
+  with its own (the restored tables); re-reduction derives both again. Turn counts count
+  only rewards that were not undone.
+* A live recording cut between an utterance and its decision (SIGKILL) is replayed
+  without that last, unanswered input, and the summary says so.
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
+from dalog.protocol import kept_rewards
 from dalog.reduce import DivergenceReport, derive_groups
 
 Timed = tuple[ev.Event, int]
@@ -59,6 +67,9 @@ class ReplaySummary(msgspec.Struct, frozen=True):
     splits_new: tuple[tuple[int, str, str], ...]
     #: (block, state, action) -> (old p, new p); None where a state exists in one only
     final: tuple[tuple[str, str, str, float | None, float | None], ...]
+    #: the source's last input, left out because the recording ends before its decision
+    #: (e.g. "utterance at turn 5 (seq 40)"; empty: nothing left out)
+    open_input: str = ""
 
 
 class Mismatch(msgspec.Struct, frozen=True):
@@ -153,6 +164,8 @@ def replay_stream(
             append((e, t))
             if isinstance(e, ev.Reward):
                 rewards += 1
+            elif isinstance(e, ev.Undo):
+                rewards -= 1
             for d in derived:
                 append((d, t))
                 if isinstance(d, ev.QSnapshot):
@@ -176,8 +189,15 @@ def replay_stream(
         new_start, metadata={**old_start.metadata, "replay": provenance},
         schema_version=ev.SCHEMA_VERSION)
     out[0] = (new_start, out[0][1])
-    return out, _summary(source, new_start.learner, rewards, changed, tally.report(),
-                         old, (tuple(splits_new), last_new))
+    summary = _summary(source, new_start.learner, rewards, changed, tally.report(),
+                       old, (tuple(splits_new), last_new))
+    if tally.open_input is not None:
+        summary = msgspec.structs.replace(summary, open_input=_described(tally.open_input))
+    return out, summary
+
+
+def _described(e: ev.Event) -> str:
+    return f"{ev.kind_of(type(e))} at turn {e.turn} (seq {e.seq})"
 
 
 @contextlib.contextmanager
@@ -251,7 +271,7 @@ def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Even
                      report: DivergenceReport) -> ReplaySummary:
     start = new[0]
     assert isinstance(start, ev.SessionStart)
-    return _summary(source, start.learner, sum(isinstance(e, ev.Reward) for e in new),
+    return _summary(source, start.learner, sum(1 for _ in kept_rewards(new)),
                     changed, report, _splits_and_last(old), _splits_and_last(new))
 
 
@@ -397,26 +417,46 @@ class VerifyResult(msgspec.Struct, frozen=True):
     file: str
     ok: bool
     events: int
+    #: the file is complete (MCAP footer) and its session closed (a SessionEnd)
     finished: bool
     mismatch: Mismatch | None
+    #: where an unfinished recording was cut: the first event its last group lacks
+    #: (e.g. "decision of turn 5"; empty: the last group is complete)
+    cut_before: str = ""
+
+
+def verify_stream(recorded: Sequence[ev.Event], *, file_finished: bool, name: str
+                  ) -> VerifyResult:
+    """:func:`verify_file` of a stream read from a file (complete or not)."""
+    _start_of(recorded, name)
+    start = recorded[0]
+    assert isinstance(start, ev.SessionStart)
+    closed = isinstance(recorded[-1], ev.SessionEnd)
+    try:
+        groups, tally = derive_groups(recorded, forced="replay" in start.metadata)
+        recomputed: list[ev.Event] = []
+        for e, derived, _ in groups:
+            recomputed.append(e)
+            recomputed.extend(derived)
+    except DalogError as exc:
+        raise DalogError(f"{name}: cannot re-reduce: {exc}") from None
+    compared = recorded if tally.open_input is None else recorded[:-1]
+    m = first_mismatch(compared, recomputed, finished=closed)
+    cut = ""
+    if not closed and m is None:
+        if tally.open_input is not None:
+            cut = f"decision of turn {tally.open_input.turn}"
+        elif len(recomputed) > len(recorded):
+            missing = recomputed[len(recorded)]
+            cut = f"{ev.kind_of(type(missing))} of turn {missing.turn}"
+    return VerifyResult(file=name, ok=m is None, events=len(recorded),
+                        finished=file_finished and closed, mismatch=m, cut_before=cut)
 
 
 def verify_file(path: str | Path) -> VerifyResult:
     """Re-reduce ``path`` with its own learner, parameters and seed and compare."""
-    from dalog.reduce import derive
-
     timed, finished = _read_timed(path)
-    recorded = [e for e, _ in timed]
-    _start_of(recorded, str(path))
-    start = recorded[0]
-    assert isinstance(start, ev.SessionStart)
-    try:
-        recomputed = list(derive(recorded, forced="replay" in start.metadata))
-    except DalogError as exc:
-        raise DalogError(f"{path}: cannot re-reduce: {exc}") from None
-    m = first_mismatch(recorded, recomputed, finished=finished)
-    return VerifyResult(file=str(path), ok=m is None, events=len(recorded), finished=finished,
-                        mismatch=m)
+    return verify_stream([e for e, _ in timed], file_finished=finished, name=str(path))
 
 
 class DiffResult(msgspec.Struct, frozen=True):
@@ -471,7 +511,7 @@ def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = 
                          or (x.motion, x.speech) != (y.motion, y.speech)), None)
     va, vb = _divergent_turns(a), _divergent_turns(b)
     return DiffResult(
-        a=name_a, b=name_b, turns=sum(isinstance(e, ev.Reward) for e in a),
+        a=name_a, b=name_b, turns=sum(1 for _ in kept_rewards(a)),
         first_choice_difference=first_choice,
         first_divergence_a=va[0] if va else None, first_divergence_b=vb[0] if vb else None,
         divergences_a=len(va), divergences_b=len(vb),

@@ -18,26 +18,47 @@ operator before it builds the event:
   the turn already has a decision, the learner decides again on the corrected input
   (``attempt`` + 1) and both decisions stay in the file; the reward judges the last.
 * ``reward`` needs a decision in the current turn that has not been judged yet.
+* ``undo`` takes back the last reward while the next turn has not begun (before the
+  next perception), once per reward: it is recorded as an Undo event (the reward stays in
+  the file), the learner returns to its state before that reward, and the turn awaits a
+  new reward (corrections allowed).
 * ``close`` writes a session end (``completed``, ``operator_quit`` or ``interrupted``);
   a context manager closes with ``interrupted`` when its body raises.
 
 A refused input raises :class:`dalog.errors.ProtocolError` (or a parse/world error) and
-records nothing: the session goes on as if it had not been sent.
+records nothing: the session goes on as if it had not been sent. Every input is checked
+against its schema (string lengths, names) before the learner sees it.
+
+Faults (decided here): an input and the events derived from it are written as one unit
+inside :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits them; the
+whole life of a :class:`Session` runs under :func:`dalog.signals.deferrable_interrupts`,
+and its context manager also under :func:`dalog.signals.terminate_like_interrupt`
+(SIGTERM closes the session as ``interrupted``, like Ctrl-C). A failed write (disk full,
+file too large, I/O error) raises one :class:`~dalog.errors.StorageError`; the session is
+then over: nothing more is written (a half-written record is never followed by another),
+the file keeps every complete message and reads as an unfinished recording, and ``close``
+only releases it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Final, Literal
+from typing import IO, Any, Final, Literal
+
+import msgspec
 
 from dalog import events as ev
 from dalog import learners as learner_registry
-from dalog.errors import DalogError, ProtocolError
+from dalog import signals
+from dalog.errors import DalogError, OutputExistsError, ProtocolError, StorageError
 from dalog.lexicon import Lexicon, load_lexicon, parse
-from dalog.protocol import DECIDED, IDLE, Kind, Reason, TurnCursor, refusal
+from dalog.protocol import DECIDED, IDLE, Kind, Reason, TurnCursor, refused
 from dalog.world import check_object, check_particle, check_word, default_world, label
 
 Listener = Callable[[ev.Event, int], None]
@@ -54,7 +75,26 @@ _OPERATOR_TEXT: Final[Mapping[Reason, str]] = {
     "no_utterance": "turn {turn} has no utterance to correct yet",
     "no_decision": "a reward needs a decision to judge",
     "judged": "a reward needs a decision to judge (turn {turn} is already judged)",
+    "no_reward": "nothing to undo: a reward can be undone once, before the next turn begins",
+    "turn_begun": "nothing to undo: turn {turn} has begun (a reward can be undone only "
+                  "before the next perception)",
 }
+
+_ENCODE: Final = msgspec.json.Encoder().encode
+_DECODERS: dict[type[ev.Event], msgspec.json.Decoder[Any]] = {}
+
+
+def check_input(event: ev.Event) -> None:
+    """ProtocolError unless ``event`` fits its schema (names, string lengths, ranges)."""
+    cls = type(event)
+    decoder = _DECODERS.get(cls)
+    if decoder is None:
+        decoder = _DECODERS[cls] = msgspec.json.Decoder(cls)
+    try:
+        decoder.decode(_ENCODE(event))
+    except (msgspec.MsgspecError, UnicodeError, ValueError) as exc:
+        kind = ev.kind_of(cls)
+        raise ProtocolError(f"the {kind} does not fit its schema: {exc}") from None
 
 
 class SessionCore:
@@ -100,10 +140,16 @@ class SessionCore:
     def last_decision(self) -> ev.Decision | None:
         return self._decision
 
+    @property
+    def can_undo(self) -> bool:
+        """True while the last reward may be undone (before the next perception)."""
+        c = self._cursor
+        return not c.ended and refused(c, "undo") is None
+
     def _refuse(self, kind: Kind) -> None:
         """Raise ProtocolError, phrased for the operator, unless ``kind`` may come now."""
         c = self._cursor
-        reason = refusal(c.phase, kind)
+        reason = refused(c, kind)
         if reason is None:
             return
         if reason == "judged" and c.turn == 0:
@@ -114,6 +160,7 @@ class SessionCore:
         if self.closed:
             raise ProtocolError("the session is closed")
         event = make(self._next_seq, self._cursor.turn)
+        check_input(event)
         self._state, derived = self.learner.step(self._state, event)
         out = [event, *derived]
         self._next_seq = out[-1].seq + 1
@@ -182,6 +229,17 @@ class SessionCore:
         return self._feed(lambda s, n: ev.Reward(seq=s, turn=n, value=v, judged_turn=n,
                                                  latency_s=latency_s))
 
+    def undo(self, reason: str = "") -> list[ev.Event]:
+        """Take back the last reward (before the next perception): the Undo and the
+        restored tables (one QSnapshot per block)."""
+        if self.closed:
+            raise ProtocolError("the session is closed")
+        self._refuse("undo")
+        undone = self._cursor.reward_seq
+        out = self._feed(lambda s, n: ev.Undo(seq=s, turn=n, undone_seq=undone,
+                                              reason=reason))
+        return out
+
     def end(self, reason: EndReason) -> list[ev.Event]:
         answered = max(self.answered, 0)
         return self._feed(lambda s, n: ev.SessionEnd(seq=s, turn=n, reason=reason,
@@ -191,35 +249,76 @@ class SessionCore:
         """The current turn's (corrected) object."""
         return self.world.objects[self._cursor.obj]
 
+    @property
+    def current_object(self) -> str | None:
+        """The open (or last) turn's object, as corrected (None before the first turn)."""
+        obj = self._cursor.obj
+        return None if obj < 0 else self.world.objects[obj]
+
 
 def make_session_start(
     *, learner: str, participant: str, params: Mapping[str, Any] | None = None,
-    seed: int = 0, experiment: str = "", operator: str = "",
+    seed: int | None = None, experiment: str = "", operator: str = "",
     metadata: Mapping[str, Any] | None = None, world: ev.World | None = None,
     lexicon: str = "",
 ) -> ev.SessionStart:
-    """A validated session start (parameters checked and completed with defaults)."""
-    return learner_registry.make_start(
+    """A validated session start (parameters checked and completed with defaults).
+
+    ``seed`` None: a fresh one (:func:`dalog.rng.fresh_seed`), recorded in the start.
+    """
+    if seed is None:
+        from dalog.rng import fresh_seed
+
+        seed = fresh_seed()
+    start = learner_registry.make_start(
         learner, params or {}, seed=seed, world=world or default_world(),
         participant=participant, experiment=experiment, operator=operator,
         metadata=dict(metadata or {}), lexicon=lexicon)
+    check_input(start)
+    return start
+
+
+def _storage_error(path: Path, exc: OSError, doing: str) -> StorageError:
+    """One line for a failed write: the file, what failed and why."""
+    name = errno.errorcode.get(exc.errno or 0, "")
+    why = exc.strerror or str(exc)
+    if isinstance(exc, FileNotFoundError) and doing == "create":
+        return StorageError(f"{path}: cannot create it: the folder {path.parent} does not "
+                            "exist")
+    return StorageError(f"{path}: cannot {doing} it: {why}" + (f" ({name})" if name else ""))
+
+
+def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
+    try:
+        return open(path, "wb" if overwrite else "xb")
+    except FileExistsError:
+        raise OutputExistsError(
+            f"{path}: file exists; refusing to overwrite it (--force to replace it)") from None
+    except OSError as exc:
+        raise _storage_error(path, exc, "create") from None
 
 
 class Session:
     """A recorded live session (``with dalog.Session(...) as s: s.perceive(...)``).
 
     Every event is written to a durable MCAP file the moment it happens (flushed per
-    message), so a crash loses at most the message being written. ``listeners`` are
-    called with each event and its log time after it is written (e.g. a live view).
+    message), an input and its derived events as one unit, so a crash loses at most the
+    unit being written. ``listeners`` are called with each event and its log time after it
+    is written (e.g. a live view); a listener that fails is reported once on stderr and
+    dropped, never ending the session. ``foxglove``: a port (0: any free one) on which a
+    Foxglove WebSocket server publishes every event as it is recorded, bound to
+    ``foxglove_host`` (default 127.0.0.1); needs the ``dalog[foxglove]`` extra.
+    ``seed`` None draws a fresh seed (recorded in the file and in :attr:`seed`).
     """
 
     def __init__(
         self, path: str | Path, *, participant: str, learner: str = "stepwise",
-        params: Mapping[str, Any] | None = None, seed: int = 0, experiment: str = "",
-        operator: str = "", metadata: Mapping[str, Any] | None = None,
+        params: Mapping[str, Any] | None = None, seed: int | None = None,
+        experiment: str = "", operator: str = "", metadata: Mapping[str, Any] | None = None,
         world: ev.World | None = None, lexicon: Lexicon | None = None,
         lexicon_name: str = "", overwrite: bool = False, fsync: bool = False,
         clock: Callable[[], int] = time.time_ns, listeners: Sequence[Listener] = (),
+        foxglove: int | None = None, foxglove_host: str = "127.0.0.1",
     ) -> None:
         from dalog.mcap_io import RecordingWriter
 
@@ -231,21 +330,83 @@ class Session:
         self._clock = clock
         self._listeners = list(listeners)
         self.core = SessionCore(start, lexicon=lexicon or load_lexicon())
-        self._writer = RecordingWriter(self.path, mode="durable", fsync=fsync,
-                                       overwrite=overwrite)
         self._decision_time: int | None = None
-        self._emit([start])
+        self._broken: StorageError | None = None
+        self._released = False
+        self._stream: IO[bytes] | None = None
+        self._signals = contextlib.ExitStack()
+        self._signals.enter_context(signals.deferrable_interrupts())
+        self.foxglove: Any = None
+        try:
+            with signals.deferred():
+                self._stream = _open_new(self.path, overwrite)
+                try:
+                    self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync)
+                except OSError as exc:
+                    raise _storage_error(self.path, exc, "write") from None
+            if foxglove is not None:
+                from dalog.foxglove import FoxgloveServer
+
+                self.foxglove = FoxgloveServer(start, port=foxglove, host=foxglove_host)
+                self._listeners.insert(0, self.foxglove.on_event)
+            self._emit([start])
+        except BaseException:
+            self._release()
+            raise
+
+    @property
+    def seed(self) -> int:
+        """The seed of the learner's draws (recorded in the session start)."""
+        return self.core.start.seed
 
     # -- plumbing ----------------------------------------------------------------
     def _emit(self, events: Sequence[ev.Event]) -> None:
+        """Write ``events`` (an input and what it derived) as one unit, then tell the
+        listeners. A failed write ends the session (see the module doc)."""
         now = self._clock()
-        for e in events:
-            self._writer.write(e, now)
-            if isinstance(e, ev.Decision):
-                self._decision_time = now
-        for e in events:
-            for listener in self._listeners:
-                listener(e, now)
+        writer = self._writer
+        with signals.deferred():
+            try:
+                for e in events:
+                    writer.write(e, now)
+            except OSError as exc:
+                self._broken = _storage_error(self.path, exc, "write")
+                self._release()
+                raise self._broken from None
+            except BaseException:
+                self._broken = StorageError(
+                    f"{self.path}: a write failed; the session is over (every complete "
+                    "message stays readable)")
+                self._release()
+                raise
+            for e in events:
+                if isinstance(e, ev.Decision):
+                    self._decision_time = now
+            for listener in tuple(self._listeners):
+                for e in events:
+                    try:
+                        listener(e, now)
+                    except Exception as exc:  # a live view must never end a session
+                        self._listeners.remove(listener)
+                        sys.stderr.write(f"dalog: a live listener failed and was dropped: "
+                                         f"{type(exc).__name__}: {exc}\n")
+                        break
+
+    def _live(self) -> None:
+        if self._broken is not None:
+            raise self._broken
+
+    def _release(self) -> None:
+        """Let go of the file and the signal handlers (no more writes)."""
+        if self._released:
+            return
+        self._released = True
+        if self._stream is not None:
+            with contextlib.suppress(OSError, ValueError):
+                self._stream.close()
+        if self.foxglove is not None:
+            self.foxglove.stop()
+        self._signals.close()
 
     def add_listener(self, listener: Listener) -> None:
         self._listeners.append(listener)
@@ -256,12 +417,18 @@ class Session:
 
     @property
     def closed(self) -> bool:
-        return self.core.closed
+        return self.core.closed or self._broken is not None
+
+    @property
+    def failure(self) -> StorageError | None:
+        """The write failure that ended the session, if any."""
+        return self._broken
 
     # -- the API -------------------------------------------------------------------
     def perceive(self, obj: str, *, source: Literal["camera", "operator", "simulated"]
                  = "operator", confidence: float | None = None) -> ev.Perception:
         """The robot sees ``obj``: begins a turn."""
+        self._live()
         out = self.core.perceive(obj, source, confidence)
         self._emit(out)
         p = out[0]
@@ -275,6 +442,7 @@ class Session:
         ``word`` and ``particle`` skip the parser (a robot's own speech recogniser may
         deliver them parsed); ``text`` is then recorded as given, possibly empty.
         """
+        self._live()
         out = self.core.hear(text, word=word, particle=particle)
         self._emit(out)
         return _decision_of(out)
@@ -282,12 +450,14 @@ class Session:
     def correct(self, *, obj: str | None = None, text: str | None = None,
                 reason: str = "") -> ev.Decision | None:
         """Replace this turn's object or utterance; returns the new decision, if any."""
+        self._live()
         out = self.core.correct(obj=obj, text=text, reason=reason)
         self._emit(out)
         return next((e for e in out if isinstance(e, ev.Decision)), None)
 
     def reward(self, value: int) -> list[ev.Event]:
         """The person's + (1) or - (-1); returns the learner's derived events."""
+        self._live()
         latency = None
         if self._decision_time is not None:
             latency = max(self._clock() - self._decision_time, 0) / 1e9
@@ -295,17 +465,45 @@ class Session:
         self._emit(out)
         return out[1:]
 
+    def undo(self, reason: str = "") -> ev.Undo:
+        """Take back the last reward while the next turn has not begun (recorded as an
+        Undo; the learner returns to its state before that reward). The turn then awaits a
+        new reward."""
+        self._live()
+        out = self.core.undo(reason)
+        self._emit(out)
+        u = out[0]
+        assert isinstance(u, ev.Undo)
+        return u
+
+    @property
+    def can_undo(self) -> bool:
+        """True while :meth:`undo` would be accepted."""
+        return self._broken is None and self.core.can_undo
+
     def close(self, reason: EndReason = "completed") -> None:
-        """End the session and finish the file (idempotent)."""
-        if not self.core.closed:
-            try:
+        """End the session and finish the file (idempotent). After a write failure it only
+        releases the file, which stays an unfinished, readable recording."""
+        if self._released:
+            return
+        if self._broken is not None or self.core.closed:
+            self._release()
+            return
+        try:
+            with signals.deferred():
                 self._emit(self.core.end(reason))
-            finally:
-                self._writer.close()
-        else:
-            self._writer.close()
+                try:
+                    self._writer.close()
+                    if self._stream is not None:
+                        self._stream.close()
+                except OSError as exc:
+                    self._broken = _storage_error(self.path, exc, "finish")
+                    raise self._broken from None
+        finally:
+            self._release()
 
     def __enter__(self) -> Session:
+        self._signals.enter_context(signals.terminate_like_interrupt())
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,

@@ -54,6 +54,26 @@ def terminate_like_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+@contextmanager
+def deferrable_interrupts() -> Iterator[None]:
+    """Within the block, Python's default SIGINT handler is replaced by dalog's own (which
+    raises KeyboardInterrupt the same way), so that every :func:`deferred` section holds
+    a Ctrl-C even where another component would otherwise install its own handler over the
+    default one (main thread only; a handler that is not the default is kept)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    replaced = previous is signal.default_int_handler
+    if replaced:
+        signal.signal(signal.SIGINT, _on_terminate)
+    try:
+        yield
+    finally:
+        if replaced and signal.getsignal(signal.SIGINT) is _on_terminate:
+            signal.signal(signal.SIGINT, previous)
+
+
 class _State:
     depth: ClassVar[int] = 0
     pending: ClassVar[int | None] = None
@@ -109,5 +129,5 @@ def in_critical_section() -> bool:
     return _State.depth > 0
 
 
-__all__ = ["SIGNALS", "Terminated", "deferred", "in_critical_section",
-           "terminate_like_interrupt"]
+__all__ = ["SIGNALS", "Terminated", "deferrable_interrupts", "deferred",
+           "in_critical_section", "terminate_like_interrupt"]

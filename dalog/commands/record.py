@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+#: The port ``--foxglove`` serves on when it is given without one (Foxglove's default).
+FOXGLOVE_PORT = 8765
 
 
 def register(app: typer.Typer) -> None:
@@ -35,6 +39,12 @@ def record(
         "--serve", help="Stream the session live to a rerun viewer (gRPC).")] = False,
     serve_port: Annotated[int | None, typer.Option(
         help="gRPC port of --serve (default: rerun's 9876).")] = None,
+    foxglove: Annotated[int | None, typer.Option(
+        "--foxglove", is_flag=False, flag_value=str(FOXGLOVE_PORT), metavar="[PORT]",
+        help=f"Publish every event live to Foxglove (WebSocket; default port "
+             f"{FOXGLOVE_PORT}, 0: any free one). Needs dalog[foxglove].")] = None,
+    bind: Annotated[str, typer.Option(
+        help="Address the live servers (--serve, --foxglove) listen on.")] = "127.0.0.1",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")]
     = False,
 ) -> None:
@@ -42,49 +52,88 @@ def record(
 
     Example: [bold]dalog record -o S13.mcap --learner stepwise --participant S13[/bold]
 
-    With [bold]--jsonl[/bold] the robot's processes write one JSON object per line on stdin
-    (perception, utterance, reward, correction, end) and read decisions on stdout.
+    At the terminal: one key for the object, the utterance as a line (its parse is echoed
+    before the robot answers), [bold]+[/bold]/[bold]-[/bold] for the reward, [bold]c[/bold]
+    corrects before the reward, [bold]u[/bold] undoes the last reward before the next
+    object, [bold]q[/bold] quits. With [bold]--jsonl[/bold] the robot's processes write one
+    JSON object per line on stdin (perception, utterance, reward, correction, undo, end) and
+    read decisions on stdout. Ctrl-C and SIGTERM close the session as interrupted.
     """
+    from dalog import signals
 
+    with signals.terminate_like_interrupt():
+        ok = _record(out, participant, learner, seed, set_, experiment, operator, world,
+                     lexicon, jsonl, fsync, serve, serve_port, foxglove, bind, force)
+    if not ok:
+        raise typer.Exit(1)
+
+
+def _record(out: Path, participant: str, learner: str, seed: int | None,
+            set_: list[str] | None, experiment: str, operator: str, world: Path | None,
+            lexicon: Path | None, jsonl: bool, fsync: bool, serve: bool,
+            serve_port: int | None, foxglove: int | None, bind: str, force: bool) -> bool:
+    """The session; False when it ended on a failure of the recording itself."""
+    from dalog.errors import DalogError
     from dalog.learners import parse_set
     from dalog.lexicon import load_lexicon
-    from dalog.rng import fresh_seed
     from dalog.session import EndReason, Session
     from dalog.world import load_world
 
     params = parse_set(set_ or [])
     w = load_world(world)
     lex = load_lexicon(lexicon, world=w)
-    if seed is None:
-        seed = fresh_seed()
     session = Session(out, participant=participant, learner=learner, params=params,
                       seed=seed, experiment=experiment, operator=operator, world=w,
                       lexicon=lex, lexicon_name=str(lexicon or "dalog"), overwrite=force,
-                      fsync=fsync)
-    if serve:
-        from dalog.view import LiveView
-
-        live = LiveView.serve(session.core.start, file=out.name, grpc_port=serve_port)
-        session.add_listener(live.on_event)
-        sys.stderr.write(f"dalog: serving the live view; open it with: {live.open_command}\n")
+                      fsync=fsync, foxglove=foxglove, foxglove_host=bind)
     reason: EndReason = "interrupted"
+    failure: DalogError | None = None
     try:
+        if session.foxglove is not None:
+            sys.stderr.write(f"dalog: publishing live to Foxglove at {session.foxglove.url}\n")
+        if serve:
+            from dalog.view import LiveView
+
+            live = LiveView.serve(session.core.start, file=out.name, grpc_port=serve_port)
+            session.add_listener(live.on_event)
+            sys.stderr.write(f"dalog: serving the live view; open it with: "
+                             f"{live.open_command}\n")
         if jsonl:
             from dalog.drivers import jsonl as proto
 
-            reason = proto.run(session, sys.stdin, sys.stdout)
+            reason = proto.run(session, sys.stdin.buffer, sys.stdout)
         else:
             from dalog.drivers.terminal import TerminalDriver, stdio
 
             io = stdio()
-            io.write(f"dalog record · {participant} · learner {learner} · seed {seed} · "
-                     f"{out}\n")
+            io.write(f"dalog record · {participant} · learner {learner} · seed "
+                     f"{session.seed} · {out}\n")
             reason = TerminalDriver(session, io).run()
     except KeyboardInterrupt:
         reason = "interrupted"
+    except BrokenPipeError:  # the robot's end of the pipe went away
+        reason = "interrupted"
+    except DalogError as exc:  # the recording failed (reported below, after closing)
+        failure = exc
+        reason = "interrupted"
     finally:
-        session.close(reason)
+        try:
+            session.close(reason)
+        except DalogError as exc:
+            failure = failure or exc
+    failure = failure or session.failure
+    if session.failure is not None:
+        reason = "interrupted"
+    turns = max(session.core.answered, 0)
     if jsonl:
-        proto.send_end(session, reason, sys.stdout)
+        from dalog.drivers import jsonl as proto
+
+        with contextlib.suppress(OSError):  # the robot's end of the pipe went away
+            proto.send_end(session, reason, sys.stdout)
+        if failure is not None:
+            sys.stderr.write(f"dalog: error: {failure}\n")
     else:
-        io.write(f"{out}: {max(session.core.answered, 0)} turns recorded ({reason})\n")
+        if failure is not None:
+            sys.stderr.write(f"dalog: error: {failure}\n")
+        sys.stdout.write(f"{out}: {turns} turns recorded ({reason})\n")
+    return failure is None

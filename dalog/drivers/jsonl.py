@@ -8,6 +8,7 @@ writing one JSON object per line to dalog's standard input::
     {"type": "reward", "value": 1}                      (or "+" / "-")
     {"type": "correction", "target": "utterance", "text": "banana da yo"}
     {"type": "correction", "target": "perception", "object": "banana"}
+    {"type": "undo"}                                    (takes back the last reward)
     {"type": "end"}
 
 and read one JSON object per line from dalog's standard output, flushed at once:
@@ -18,9 +19,18 @@ and read one JSON object per line from dalog's standard output, flushed at once:
 * ``{"type": "decision", "turn": 1, "attempt": 0, "motion": "nod", "speech": "none",
   "belief": "yes", "seq": 3}`` for every utterance and every correction that makes the
   learner decide again (the robot acts on the last one);
-* ``{"type": "error", "line": 7, "message": "..."}`` for a line that is not JSON, not an
-  object of a known type, out of order (a reward before any decision) or names what the
-  world does not know. Nothing is recorded for it and the session goes on;
+* ``{"type": "undone", "turn": 3, "undone_seq": 17}`` when an ``undo`` took back the
+  reward of turn 3 (allowed before the next perception, once per reward): the turn awaits
+  a new reward for its last decision;
+* ``{"type": "error", "line": 7, "message": "..."}`` for a line that is not JSON (invalid
+  UTF-8, NUL bytes, nesting deeper than the decoder allows, numbers out of range), not an
+  object of a known type, out of order (a reward before any decision), too long for its
+  schema, or naming what the world does not know. Nothing is recorded for it and the
+  session goes on. A line longer than :data:`MAX_LINE` bytes (1 MiB) gets one error and
+  the rest of it is discarded, so memory stays bounded whatever arrives;
+* ``{"type": "error", "line": 9, "message": "S13.mcap: cannot write it: No space left on
+  device (ENOSPC)", "fatal": true}`` when the recording itself fails: the session is over
+  (it ends as ``interrupted``; every complete message is kept) and dalog exits non-zero;
 * ``{"type": "end", "turns": 12, "reason": "completed", "file": "..."}`` last.
 
 ``perception`` may also carry ``"source"`` (camera, operator or simulated; default
@@ -31,16 +41,23 @@ instead of text to be parsed. End of input without an ``end`` line ends the sess
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from typing import IO, Any
+from collections.abc import Iterable, Iterator
+from typing import IO, Any, Final
 
 import msgspec
 
 from dalog import events as ev
-from dalog.errors import DalogError
+from dalog.errors import DalogError, StorageError
 from dalog.session import EndReason, Session
 
-_decode = msgspec.json.Decoder().decode
+#: The longest line dalog reads (bytes, newline excluded); longer lines get an error and
+#: the rest of them is discarded. Every valid line is far shorter (a text is at most
+#: ``events.LIMITS["text"]`` characters).
+MAX_LINE: Final = 1 << 20
+#: How much of standard input is read at a time (bytes).
+CHUNK: Final = 1 << 16
+
+_decode_json = msgspec.json.Decoder().decode
 _encode = msgspec.json.Encoder().encode
 
 _SOURCES = ("camera", "operator", "simulated")
@@ -94,17 +111,35 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
             raise LineError("a reward's value is 1, -1, '+' or '-'")
         session.reward(mapping[value])
         return []
+    if kind == "undo":
+        u = session.undo(_optional_text(msg, "reason"))
+        return [{"type": "undone", "turn": u.turn, "undone_seq": u.undone_seq}]
     if kind == "correction":
         target = msg.get("target")
         if target == "perception":
-            d = session.correct(obj=_field(msg, "object", str), reason=msg.get("reason", ""))
+            d = session.correct(obj=_field(msg, "object", str),
+                                reason=_optional_text(msg, "reason"))
         elif target == "utterance":
-            d = session.correct(text=_field(msg, "text", str), reason=msg.get("reason", ""))
+            d = session.correct(text=_field(msg, "text", str),
+                                reason=_optional_text(msg, "reason"))
         else:
             raise LineError("a correction's target is 'perception' or 'utterance'")
         return [] if d is None else [decision_message(d)]
-    raise LineError(f"unknown line type {kind!r} (known: perception, utterance, reward, "
-                    "correction, end)")
+    raise LineError(f"unknown line type {_shown(kind)} (known: perception, utterance, reward, "
+                    "correction, undo, end)")
+
+
+def _optional_text(msg: dict[str, Any], name: str) -> str:
+    value = msg.get(name, "")
+    if not isinstance(value, str):
+        raise LineError(f"field '{name}' has the wrong type")
+    return value
+
+
+def _shown(value: object, limit: int = 40) -> str:
+    """A short repr of a value from a line (never the whole of a huge one)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def ready_message(session: Session) -> dict[str, Any]:
@@ -113,34 +148,93 @@ def ready_message(session: Session) -> dict[str, Any]:
             "learner": start.learner, "seed": start.seed}
 
 
-def run(session: Session, lines: Iterable[str], out: IO[str]) -> EndReason:
-    """Drive ``session`` from ``lines`` until an ``end`` line or end of input.
+def read_lines(stream: IO[bytes], max_line: int = MAX_LINE) -> Iterator[bytes | None]:
+    """The lines of ``stream`` without their newline, read :data:`CHUNK` bytes at a time
+    (as soon as they arrive: ``read1``); None for a line longer than ``max_line`` bytes,
+    whose rest is skipped up to its newline. Holds at most ``max_line + CHUNK`` bytes."""
+    read = getattr(stream, "read1", stream.read)
+    buf = bytearray()
+    overlong = False
+    while True:
+        piece = read(CHUNK)
+        if not piece:
+            break
+        start = 0
+        while True:
+            nl = piece.find(b"\n", start)
+            end = len(piece) if nl < 0 else nl
+            if not overlong:
+                if len(buf) + end - start > max_line:
+                    overlong = True
+                    buf.clear()
+                else:
+                    buf += piece[start:end]
+            if nl < 0:
+                break
+            yield None if overlong else bytes(buf)
+            buf.clear()
+            overlong = False
+            start = nl + 1
+    if overlong:
+        yield None
+    elif buf:
+        yield bytes(buf)
 
-    Writes the ``ready`` line first. Returns the end reason; the caller closes the session
-    with it.
+
+def _decode(line: bytes) -> Any:
+    """The JSON value of a line; LineError saying why it is not one."""
+    try:
+        return _decode_json(line)
+    except msgspec.DecodeError as exc:
+        why = "invalid UTF-8" if "UTF-8" in str(exc) else "not valid JSON"
+        raise LineError(why) from None
+    except msgspec.ValidationError as exc:  # e.g. an integer of a million digits
+        raise LineError(f"not a JSON value dalog can hold: {exc}") from None
+    except RecursionError:
+        raise LineError("not valid JSON here: nested too deeply") from None
+
+
+def run(session: Session, lines: IO[bytes] | Iterable[bytes | str | None], out: IO[str]
+        ) -> EndReason:
+    """Drive ``session`` from ``lines`` (a binary stream, read with :func:`read_lines`, or
+    the lines themselves) until an ``end`` line or end of input.
+
+    Writes the ``ready`` line first. Every line gets its replies or an ``error`` object;
+    no line ends the session except ``end`` and a failure of the recording itself (a
+    fatal error object; the session is then over). Returns the end reason; the caller
+    closes the session with it.
     """
     def send(obj: dict[str, Any]) -> None:
         out.write(_encode(obj).decode() + "\n")
         out.flush()
 
     send(ready_message(session))
-
-    for number, raw in enumerate(lines, start=1):
-        line = raw.strip()
+    source: Iterable[bytes | str | None] = (
+        read_lines(lines) if hasattr(lines, "read") else lines)  # type: ignore[arg-type]
+    for number, raw in enumerate(source, start=1):
+        if raw is None:
+            send({"type": "error", "line": number,
+                  "message": f"line longer than {MAX_LINE} bytes; the rest of it was discarded"})
+            continue
+        line = raw.encode("utf-8", "surrogateescape") if isinstance(raw, str) else raw
+        line = line.strip()
         if not line:
             continue
         try:
             msg = _decode(line)
-        except msgspec.DecodeError:
-            send({"type": "error", "line": number, "message": "not valid JSON"})
-            continue
-        if isinstance(msg, dict) and msg.get("type") == "end":
-            return "completed"
-        try:
+            if isinstance(msg, dict) and msg.get("type") == "end":
+                return "completed"
             for reply in handle(session, msg):
                 send(reply)
+        except StorageError as exc:
+            send({"type": "error", "line": number, "message": str(exc), "fatal": True})
+            return "interrupted"
         except DalogError as exc:
             send({"type": "error", "line": number, "message": str(exc)})
+        except Exception as exc:  # a bug in dalog: said, and the session goes on
+            send({"type": "error", "line": number,
+                  "message": f"internal error (a bug in dalog): {type(exc).__name__}: "
+                             f"{_shown(str(exc), 200)}"})
     return "interrupted" if session.core.awaiting_reward else "completed"
 
 

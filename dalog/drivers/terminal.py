@@ -2,11 +2,15 @@
 
 Each turn: the object shown (one key, e.g. ``a`` apple, ``b`` banana), the utterance
 (a line: romaji ``ringo da yo``, kana ``りんごだよ`` or English ``is this a banana?``), the
-robot's response at once, then the reward (``+`` or ``-``, one key). Before the reward,
-``c`` corrects a mis-recognised object or utterance (the robot decides again and both
-decisions are recorded). ``q`` ends the session cleanly at any prompt; Ctrl-C too.
-A wrong key or an utterance the lexicon cannot parse gets a one-line message and the same
-prompt again; nothing wrong is recorded.
+robot's response at once, then the reward (``+`` or ``-``, one key). Before the robot
+answers, the parse is echoed: the content word, the particle and the utterance's Yes/No
+label under the world for the object shown, so a mis-recognition is seen at once. Before
+the reward, ``c`` corrects a mis-recognised object or utterance (the robot decides again
+and both decisions are recorded). After the reward, ``u`` at the next object prompt
+undoes it (a mis-keyed + or -): it is recorded as an Undo, the learner goes back to its
+state before that reward, and the reward prompt of that turn comes again. ``q`` ends the
+session cleanly at any prompt; Ctrl-C too. A wrong key or an utterance the lexicon cannot
+parse gets a one-line message and the same prompt again; nothing wrong is recorded.
 
 On a real terminal keys are read in cbreak mode (no Enter needed); when standard input
 is not a terminal, one line is read per key and its first character taken.
@@ -23,6 +27,7 @@ from typing import IO
 from dalog import events as ev
 from dalog.errors import DalogError
 from dalog.session import EndReason, Session
+from dalog.world import label
 
 
 class Quit(Exception):
@@ -85,10 +90,10 @@ def stdio(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> Termin
 
 
 def object_keys(objects: tuple[str, ...]) -> dict[str, str]:
-    """One key per object: its first free letter, else a digit (``q``/``c`` reserved)."""
+    """One key per object: its first free letter, else a digit (``q``/``c``/``u`` reserved)."""
     keys: dict[str, str] = {}
     for i, obj in enumerate(objects):
-        key = next((ch for ch in obj if ch.isalpha() and ch not in keys and ch not in "qc"),
+        key = next((ch for ch in obj if ch.isalpha() and ch not in keys and ch not in "qcu"),
                    str(i + 1))
         keys[key] = obj
     return keys
@@ -101,6 +106,17 @@ def describe(d: ev.Decision) -> str:
     return f"robot: {motion}{speech}"
 
 
+def describe_parse(word: str, particle: str, obj: str, world: ev.World) -> str:
+    """The parse of an utterance as the operator sees it, before the robot answers."""
+    lab = label(world, obj, word)
+    return (f"  heard: word '{word}', particle '{particle}' · a {lab.capitalize()}-utterance "
+            f"for the {obj}")
+
+
+class _Undo(Exception):
+    """The operator pressed u at the object prompt."""
+
+
 class TerminalDriver:
     """Runs turns on ``session`` until q, Ctrl-C or end of input."""
 
@@ -111,26 +127,37 @@ class TerminalDriver:
         self._menu = " ".join(f"[{k}]{o[1:] if o.startswith(k) else ' ' + o}"
                               for k, o in self.keys.items())
 
-    def _ask_object(self, prompt: str) -> str:
+    def _ask_object(self, prompt: str, undo: bool = False) -> str:
+        hint = "u undoes the last reward, q quits" if undo else "q quits"
         while True:
-            key = self.io.read_key(f"{prompt} {self._menu} (q quits) > ").lower()
+            key = self.io.read_key(f"{prompt} {self._menu} ({hint}) > ").lower()
             if key == "q":
                 raise Quit
+            if key == "u" and undo:
+                raise _Undo
             if key in self.keys:
                 return self.keys[key]
             self.io.write(f"  '{key}' is not an object key; press one of "
-                          f"{', '.join(self.keys)}\n")
+                          f"{', '.join(self.keys)}" + (" (u undoes)" if undo else "") + "\n")
 
-    def _ask_utterance(self, prompt: str) -> str:
+    def _ask_utterance(self, prompt: str, obj: str) -> str:
+        """An utterance the lexicon parses; its parse is echoed."""
         while True:
             text = self.io.read_line(f"{prompt} > ")
             if text.lower() == "q":
                 raise Quit
             try:
-                self.s.core.parse_text(text)
-                return text
+                word, particle = self.s.core.parse_text(text)
             except DalogError as exc:
                 self.io.write(f"  {exc}\n")
+                continue
+            self.io.write(describe_parse(word, particle, obj, self.s.core.world) + "\n")
+            return text
+
+    def _object_now(self) -> str:
+        obj = self.s.core.current_object
+        assert obj is not None  # a correction needs an open turn
+        return obj
 
     def _correct(self) -> None:
         while True:
@@ -144,18 +171,14 @@ class TerminalDriver:
             d = self.s.correct(obj=self._ask_object("object actually shown?"),
                                reason="operator")
         else:
-            d = self.s.correct(text=self._ask_utterance("utterance actually said"),
+            d = self.s.correct(text=self._ask_utterance("utterance actually said",
+                                                        self._object_now()),
                                reason="operator")
         if d is not None:
             self.io.write(describe(d) + "  (after the correction)\n")
 
-    def turn(self) -> None:
+    def _await_reward(self) -> None:
         s = self.s
-        self.io.write(f"\n── turn {s.turn + 1} · {s.core.start.participant} · "
-                      f"{s.path} ──\n")
-        s.perceive(self._ask_object("object shown?"), source="operator")
-        d = s.hear(self._ask_utterance("utterance (romaji, kana or English)"))
-        self.io.write(describe(d) + "\n")
         while True:
             key = self.io.read_key("reward [+/-]  (c corrects, q quits) > ")
             if key == "q":
@@ -168,10 +191,33 @@ class TerminalDriver:
                 continue
             self.io.write(f"  '{key}' is not a reward; press + or - (c corrects, q quits)\n")
 
+    def turn(self) -> None:
+        """One turn, or, when ``u`` is pressed at its object prompt, the undo of the last
+        reward (the caller then asks for that turn's reward again)."""
+        s = self.s
+        self.io.write(f"\n── turn {s.turn + 1} · {s.core.start.participant} · "
+                      f"{s.path} ──\n")
+        try:
+            obj = self._ask_object("object shown?", undo=s.can_undo)
+        except _Undo:
+            u = s.undo(reason="operator")
+            self.io.write(f"  undone: the reward of turn {u.turn}; press + or - again "
+                          f"for the robot's last response\n")
+            d = s.core.last_decision
+            if d is not None:
+                self.io.write(describe(d) + "\n")
+            return
+        s.perceive(obj, source="operator")
+        d = s.hear(self._ask_utterance("utterance (romaji, kana or English)", obj))
+        self.io.write(describe(d) + "\n")
+        self._await_reward()
+
     def run(self) -> EndReason:
         """Run turns; returns the end reason for :meth:`Session.close`."""
         try:
             while True:
+                if self.s.core.awaiting_reward:  # after an undo
+                    self._await_reward()
                 self.turn()
         except Quit:
             return "operator_quit"

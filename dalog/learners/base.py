@@ -20,6 +20,11 @@ Shared decisions (where MODEL.md is silent):
 * Sampling: the first action (in the block's action order) whose cumulative probability
   exceeds the draw; if rounding leaves the total below the draw, the last action with a
   non-zero probability.
+* Undo (CONTRACTS.md): the state after a reward keeps the state before it
+  (``TurnState.before_reward``, dropped when the next turn begins), so ``step`` on an Undo
+  returns exactly that state, and its derived events are one QSnapshot per block of the
+  restored tables (:meth:`Learner.snapshots`). No learner has to implement anything for
+  it, and the reducer stays pure.
 * ``forced`` (teacher-forced mode) is only looked at by events that produce a Decision;
   elsewhere it is ignored. The forced decision must be of the same turn and name the same
   object, word and particle as the (corrected) input, else ProtocolError. Its draws are
@@ -44,13 +49,14 @@ from dalog.events import (
     Decision,
     DerivedEvent,
     Event,
+    QSnapshot,
     Reward,
     SessionStart,
     Utterance,
     World,
 )
 from dalog.learners.params import CommonParams
-from dalog.protocol import DECIDE, REWARD, START, TurnCursor, advance, protocol_error
+from dalog.protocol import DECIDE, OPEN, REWARD, START, UNDO, TurnCursor, advance, protocol_error
 
 Row = tuple[float, ...]
 Table = tuple[Row, ...]
@@ -174,10 +180,15 @@ def check_forced(forced: Decision, event: Event, obj: str, word: str, particle: 
             f"but the input is {(obj, word, particle)}")
 
 
+class MissingForcedError(ProtocolError):
+    """A forced replay's input has no recorded decision after it."""
+
+
 def missing_forced(event: Event) -> ProtocolError:
     """The error of a forced replay whose input has no recorded decision after it."""
-    return protocol_error(event, "forced replay needs the recorded decision that followed "
-                          "it, and the stream has none")
+    err = protocol_error(event, "forced replay needs the recorded decision that followed "
+                         "it, and the stream has none")
+    return MissingForcedError(*err.args)
 
 
 def forced_action(event: Event, block: str, actions: tuple[str, ...], action: str) -> int:
@@ -199,6 +210,8 @@ class TurnState(msgspec.Struct, frozen=True, kw_only=True):
     cursor: TurnCursor = START
     #: The version of the draws (``SessionStart.rng``; :mod:`dalog.rng`).
     rng: str = "dalog.rng.v2"
+    #: The state before the last reward, while that reward may be undone (None: none).
+    before_reward: TurnState | None = None
 
 
 S = TypeVar("S", bound=TurnState)
@@ -232,8 +245,28 @@ class Learner(ABC, Generic[S]):
         if step == DECIDE:
             return self._decide(state, event, cursor, forced)  # type: ignore[arg-type]
         if step == REWARD:
-            return self._reward(state, event, cursor)  # type: ignore[arg-type]
+            if state.before_reward is not None:  # (never: OPEN and UNDO clear it)
+                state = _replace(state, before_reward=None)
+            new, derived = self._reward(state, event, cursor)  # type: ignore[arg-type]
+            return _replace(new, before_reward=state), derived
+        if step == UNDO:
+            restored: S = state.before_reward  # type: ignore[assignment]
+            assert restored is not None  # advance() refuses an Undo without a reward
+            return restored, self.snapshots(restored, event.seq, event.turn)
+        if step == OPEN:
+            return _replace(state, cursor=cursor, before_reward=None), ()
         return _replace(state, cursor=cursor), ()
+
+    def snapshots(self, state: S, seq: int, turn: int) -> tuple[QSnapshot, ...]:
+        """One QSnapshot per block (in :attr:`blocks` order, seq ``seq + 1``...) of the
+        tables of ``state``, as a reward's snapshots show them."""
+        out = []
+        for i, block in enumerate(self.blocks):
+            q, p = self.q_table(state, block), self.probabilities(state, block)
+            out.append(QSnapshot(seq=seq + 1 + i, turn=turn, block=block, states={
+                key: {a: ActionValue(q=v, p=p[key][a]) for a, v in row.items()}
+                for key, row in q.items()}))
+        return tuple(out)
 
     @abstractmethod
     def _decide(self, state: S, event: Utterance | Correction, cursor: TurnCursor,
