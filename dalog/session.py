@@ -396,6 +396,15 @@ class Session:
         if self._broken is not None:
             raise self._broken
 
+    def _record(self, make: Callable[[], list[ev.Event]]) -> list[ev.Event]:
+        """The events ``make`` has the core derive, written: one unit, from the learner's
+        step to the last byte, that no signal cuts."""
+        with signals.deferred():
+            self._live()
+            out = make()
+            self._emit(out)
+        return out
+
     def _release(self) -> None:
         """Let go of the file and the signal handlers (no more writes)."""
         if self._released:
@@ -428,9 +437,7 @@ class Session:
     def perceive(self, obj: str, *, source: Literal["camera", "operator", "simulated"]
                  = "operator", confidence: float | None = None) -> ev.Perception:
         """The robot sees ``obj``: begins a turn."""
-        self._live()
-        out = self.core.perceive(obj, source, confidence)
-        self._emit(out)
+        out = self._record(lambda: self.core.perceive(obj, source, confidence))
         p = out[0]
         assert isinstance(p, ev.Perception)
         return p
@@ -442,36 +449,28 @@ class Session:
         ``word`` and ``particle`` skip the parser (a robot's own speech recogniser may
         deliver them parsed); ``text`` is then recorded as given, possibly empty.
         """
-        self._live()
-        out = self.core.hear(text, word=word, particle=particle)
-        self._emit(out)
+        out = self._record(lambda: self.core.hear(text, word=word, particle=particle))
         return _decision_of(out)
 
     def correct(self, *, obj: str | None = None, text: str | None = None,
                 reason: str = "") -> ev.Decision | None:
         """Replace this turn's object or utterance; returns the new decision, if any."""
-        self._live()
-        out = self.core.correct(obj=obj, text=text, reason=reason)
-        self._emit(out)
+        out = self._record(lambda: self.core.correct(obj=obj, text=text, reason=reason))
         return next((e for e in out if isinstance(e, ev.Decision)), None)
 
     def reward(self, value: int) -> list[ev.Event]:
         """The person's + (1) or - (-1); returns the learner's derived events."""
-        self._live()
         latency = None
         if self._decision_time is not None:
             latency = max(self._clock() - self._decision_time, 0) / 1e9
-        out = self.core.reward(value, latency_s=latency)
-        self._emit(out)
+        out = self._record(lambda: self.core.reward(value, latency_s=latency))
         return out[1:]
 
     def undo(self, reason: str = "") -> ev.Undo:
         """Take back the last reward while the next turn has not begun (recorded as an
         Undo; the learner returns to its state before that reward). The turn then awaits a
         new reward."""
-        self._live()
-        out = self.core.undo(reason)
-        self._emit(out)
+        out = self._record(lambda: self.core.undo(reason))
         u = out[0]
         assert isinstance(u, ev.Undo)
         return u

@@ -9,7 +9,9 @@ from typing import Annotated
 
 import typer
 
-#: The port ``--foxglove`` serves on when it is given without one (Foxglove's default).
+#: The port ``--foxglove`` serves on unless ``--foxglove-port`` says otherwise (Foxglove's
+#: default). A flag and a port option, like ``--serve``/``--serve-port``: typer has no
+#: options with an optional value.
 FOXGLOVE_PORT = 8765
 
 
@@ -39,10 +41,11 @@ def record(
         "--serve", help="Stream the session live to a rerun viewer (gRPC).")] = False,
     serve_port: Annotated[int | None, typer.Option(
         help="gRPC port of --serve (default: rerun's 9876).")] = None,
-    foxglove: Annotated[int | None, typer.Option(
-        "--foxglove", is_flag=False, flag_value=str(FOXGLOVE_PORT), metavar="[PORT]",
-        help=f"Publish every event live to Foxglove (WebSocket; default port "
-             f"{FOXGLOVE_PORT}, 0: any free one). Needs dalog[foxglove].")] = None,
+    foxglove: Annotated[bool, typer.Option(
+        "--foxglove", help="Publish every event live to Foxglove (its WebSocket protocol, "
+        "subprotocol foxglove.sdk.v1). Needs dalog[foxglove].")] = False,
+    foxglove_port: Annotated[int, typer.Option(
+        help="Port of --foxglove (0: any free one).")] = FOXGLOVE_PORT,
     bind: Annotated[str, typer.Option(
         help="Address the live servers (--serve, --foxglove) listen on.")] = "127.0.0.1",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")]
@@ -61,9 +64,14 @@ def record(
     """
     from dalog import signals
 
-    with signals.terminate_like_interrupt():
-        ok = _record(out, participant, learner, seed, set_, experiment, operator, world,
-                     lexicon, jsonl, fsync, serve, serve_port, foxglove, bind, force)
+    try:
+        with signals.terminate_like_interrupt():
+            ok = _record(out, participant, learner, seed, set_, experiment, operator, world,
+                         lexicon, jsonl, fsync, serve, serve_port,
+                         foxglove_port if foxglove else None, bind, force)
+    except KeyboardInterrupt:  # before the session began or after it was closed
+        sys.stderr.write("dalog: interrupted\n")
+        raise typer.Exit(130) from None
     if not ok:
         raise typer.Exit(1)
 
@@ -88,16 +96,19 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
                       fsync=fsync, foxglove=foxglove, foxglove_host=bind)
     reason: EndReason = "interrupted"
     failure: DalogError | None = None
+    server = live = None
     try:
         if session.foxglove is not None:
             sys.stderr.write(f"dalog: publishing live to Foxglove at {session.foxglove.url}\n")
         if serve:
+            from dalog.drivers.rerun_server import RerunServer
             from dalog.view import LiveView
 
-            live = LiveView.serve(session.core.start, file=out.name, grpc_port=serve_port)
+            server = RerunServer(bind=bind, port=serve_port)
+            live = LiveView.connect(session.core.start, file=out.name, url=server.url)
             session.add_listener(live.on_event)
-            sys.stderr.write(f"dalog: serving the live view; open it with: "
-                             f"{live.open_command}\n")
+            sys.stderr.write(f"dalog: serving the live view on {bind}:{server.port}; open it "
+                             f"with: {server.open_command}\n")
         if jsonl:
             from dalog.drivers import jsonl as proto
 
@@ -121,6 +132,11 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
             session.close(reason)
         except DalogError as exc:
             failure = failure or exc
+        if live is not None:
+            with contextlib.suppress(Exception):  # the view never fails a recording
+                live.close()
+        if server is not None:
+            server.stop()
     failure = failure or session.failure
     if session.failure is not None:
         reason = "interrupted"
