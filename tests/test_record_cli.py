@@ -204,9 +204,17 @@ def test_record_serve_streams_a_live_view_and_still_records(tmp_path: Path) -> N
     stdin = _lines({"type": "perception", "object": "apple"},
                    {"type": "utterance", "text": "ringo da yo"},
                    {"type": "reward", "value": 1}, {"type": "end"})
-    proc = subprocess.run([*DALOG, "record", "--jsonl", "--serve", "--serve-port", str(port),
-                           "-o", str(f), "-p", "L1"], input=stdin, capture_output=True,
-                          text=True, env=ENV, timeout=60)
+    proc = subprocess.Popen([*DALOG, "record", "--jsonl", "--serve", "--serve-port", str(port),
+                             "-o", str(f), "-p", "L1"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    assert proc.stdout is not None and proc.stdin is not None
+    assert json.loads(proc.stdout.readline())["type"] == "ready"
+    from test_foxglove import listening_addresses
+
+    assert listening_addresses(port) in (["127.0.0.1"], None)  # local by default
+    out, err = proc.communicate(stdin, timeout=60)
+    proc.stderr = None  # type: ignore[assignment]
+    proc = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
     assert proc.returncode == 0, proc.stderr
     assert f"127.0.0.1:{port}" in proc.stderr and "rerun" in proc.stderr
     assert sum(isinstance(e, ev.Reward) for e in read_events(f)) == 1
