@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test lint typecheck schemas recordings analysis bench clean venv
+.PHONY: demo test lint typecheck schemas recordings analysis bench soak clean venv
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,11 @@ analysis: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# 1,002 live sessions killed at seeded random points (not in CI): trials per fault, turns
+# lost, finished files failing verify, tracebacks, hangs
+soak: $(STAMP)
+	$(PY) tests/faults.py --trials $${TRIALS:-1002}
 
 clean:
 	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache

@@ -218,3 +218,51 @@ def test_record_serve_streams_a_live_view_and_still_records(tmp_path: Path) -> N
     assert proc.returncode == 0, proc.stderr
     assert f"127.0.0.1:{port}" in proc.stderr and "rerun" in proc.stderr
     assert sum(isinstance(e, ev.Reward) for e in read_events(f)) == 1
+
+
+def test_the_terminal_echoes_the_parse_and_undoes_a_miskeyed_reward(tmp_path: Path) -> None:
+    f = tmp_path / "undo.mcap"
+    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", "S7",
+                                     "--seed", "3"], env=ENV, encoding="utf-8", timeout=30)
+    try:
+        child.expect(r"object shown\? .*\(q quits\)")  # nothing to undo yet: no u offered
+        child.send("a")
+        child.expect("utterance")
+        child.sendline("banana desu ka")
+        # the parse comes before the robot's answer
+        child.expect("heard: word 'banana', particle 'ka' · a No-utterance for the apple")
+        child.expect("robot: ")
+        child.expect(r"reward \[\+/-\]")
+        child.send("+")                                   # mis-keyed
+        child.expect("turn 2")
+        child.expect(r"object shown\? .*u undoes the last reward")
+        child.send("u")
+        child.expect("undone: the reward of turn 1")
+        child.expect(r"reward \[\+/-\]")
+        child.send("-")                                   # the meant reward
+        child.expect("turn 2")
+        child.expect("object shown")
+        child.send("b")
+        child.expect("utterance")
+        child.sendline("りんごですか")
+        child.expect("heard: word 'apple', particle 'ka' · a No-utterance for the banana")
+        child.expect(r"reward \[\+/-\]")
+        child.send("+")
+        child.expect("turn 3")
+        child.expect("object shown")
+        child.send("q")
+        child.expect(pexpect.EOF)
+    finally:
+        child.close()
+    assert child.exitstatus == 0
+    events = list(read_events(f))
+    assert [e.value for e in events if isinstance(e, ev.Reward)] == [1, -1, 1]
+    undos = [e for e in events if isinstance(e, ev.Undo)]
+    assert len(undos) == 1 and undos[0].turn == 1 and undos[0].reason == "operator"
+    from dalog.protocol import kept_rewards
+    from dalog.replay import verify_file
+
+    assert [r.value for r in kept_rewards(events)] == [-1, 1]
+    end = events[-1]
+    assert isinstance(end, ev.SessionEnd) and end.turns == 2
+    assert verify_file(f).ok
