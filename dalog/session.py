@@ -31,14 +31,15 @@ records nothing: the session goes on as if it had not been sent. Every input is 
 against its schema (string lengths, names) before the learner sees it.
 
 Faults (decided here): an input and the events derived from it are written as one unit
-inside :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits them; the
-whole life of a :class:`Session` runs under :func:`dalog.signals.deferrable_interrupts`,
-and its context manager also under :func:`dalog.signals.terminate_like_interrupt`
-(SIGTERM closes the session as ``interrupted``, like Ctrl-C). A failed write (disk full,
-file too large, I/O error) raises one :class:`~dalog.errors.StorageError`; the session is
-then over: nothing more is written (a half-written record is never followed by another),
-the file keeps every complete message and reads as an unfinished recording, and ``close``
-only releases it.
+inside :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits them (the
+writer is opened under :func:`dalog.signals.deferrable_interrupts`, so that no writer-local
+SIGINT handler takes the default one's place); the context manager runs under
+:func:`dalog.signals.terminate_like_interrupt` (SIGTERM closes the session as
+``interrupted``, like Ctrl-C). No process-wide handler outlives a unit or a ``with``.
+A failed write (disk full, file too large, I/O error) raises one
+:class:`~dalog.errors.StorageError`; the session is then over: nothing more is written
+(a half-written record is never followed by another), the file keeps every complete
+message and reads as an unfinished recording, and ``close`` only releases it.
 """
 
 from __future__ import annotations
@@ -121,10 +122,11 @@ class Session:
         self._released = False
         self._stream: IO[bytes] | None = None
         self._signals = contextlib.ExitStack()
-        self._signals.enter_context(signals.deferrable_interrupts())
         self.foxglove: Any = None
         try:
-            with signals.deferred():
+            # (under deferrable_interrupts: no writer-local SIGINT handler replaces the
+            # default one, so every deferred() unit below holds a Ctrl-C)
+            with signals.deferrable_interrupts(), signals.deferred():
                 self._stream = _open_new(self.path, overwrite)
                 try:
                     self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync)
@@ -199,6 +201,12 @@ class Session:
         if self._stream is not None:
             with contextlib.suppress(OSError, ValueError):
                 self._stream.close()
+        writer = getattr(self, "_writer", None)
+        if writer is not None and not writer.closed:
+            # Its stream is closed, so nothing more reaches the file; closing the writer
+            # only lets go of what it holds (its SIGINT guard).
+            with contextlib.suppress(Exception):
+                writer.close()
         if self.foxglove is not None:
             self.foxglove.stop()
         self._signals.close()
