@@ -50,6 +50,8 @@ class Outcome:
     traceback: bool = False
     hang: bool = False
     finished: bool = False
+    #: the session ended before the session's own end (the fault cut it)
+    cut: bool = False
     problems: list[str] = field(default_factory=list)
 
 
@@ -79,8 +81,15 @@ def _start(mode: str, path: Path, seed: int) -> subprocess.Popen[bytes]:
         cmd = [*DALOG, "record", "--jsonl", "-o", str(path), "-p", "F", "--seed", str(seed)]
     else:
         cmd = [sys.executable, str(Path(__file__).resolve()), "api", str(path), str(seed)]
+    # SIGINT back to its default in the child: a background parent (``make soak &``)
+    # ignores it, and a child that inherits SIG_IGN would never see the fault
     return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, env=ENV, cwd=ROOT)
+                            stderr=subprocess.PIPE, env=ENV, cwd=ROOT,
+                            preexec_fn=_default_sigint)
+
+
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def run_trial(mode: str, fault: str, seed: int, folder: Path) -> Outcome:
@@ -168,6 +177,8 @@ def _check_file(out: Outcome, path: Path, replies: list[dict[str, object]],
             out.problems.append(f"{out.lost} printed decisions not in the file")
         closed = bool(events) and isinstance(events[-1], ev.SessionEnd)
         out.finished = rec.finished and closed
+        last = events[-1] if events else None
+        out.cut = not (isinstance(last, ev.SessionEnd) and last.reason == "completed")
         if len(events) < 1:
             if out.fault != "SIGKILL":
                 out.problems.append("no session start")
@@ -221,7 +232,7 @@ def api_child(path: str, seed: int) -> None:
 
 def summarise(outcomes: list[Outcome]) -> str:
     """The soak table: trials per fault and mode, turns lost, failing files, tracebacks."""
-    rows = ["mode   fault    trials  decisions  lost  finished-fail-verify  tracebacks  "
+    rows = ["mode   fault    trials  cut  decisions  lost  finished-fail-verify  tracebacks  "
             "hangs  problems"]
     for mode in MODES:
         for fault in FAULTS:
@@ -231,7 +242,8 @@ def summarise(outcomes: list[Outcome]) -> str:
             ffv = sum(1 for o in group if o.finished and any("verify" in p
                                                               for p in o.problems))
             rows.append(
-                f"{mode:6} {fault:8} {len(group):6}  {sum(o.decisions for o in group):9}  "
+                f"{mode:6} {fault:8} {len(group):6}  {sum(o.cut for o in group):3}  "
+                f"{sum(o.decisions for o in group):9}  "
                 f"{sum(o.lost for o in group):4}  {ffv:20}  "
                 f"{sum(o.traceback for o in group):10}  {sum(o.hang for o in group):5}  "
                 f"{sum(bool(o.problems) for o in group):8}")

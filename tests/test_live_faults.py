@@ -42,10 +42,13 @@ pytestmark = pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordi
 def test_a_signal_at_a_random_point_loses_nothing_answered(
         tmp_path: Path, mode: str, fault: str) -> None:
     """Five seeded points per (mode, fault): 30 trials."""
+    cut = 0
     for seed in range(5):
         outcome = run_trial(mode, fault, 1000 + seed, tmp_path)
         assert outcome.problems == [], outcome
         assert outcome.lost == 0 and not outcome.traceback and not outcome.hang
+        cut += outcome.cut
+    assert cut >= 3  # the faults really cut sessions (a 400-turn session outlasts most delays)
 
 
 def _run(stdin: bytes, *args: str, preexec: object = None) -> subprocess.CompletedProcess[bytes]:
