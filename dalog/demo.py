@@ -4,9 +4,13 @@
 
 1. simulates a ``tightening`` teacher (after the paper's participant S1) with the
    ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
-2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
+2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it,
+   and draws its Fig. 9-style figure (P(nod), P(shake) for ka) as PNG and PDF;
 3. replays the recording with a changed parameter and prints ``dalog diff``;
-4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``.
+4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``;
+5. replicates the paper under the default parameters (every participant persona, 100
+   seeds, the batch closed loop: a few seconds) and prints the score; the whole report
+   goes to ``OUTDIR/replication.md``.
 
 Each step is printed as the ``dalog`` command it is, so the demo is also a tour.
 """
@@ -43,17 +47,21 @@ def main(argv: list[str] | None = None) -> None:
     rec = out / "tightening-stepwise.mcap"
     replayed = out / "tightening-stepwise-threshold0.9.mcap"
     rrd = out / "tightening-stepwise.rrd"
+    fig9 = out / "tightening-stepwise-fig9"
     recordings = sorted(os.path.relpath(p) for p in (ROOT / "recordings").glob("*.mcap"))
 
     run("simulate", "--teacher", "tightening", "--learner", "stepwise", "--seed", "7",
         "-o", str(rec), "--force")
     run("info", str(rec))
     run("view", str(rec), "--save", str(rrd), "--force")
+    run("figure", "curves", str(rec), "-o", str(fig9), "--format", "png,pdf", "--force")
     run("replay", str(rec), "-o", str(replayed), "--set", "split_threshold=0.9", "--force")
     run("diff", str(rec), str(replayed))
     if recordings:
         run("table", "utterances", *recordings)
         run("table", "outcomes", *recordings)
+    run("replicate", "--seeds", "100", "--jobs", "1", "--summary", "-o",
+        str(out / "replication.md"), "--force")
     rerun = Path(sys.executable).with_name("rerun")
     console.print(f"\n[bold]Open the timeline:[/bold] {shlex.quote(str(rerun))} "
                   f"{shlex.quote(str(rrd))}")

@@ -96,19 +96,18 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
                       fsync=fsync, foxglove=foxglove, foxglove_host=bind)
     reason: EndReason = "interrupted"
     failure: DalogError | None = None
-    server = live = None
+    live = None
     try:
         if session.foxglove is not None:
             sys.stderr.write(f"dalog: publishing live to Foxglove at {session.foxglove.url}\n")
         if serve:
-            from dalog.drivers.rerun_server import RerunServer
             from dalog.view import LiveView
 
-            server = RerunServer(bind=bind, port=serve_port)
-            live = LiveView.connect(session.core.start, file=out.name, url=server.url)
+            live = LiveView.serve(session.core.start, file=out.name, grpc_port=serve_port,
+                                  bind=bind)
             session.add_listener(live.on_event)
-            sys.stderr.write(f"dalog: serving the live view on {bind}:{server.port}; open it "
-                             f"with: {server.open_command}\n")
+            sys.stderr.write(f"dalog: serving the live view; open it with: "
+                             f"{live.open_command}\n")
         if jsonl:
             from dalog.drivers import jsonl as proto
 
@@ -134,9 +133,7 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
             failure = failure or exc
         if live is not None:
             with contextlib.suppress(Exception):  # the view never fails a recording
-                live.close()
-        if server is not None:
-            server.stop()
+                live.stop()
     failure = failure or session.failure
     if session.failure is not None:
         reason = "interrupted"
