@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test lint typecheck schemas recordings analysis bench clean venv view-png
+.PHONY: demo test lint typecheck schemas recordings analysis bench soak clean venv view-png
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,11 @@ view-png: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# 1,002 live sessions killed at seeded random points (not in CI): trials per fault, turns
+# lost, finished files failing verify, tracebacks, hangs
+soak: $(STAMP)
+	$(PY) tests/faults.py --trials $${TRIALS:-1002}
 
 clean:
 	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache

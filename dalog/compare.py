@@ -1,10 +1,12 @@
 """Comparing recordings: where a recording and its re-reduction first differ (``dalog
-verify``), and what differs between two recordings of the same inputs (``dalog diff``).
-Pure: event streams in, results out."""
+verify``: :func:`verify_events`, a stream), and what differs between two recordings of
+the same inputs (``dalog diff``). Pure: event streams in, results out."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import collections
+import itertools
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 import msgspec
@@ -13,6 +15,8 @@ from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
+from dalog.protocol import kept_rewards
+from dalog.reduce import derive_groups
 
 
 def start_of(events: Sequence[ev.Event], where: str) -> ev.SessionStart:
@@ -178,8 +182,95 @@ def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = 
                          or (x.motion, x.speech) != (y.motion, y.speech)), None)
     va, vb = _divergent_turns(a), _divergent_turns(b)
     return DiffResult(
-        a=name_a, b=name_b, turns=sum(isinstance(e, ev.Reward) for e in a),
+        a=name_a, b=name_b, turns=sum(1 for _ in kept_rewards(a)),
         first_choice_difference=first_choice,
         first_divergence_a=va[0] if va else None, first_divergence_b=vb[0] if vb else None,
         divergences_a=len(va), divergences_b=len(vb),
         splits_a=_splits(a), splits_b=_splits(b), final=compare_final(a, b))
+
+
+class VerifyResult(msgspec.Struct, frozen=True):
+    file: str
+    ok: bool
+    events: int
+    #: the file is complete (MCAP footer) and its session closed (a SessionEnd)
+    finished: bool
+    mismatch: Mismatch | None
+    #: where an unfinished recording was cut: the first event its last group lacks
+    #: (e.g. "decision of turn 5"; empty: the last group is complete)
+    cut_before: str = ""
+
+
+def verify_events(events: Iterable[ev.Event], *, name: str,
+                  file_finished: Callable[[], bool]) -> VerifyResult:
+    """Re-reduce a recorded stream with its own learner, parameters and seed and compare,
+    as streams: the recording is read once, side by side with its re-reduction (between
+    them at most a group), so memory does not grow with the session. An unclosed session
+    (no SessionEnd) must be a prefix of its re-reduction; a last input left without its
+    decision (a cut between them) is left out of both and named. ``file_finished`` is
+    asked once the stream is read (a file's footer is known at its end)."""
+    pending: collections.deque[ev.Event] = collections.deque()
+    count = 0
+    last: ev.Event | None = None
+    read_all = False
+
+    def recorded() -> Iterator[ev.Event]:
+        nonlocal count, last, read_all
+        for e in events:
+            count += 1
+            last = e
+            pending.append(e)
+            yield e
+        read_all = True
+
+    stream = recorded()
+    first = next(stream, None)
+    start = start_of([first] if first is not None else [], name)
+    groups, tally = derive_groups(itertools.chain([start], stream),
+                                  forced="replay" in start.metadata)
+    mismatch: Mismatch | None = None
+    missing: ev.Event | None = None  # the first recomputed event the recording lacks
+    i = 0
+    try:
+        for e, derived, _ in groups:
+            for b in (e, *derived):
+                a = pending.popleft() if pending else None
+                if a is None:  # the recording ended (the re-reduction read it all)
+                    missing = b
+                    break
+                mismatch = event_mismatch(i, a, b)
+                if mismatch is not None:
+                    if read_all and not pending:  # its last event: an open input?
+                        for _ in groups:
+                            pass
+                        if tally.open_input is a:
+                            mismatch, missing = None, b
+                    break
+                i += 1
+            if mismatch is not None or missing is not None:
+                break
+        else:
+            if pending and not (len(pending) == 1 and tally.open_input is pending[0]):
+                mismatch = event_mismatch(i, pending[0], None)
+    except DalogError as exc:
+        raise DalogError(f"{name}: cannot re-reduce: {exc}") from None
+    for _ in stream:  # the rest is still read: counted, and checked to the end
+        pass
+    closed = isinstance(last, ev.SessionEnd)
+    if missing is not None and closed and mismatch is None:
+        mismatch = event_mismatch(i, None, missing)  # a closed session lacks events
+    cut = ""
+    if not closed and mismatch is None:
+        if tally.open_input is not None:
+            cut = f"decision of turn {tally.open_input.turn}"
+        elif missing is not None:
+            cut = f"{ev.kind_of(type(missing))} of turn {missing.turn}"
+    return VerifyResult(file=name, ok=mismatch is None, events=count,
+                        finished=file_finished() and closed, mismatch=mismatch,
+                        cut_before=cut)
+
+
+def verify_stream(recorded: Sequence[ev.Event], *, file_finished: bool, name: str
+                  ) -> VerifyResult:
+    """:func:`verify_events` of a list of events read from a file (complete or not)."""
+    return verify_events(recorded, name=name, file_finished=lambda: file_finished)

@@ -12,8 +12,9 @@
   is none of the command's ``inputs`` (same file: same device and inode, so hard links
   and symlinks count, not only the same path); it exists only if ``overwrite``
   (``--force``); it is not a recording being written (locked).
-* :func:`lock_recording`: an exclusive ``flock`` on the recording's own file, held by a
-  live writer for its whole life. A second writer is refused, with or without
+* :func:`open_live` / :func:`open_live_file` (a live recording's file, locked before it
+  is emptied) and :func:`lock_recording`: an exclusive ``flock`` on the recording's own
+  file, held by a live writer for its whole life. A second writer is refused, with or without
   ``--force``, naming the holder's pid (from ``/proc/locks``). The lock dies with its
   process, so a crash leaves no stale lock.
 
@@ -29,6 +30,7 @@ import errno
 import fcntl
 import os
 import secrets
+import stat
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import IO
@@ -126,6 +128,34 @@ def lock_recording(fd: int, path: PathLike) -> None:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         raise _locked(Path(path), holder_pid(path)) from None
+
+
+def open_live(path: PathLike, *, overwrite: bool = False) -> int:
+    """The file of a live recording, opened for writing (a descriptor) and locked for
+    the caller's life; emptied only once the lock is held, so a second writer (even with
+    ``overwrite``) is refused (LockedError) before it can truncate the first one's file.
+    An existing file without ``overwrite`` is an OutputExistsError; other failures to
+    open it are the OSError, for the caller to word (:func:`output_error`)."""
+    out = Path(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC | (0 if overwrite else os.O_EXCL)
+    try:
+        fd = os.open(out, flags, 0o666)
+    except FileExistsError:
+        raise OutputExistsError(f"{out}: file exists; refusing to overwrite it "
+                                "(use --force)") from None
+    try:
+        lock_recording(fd, out)
+        if stat.S_ISREG(os.fstat(fd).st_mode):  # (a device such as /dev/full: as it is)
+            os.ftruncate(fd, 0)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def open_live_file(path: PathLike, *, overwrite: bool = False) -> IO[bytes]:
+    """:func:`open_live` as an unbuffered binary file (closing it releases the lock)."""
+    return os.fdopen(open_live(path, overwrite=overwrite), "wb", buffering=0)
 
 
 def _temporary(out: Path) -> tuple[Path, int]:

@@ -1,7 +1,10 @@
 """Re-reduction of recordings: replay with other parameters, verify, diff.
 
-The pure part (:func:`replay_stream`, :func:`first_mismatch`, :func:`compare`) works on
-event lists; the ``*_file`` functions read and write MCAP through :mod:`dalog.mcap`.
+:class:`Replay` and :func:`verify_events` are streams (a replay writes as it derives,
+verify compares side by side with its re-reduction: memory does not grow with the
+session); :func:`replay_stream` and :func:`verify_stream` are the same on lists; the
+``*_file`` functions read and write MCAP through :mod:`dalog.mcap`. Comparisons of whole
+recordings (first mismatch, diff) are in :mod:`dalog.compare`.
 
 Decisions (where the issue is silent):
 
@@ -21,7 +24,14 @@ Decisions (where the issue is silent):
   actions included, must come out identical, so a changed action is caught where it
   stands. A replay (its start has ``metadata["replay"]``) kept its source's choices, so it
   is re-reduced teacher-forced, as it was made. For an unfinished file, the recording
-  must be a prefix of the re-reduction (its last turn may be cut).
+  must be a prefix of the re-reduction (its last turn may be cut). A recording whose
+  session was never closed (no SessionEnd: a killed session, also after ``dalog recover``
+  gave it a footer) is unfinished in this sense, and the result says where it was cut.
+* Undo: an undone reward stays in the file with its derived events, and so does the Undo
+  with its own (the restored tables); re-reduction derives both again. Turn counts count
+  only rewards that were not undone.
+* A live recording cut between an utterance and its decision (SIGKILL) is replayed
+  without that last, unanswered input, and the summary says so.
 """
 
 from __future__ import annotations
@@ -30,7 +40,6 @@ import collections
 import contextlib
 import gc
 import hashlib
-import itertools
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -43,6 +52,7 @@ from dalog import fsio
 from dalog.compare import (
     DiffResult,
     Mismatch,
+    VerifyResult,
     compare_final,
     compare_last,
     diff_streams,
@@ -50,10 +60,13 @@ from dalog.compare import (
     final_probabilities,
     first_mismatch,
     start_of,
+    verify_events,
+    verify_stream,
 )
 from dalog.errors import DalogError, ParameterError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
+from dalog.protocol import kept_rewards
 from dalog.reduce import Divergence, DivergenceReport, derive_groups
 
 if TYPE_CHECKING:
@@ -62,7 +75,7 @@ if TYPE_CHECKING:
 __all__ = ["DiffResult", "Mismatch", "Replay", "ReplaySummary", "VerifyResult",
            "compare_final", "diff_files", "diff_streams", "event_mismatch",
            "final_probabilities", "first_mismatch", "replay_file", "replay_stream",
-           "sha256_of", "summarize_replay", "verify_file"]
+           "sha256_of", "summarize_replay", "verify_events", "verify_file", "verify_stream"]
 
 Timed = tuple[ev.Event, int]
 
@@ -79,6 +92,9 @@ class ReplaySummary(msgspec.Struct, frozen=True):
     splits_new: tuple[tuple[int, str, str], ...]
     #: (block, state, action) -> (old p, new p); None where a state exists in one only
     final: tuple[tuple[str, str, str, float | None, float | None], ...]
+    #: the source's last input, left out because the recording ends before its decision
+    #: (e.g. "utterance at turn 5 (seq 40)"; empty: nothing left out)
+    open_input: str = ""
 
 
 # ---------------------------------------------------------------------------- pure
@@ -207,6 +223,8 @@ class Replay:
             yield e, t
             if isinstance(e, ev.Reward):
                 rewards += 1
+            elif isinstance(e, ev.Undo):
+                rewards -= 1
             for d in derived:
                 yield d, t
                 if isinstance(d, ev.QSnapshot):
@@ -215,7 +233,8 @@ class Replay:
                     splits_new.append((d.turn, d.block, d.parent))
         assert new_start is not None
         self._done = (new_start.learner, rewards, changed, counts,
-                      (tuple(old_splits), old_last), (tuple(splits_new), last_new))
+                      (tuple(old_splits), old_last), (tuple(splits_new), last_new),
+                      tally.open_input)
 
     def _provenance(self, old_start: ev.SessionStart, new_start: ev.SessionStart,
                     changed: dict[str, dict[str, Any]]) -> ev.SessionStart:
@@ -235,10 +254,17 @@ class Replay:
         """What the replay changed (once iterated); ``old_last``: the source's last
         snapshots, when its stream came without them."""
         assert self._done is not None, "iterate the replay first"
-        learner, rewards, changed, report, old, new = self._done
+        learner, rewards, changed, report, old, new, open_input = self._done
         if old_last is not None:
             old = (old[0], old_last)
-        return _summary(self._source, learner, rewards, changed, report, old, new)
+        summary = _summary(self._source, learner, rewards, changed, report, old, new)
+        if open_input is not None:
+            summary = msgspec.structs.replace(summary, open_input=_described(open_input))
+        return summary
+
+
+def _described(e: ev.Event) -> str:
+    return f"{ev.kind_of(type(e))} at turn {e.turn} (seq {e.seq})"
 
 
 @contextlib.contextmanager
@@ -279,7 +305,7 @@ def summarize_replay(source: str, old: Sequence[ev.Event], new: Sequence[ev.Even
                      report: DivergenceReport) -> ReplaySummary:
     start = new[0]
     assert isinstance(start, ev.SessionStart)
-    return _summary(source, start.learner, sum(isinstance(e, ev.Reward) for e in new),
+    return _summary(source, start.learner, sum(1 for _ in kept_rewards(new)),
                     changed, report, _splits_and_last(old), _splits_and_last(new))
 
 
@@ -396,57 +422,14 @@ def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str
     return replay.summary(source.last_snapshots())
 
 
-class VerifyResult(msgspec.Struct, frozen=True):
-    file: str
-    ok: bool
-    events: int
-    finished: bool
-    mismatch: Mismatch | None
-
-
 def verify_file(path: str | Path) -> VerifyResult:
-    """Re-reduce ``path`` with its own learner, parameters and seed and compare, as
-    streams: the recording is read once, side by side with its re-reduction (the events
-    between them are at most one group), so memory does not grow with the file."""
+    """Re-reduce ``path`` with its own learner, parameters and seed and compare (read as a
+    stream: see :func:`verify_events`)."""
     from dalog.mcap import open_recording
-    from dalog.reduce import derive
 
     recording = open_recording(path)
-    pending: collections.deque[ev.Event] = collections.deque()
-    count = 0
-
-    def recorded() -> Iterator[ev.Event]:
-        nonlocal count
-        for e in recording.events():
-            count += 1
-            pending.append(e)
-            yield e
-
-    stream = recorded()
-    first = next(stream, None)
-    start = start_of([first] if first is not None else [], str(path))
-    finished = recording.finished
-    mismatch: Mismatch | None = None
-    i = 0
-    try:
-        for i, b in enumerate(derive(itertools.chain([start], stream),
-                                     forced="replay" in start.metadata)):
-            a = pending.popleft() if pending else None
-            if a is None and not finished:
-                break  # an unfinished recording is a prefix of its re-reduction
-            mismatch = event_mismatch(i, a, b)
-            if mismatch is not None:
-                break
-        else:
-            i += 1
-            if pending:  # recorded events the re-reduction does not have
-                mismatch = event_mismatch(i, pending[0], None)
-    except DalogError as exc:
-        raise DalogError(f"{path}: cannot re-reduce: {exc}") from None
-    for _ in stream:  # the rest is still read: counted, and checked to the end
-        pass
-    return VerifyResult(file=str(path), ok=mismatch is None, events=count,
-                        finished=recording.finished, mismatch=mismatch)
+    return verify_events(recording.events(), name=str(path),
+                         file_finished=lambda: recording.finished)
 
 
 def diff_files(a: str | Path, b: str | Path) -> DiffResult:

@@ -1,9 +1,10 @@
 """A live session: inputs in, the learner's decisions out, every event recorded at once.
 
-:class:`SessionCore` is the pure part: the turn protocol (which input may come when),
-sequence numbering and the learner fold. It does no I/O and reads no clock: the caller
-passes each input's log time. :class:`Session` joins it to a durable MCAP writer and a
-clock; the terminal and line-protocol drivers, and the CLI, all use :class:`Session`.
+:class:`~dalog.session_core.SessionCore` (in its own module) is the pure part: the turn
+protocol (which input may come when), sequence numbering and the learner fold. It does no
+I/O and reads no clock: the caller passes each input's log time. :class:`Session` joins
+it to a durable MCAP writer and a clock; the terminal and line-protocol drivers, and the
+CLI, all use :class:`Session`.
 
 The turn protocol is :mod:`dalog.protocol`'s (the line protocol and the terminal follow
 it); the core asks it whether an input may come now and phrases a refusal for the
@@ -18,208 +19,95 @@ operator before it builds the event:
   the turn already has a decision, the learner decides again on the corrected input
   (``attempt`` + 1) and both decisions stay in the file; the reward judges the last.
 * ``reward`` needs a decision in the current turn that has not been judged yet.
+* ``undo`` takes back the last reward while the next turn has not begun (before the
+  next perception), once per reward: it is recorded as an Undo event (the reward stays in
+  the file), the learner returns to its state before that reward, and the turn awaits a
+  new reward (corrections allowed).
 * ``close`` writes a session end (``completed``, ``operator_quit`` or ``interrupted``);
   a context manager closes with ``interrupted`` when its body raises.
 
 A refused input raises :class:`dalog.errors.ProtocolError` (or a parse/world error) and
-records nothing: the session goes on as if it had not been sent.
+records nothing: the session goes on as if it had not been sent. Every input is checked
+against its schema (string lengths, names) before the learner sees it.
+
+Faults (decided here): an input and the events derived from it are written as one unit
+inside :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits them (the
+writer is opened under :func:`dalog.signals.deferrable_interrupts`, so that no writer-local
+SIGINT handler takes the default one's place); the context manager runs under
+:func:`dalog.signals.terminate_like_interrupt` (SIGTERM closes the session as
+``interrupted``, like Ctrl-C). No process-wide handler outlives a unit or a ``with``.
+A failed write (disk full, file too large, I/O error) raises one
+:class:`~dalog.errors.StorageError`; the session is then over: nothing more is written
+(a half-written record is never followed by another), the file keeps every complete
+message and reads as an unfinished recording, and ``close`` only releases it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Final, Literal
+from typing import IO, Any, Literal
 
 from dalog import events as ev
-from dalog import learners as learner_registry
-from dalog.errors import DalogError, ProtocolError
-from dalog.lexicon import Lexicon, load_lexicon, parse
-from dalog.protocol import DECIDED, IDLE, Kind, Reason, TurnCursor, refusal
-from dalog.world import check_object, check_particle, check_word, default_world, label
+from dalog import fsio, signals
+from dalog.errors import DalogError, OutputExistsError, StorageError
+from dalog.lexicon import Lexicon, load_lexicon
+from dalog.session_core import EndReason, SessionCore, check_input, make_session_start
 
 Listener = Callable[[ev.Event, int], None]
-EndReason = Literal["completed", "operator_quit", "interrupted"]
+
+__all__ = ["EndReason", "Listener", "Session", "SessionCore", "check_input",
+           "make_session_start"]
 
 
-#: How the operator is told why an input is refused (``{turn}``: the current turn).
-_OPERATOR_TEXT: Final[Mapping[Reason, str]] = {
-    "awaits_reward": "turn {turn} awaits its reward (+ or -) before a new perception",
-    "has_perception": "turn {turn} already has a perception; send a correction to replace it",
-    "no_perception": "an utterance needs a perception first (turn {next} has none)",
-    "has_utterance": "turn {turn} already has an utterance; send a correction to replace it",
-    "not_open": "nothing to correct: no turn is open",
-    "no_utterance": "turn {turn} has no utterance to correct yet",
-    "no_decision": "a reward needs a decision to judge",
-    "judged": "a reward needs a decision to judge (turn {turn} is already judged)",
-}
+def _storage_error(path: Path, exc: OSError, doing: str) -> StorageError:
+    """One line for a failed write: the file, what failed and why."""
+    name = errno.errorcode.get(exc.errno or 0, "")
+    why = exc.strerror or str(exc)
+    if isinstance(exc, FileNotFoundError) and doing == "create":
+        return StorageError(f"{path}: cannot create it: the folder {path.parent} does not "
+                            "exist")
+    return StorageError(f"{path}: cannot {doing} it: {why}" + (f" ({name})" if name else ""))
 
 
-class SessionCore:
-    """The pure turn protocol over a learner; returns the events to record, in order."""
-
-    def __init__(self, start: ev.SessionStart, *, lexicon: Lexicon | None = None) -> None:
-        self.start = start
-        self.world = start.world
-        self.lexicon = lexicon
-        self.learner = learner_registry.get(start.learner)
-        self._state: Any = self.learner.init(start)
-        self._next_seq = start.seq + 1
-        self._decision: ev.Decision | None = None  # the current turn's last decision
-
-    # -- helpers ---------------------------------------------------------------
-    @property
-    def _cursor(self) -> TurnCursor:
-        """Where the session is in the turn protocol (held in the learner's state)."""
-        cursor: TurnCursor = self._state.cursor
-        return cursor
-
-    @property
-    def closed(self) -> bool:
-        """True once the session end is recorded."""
-        return self._cursor.ended
-
-    @property
-    def turn(self) -> int:
-        """The index of the current (or last) turn; 0 before the first perception."""
-        return self._cursor.turn
-
-    @property
-    def answered(self) -> int:
-        """How many turns have been rewarded."""
-        c = self._cursor
-        return c.turn if c.phase == IDLE else c.turn - 1
-
-    @property
-    def awaiting_reward(self) -> bool:
-        return self._cursor.phase == DECIDED
-
-    @property
-    def last_decision(self) -> ev.Decision | None:
-        return self._decision
-
-    def _refuse(self, kind: Kind) -> None:
-        """Raise ProtocolError, phrased for the operator, unless ``kind`` may come now."""
-        c = self._cursor
-        reason = refusal(c.phase, kind)
-        if reason is None:
-            return
-        if reason == "judged" and c.turn == 0:
-            reason = "no_decision"  # nothing was judged yet
-        raise ProtocolError(_OPERATOR_TEXT[reason].format(turn=c.turn, next=c.turn + 1))
-
-    def _feed(self, make: Callable[[int, int], ev.Event]) -> list[ev.Event]:
-        if self.closed:
-            raise ProtocolError("the session is closed")
-        event = make(self._next_seq, self._cursor.turn)
-        self._state, derived = self.learner.step(self._state, event)
-        out = [event, *derived]
-        self._next_seq = out[-1].seq + 1
-        for e in derived:
-            if isinstance(e, ev.Decision):
-                self._decision = e
-        return out
-
-    # -- inputs ----------------------------------------------------------------
-    def perceive(self, obj: str, source: Literal["camera", "operator", "simulated"],
-                 confidence: float | None = None) -> list[ev.Event]:
-        self._refuse("perception")
-        check_object(self.world, obj)
-        out = self._feed(lambda s, n: ev.Perception(seq=s, turn=n + 1, object=obj,
-                                                    source=source, confidence=confidence))
-        self._decision = None
-        return out
-
-    def parse_text(self, text: str) -> tuple[str, str]:
-        """(word, particle) of an utterance text, or a ParseError saying why not."""
-        p = parse(text, self.lexicon)
-        return p.word, p.particle
-
-    def hear(self, text: str, word: str | None = None,
-             particle: str | None = None) -> list[ev.Event]:
-        """Record an utterance (parsed from ``text`` unless word and particle are given)."""
-        self._refuse("utterance")
-        if word is None or particle is None:
-            word, particle = self.parse_text(text)
-        else:
-            check_word(self.world, word)
-            check_particle(self.world, particle)
-        lab = label(self.world, self._object(), word)
-        w, p = word, particle
-        return self._feed(lambda s, n: ev.Utterance(seq=s, turn=n, text=text, word=w,
-                                                    particle=p, label=lab))
-
-    def correct(self, *, obj: str | None = None, text: str | None = None,
-                word: str | None = None, particle: str | None = None,
-                reason: str = "") -> list[ev.Event]:
-        """Replace this turn's perception (``obj``) or utterance (``text``) before the reward."""
-        self._refuse("perception_correction")
-        if (obj is None) == (text is None):
-            raise ProtocolError("a correction replaces either the object or the utterance")
-        if obj is not None:
-            check_object(self.world, obj)
-            c = self._cursor
-            lab = label(self.world, obj, self.world.words[c.word]) if c.word >= 0 else None
-            return self._feed(lambda s, n: ev.Correction(
-                seq=s, turn=n, target="perception", object=obj, label=lab, reason=reason))
-        assert text is not None
-        self._refuse("utterance_correction")
-        if word is None or particle is None:
-            word, particle = self.parse_text(text)
-        w, p = word, particle
-        lab = label(self.world, self._object(), w)
-        return self._feed(lambda s, n: ev.Correction(
-            seq=s, turn=n, target="utterance", text=text, word=w, particle=p, label=lab,
-            reason=reason))
-
-    def reward(self, value: int, latency_s: float | None = None) -> list[ev.Event]:
-        self._refuse("reward")
-        if value not in (1, -1):
-            raise ProtocolError(f"a reward is +1 or -1, not {value}")
-        v: Literal[1, -1] = 1 if value == 1 else -1
-        return self._feed(lambda s, n: ev.Reward(seq=s, turn=n, value=v, judged_turn=n,
-                                                 latency_s=latency_s))
-
-    def end(self, reason: EndReason) -> list[ev.Event]:
-        answered = max(self.answered, 0)
-        return self._feed(lambda s, n: ev.SessionEnd(seq=s, turn=n, reason=reason,
-                                                     turns=answered))
-
-    def _object(self) -> str:
-        """The current turn's (corrected) object."""
-        return self.world.objects[self._cursor.obj]
-
-
-def make_session_start(
-    *, learner: str, participant: str, params: Mapping[str, Any] | None = None,
-    seed: int = 0, experiment: str = "", operator: str = "",
-    metadata: Mapping[str, Any] | None = None, world: ev.World | None = None,
-    lexicon: str = "",
-) -> ev.SessionStart:
-    """A validated session start (parameters checked and completed with defaults)."""
-    return learner_registry.make_start(
-        learner, params or {}, seed=seed, world=world or default_world(),
-        participant=participant, experiment=experiment, operator=operator,
-        metadata=dict(metadata or {}), lexicon=lexicon)
+def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
+    # locked for the session's life before it is emptied: a second writer is refused
+    # (naming the recording's pid), even with --force (dalog/fsio.py)
+    try:
+        return fsio.open_live_file(path, overwrite=overwrite)
+    except FileExistsError:
+        raise OutputExistsError(
+            f"{path}: file exists; refusing to overwrite it (--force to replace it)") from None
+    except OSError as exc:
+        raise _storage_error(path, exc, "create") from None
 
 
 class Session:
     """A recorded live session (``with dalog.Session(...) as s: s.perceive(...)``).
 
     Every event is written to a durable MCAP file the moment it happens (flushed per
-    message), so a crash loses at most the message being written. ``listeners`` are
-    called with each event and its log time after it is written (e.g. a live view).
+    message), an input and its derived events as one unit, so a crash loses at most the
+    unit being written. ``listeners`` are called with each event and its log time after it
+    is written (e.g. a live view); a listener that fails is reported once on stderr and
+    dropped, never ending the session. ``foxglove``: a port (0: any free one) on which a
+    Foxglove WebSocket server publishes every event as it is recorded, bound to
+    ``foxglove_host`` (default 127.0.0.1); needs the ``dalog[foxglove]`` extra.
+    ``seed`` None draws a fresh seed (recorded in the file and in :attr:`seed`).
     """
 
     def __init__(
         self, path: str | Path, *, participant: str, learner: str = "stepwise",
-        params: Mapping[str, Any] | None = None, seed: int = 0, experiment: str = "",
-        operator: str = "", metadata: Mapping[str, Any] | None = None,
+        params: Mapping[str, Any] | None = None, seed: int | None = None,
+        experiment: str = "", operator: str = "", metadata: Mapping[str, Any] | None = None,
         world: ev.World | None = None, lexicon: Lexicon | None = None,
         lexicon_name: str = "", overwrite: bool = False, fsync: bool = False,
         clock: Callable[[], int] = time.time_ns, listeners: Sequence[Listener] = (),
+        foxglove: int | None = None, foxglove_host: str = "127.0.0.1",
     ) -> None:
         from dalog.mcap import RecordingWriter
 
@@ -231,21 +119,99 @@ class Session:
         self._clock = clock
         self._listeners = list(listeners)
         self.core = SessionCore(start, lexicon=lexicon or load_lexicon())
-        self._writer = RecordingWriter(self.path, mode="durable", fsync=fsync,
-                                       overwrite=overwrite)
         self._decision_time: int | None = None
-        self._emit([start])
+        self._broken: StorageError | None = None
+        self._released = False
+        self._stream: IO[bytes] | None = None
+        self._signals = contextlib.ExitStack()
+        self.foxglove: Any = None
+        try:
+            # (under deferrable_interrupts: no writer-local SIGINT handler replaces the
+            # default one, so every deferred() unit below holds a Ctrl-C)
+            with signals.deferrable_interrupts(), signals.deferred():
+                self._stream = _open_new(self.path, overwrite)
+                try:
+                    self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync)
+                except OSError as exc:
+                    raise _storage_error(self.path, exc, "write") from None
+            if foxglove is not None:
+                from dalog.foxglove import FoxgloveServer
+
+                self.foxglove = FoxgloveServer(start, port=foxglove, host=foxglove_host)
+                self._listeners.insert(0, self.foxglove.on_event)
+            self._emit([start])
+        except BaseException:
+            self._release()
+            raise
+
+    @property
+    def seed(self) -> int:
+        """The seed of the learner's draws (recorded in the session start)."""
+        return self.core.start.seed
 
     # -- plumbing ----------------------------------------------------------------
     def _emit(self, events: Sequence[ev.Event]) -> None:
+        """Write ``events`` (an input and what it derived) as one unit, then tell the
+        listeners. A failed write ends the session (see the module doc)."""
         now = self._clock()
-        for e in events:
-            self._writer.write(e, now)
-            if isinstance(e, ev.Decision):
-                self._decision_time = now
-        for e in events:
-            for listener in self._listeners:
-                listener(e, now)
+        writer = self._writer
+        with signals.deferred():
+            try:
+                for e in events:
+                    writer.write(e, now)
+            except OSError as exc:
+                self._broken = _storage_error(self.path, exc, "write")
+                self._release()
+                raise self._broken from None
+            except BaseException:
+                self._broken = StorageError(
+                    f"{self.path}: a write failed; the session is over (every complete "
+                    "message stays readable)")
+                self._release()
+                raise
+            for e in events:
+                if isinstance(e, ev.Decision):
+                    self._decision_time = now
+            for listener in tuple(self._listeners):
+                for e in events:
+                    try:
+                        listener(e, now)
+                    except Exception as exc:  # a live view must never end a session
+                        self._listeners.remove(listener)
+                        sys.stderr.write(f"dalog: a live listener failed and was dropped: "
+                                         f"{type(exc).__name__}: {exc}\n")
+                        break
+
+    def _live(self) -> None:
+        if self._broken is not None:
+            raise self._broken
+
+    def _record(self, make: Callable[[], list[ev.Event]]) -> list[ev.Event]:
+        """The events ``make`` has the core derive, written: one unit, from the learner's
+        step to the last byte, that no signal cuts."""
+        with signals.deferred():
+            self._live()
+            out = make()
+            self._emit(out)
+        return out
+
+    def _release(self) -> None:
+        """Let go of the file and the signal handlers (no more writes)."""
+        if self._released:
+            return
+        self._released = True
+        if self._stream is not None:
+            with contextlib.suppress(OSError, ValueError):
+                self._stream.close()
+        writer = getattr(self, "_writer", None)
+        if writer is not None and not writer.closed:
+            # Its stream is closed, so nothing more reaches the file; closing the writer
+            # only lets go of what it holds (its SIGINT guard).
+            with contextlib.suppress(Exception):
+                writer.close()
+        if self.foxglove is not None:
+            self.foxglove.stop()
+        self._signals.close()
 
     def add_listener(self, listener: Listener) -> None:
         self._listeners.append(listener)
@@ -256,14 +222,18 @@ class Session:
 
     @property
     def closed(self) -> bool:
-        return self.core.closed
+        return self.core.closed or self._broken is not None
+
+    @property
+    def failure(self) -> StorageError | None:
+        """The write failure that ended the session, if any."""
+        return self._broken
 
     # -- the API -------------------------------------------------------------------
     def perceive(self, obj: str, *, source: Literal["camera", "operator", "simulated"]
                  = "operator", confidence: float | None = None) -> ev.Perception:
         """The robot sees ``obj``: begins a turn."""
-        out = self.core.perceive(obj, source, confidence)
-        self._emit(out)
+        out = self._record(lambda: self.core.perceive(obj, source, confidence))
         p = out[0]
         assert isinstance(p, ev.Perception)
         return p
@@ -275,15 +245,13 @@ class Session:
         ``word`` and ``particle`` skip the parser (a robot's own speech recogniser may
         deliver them parsed); ``text`` is then recorded as given, possibly empty.
         """
-        out = self.core.hear(text, word=word, particle=particle)
-        self._emit(out)
+        out = self._record(lambda: self.core.hear(text, word=word, particle=particle))
         return _decision_of(out)
 
     def correct(self, *, obj: str | None = None, text: str | None = None,
                 reason: str = "") -> ev.Decision | None:
         """Replace this turn's object or utterance; returns the new decision, if any."""
-        out = self.core.correct(obj=obj, text=text, reason=reason)
-        self._emit(out)
+        out = self._record(lambda: self.core.correct(obj=obj, text=text, reason=reason))
         return next((e for e in out if isinstance(e, ev.Decision)), None)
 
     def reward(self, value: int) -> list[ev.Event]:
@@ -291,21 +259,46 @@ class Session:
         latency = None
         if self._decision_time is not None:
             latency = max(self._clock() - self._decision_time, 0) / 1e9
-        out = self.core.reward(value, latency_s=latency)
-        self._emit(out)
+        out = self._record(lambda: self.core.reward(value, latency_s=latency))
         return out[1:]
 
+    def undo(self, reason: str = "") -> ev.Undo:
+        """Take back the last reward while the next turn has not begun (recorded as an
+        Undo; the learner returns to its state before that reward). The turn then awaits a
+        new reward."""
+        out = self._record(lambda: self.core.undo(reason))
+        u = out[0]
+        assert isinstance(u, ev.Undo)
+        return u
+
+    @property
+    def can_undo(self) -> bool:
+        """True while :meth:`undo` would be accepted."""
+        return self._broken is None and self.core.can_undo
+
     def close(self, reason: EndReason = "completed") -> None:
-        """End the session and finish the file (idempotent)."""
-        if not self.core.closed:
-            try:
+        """End the session and finish the file (idempotent). After a write failure it only
+        releases the file, which stays an unfinished, readable recording."""
+        if self._released:
+            return
+        if self._broken is not None or self.core.closed:
+            self._release()
+            return
+        try:
+            with signals.deferred():
                 self._emit(self.core.end(reason))
-            finally:
-                self._writer.close()
-        else:
-            self._writer.close()
+                try:
+                    self._writer.close()
+                    if self._stream is not None:
+                        self._stream.close()
+                except OSError as exc:
+                    self._broken = _storage_error(self.path, exc, "finish")
+                    raise self._broken from None
+        finally:
+            self._release()
 
     def __enter__(self) -> Session:
+        self._signals.enter_context(signals.terminate_like_interrupt())
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,

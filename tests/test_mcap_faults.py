@@ -97,7 +97,8 @@ def test_sigkill_at_a_random_point_loses_no_answered_turn(tmp_path: Path, point:
 
 def test_a_second_writer_is_refused_naming_the_holder(tmp_path: Path) -> None:
     """While a live recording is open, no other writer may touch its file, with or
-    without overwrite (--force): live or bulk, a replay onto it, recover onto it. The
+    without overwrite (--force): live or bulk, a live session, a replay or recover onto
+    it. The
     error names the holder's pid; the file is untouched. Once the holder is gone, the
     lock is gone too."""
     path = tmp_path / "live.mcap"
@@ -112,10 +113,13 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path: Path) -> None:
     before = path.read_bytes()
     other = tmp_path / "other.mcap"
     write_recording(other, [e for g in groups(3, 5) for e in g])
+    from dalog import Session
+
     attempts = [
         lambda: RecordingWriter(path, mode="durable", overwrite=True),
         lambda: RecordingWriter(path, mode="bulk", overwrite=True),
         lambda: recover(other, path, overwrite=True),
+        lambda: Session(path, participant="second", overwrite=True),
     ]
     for attempt in attempts:
         with pytest.raises(LockedError) as info:

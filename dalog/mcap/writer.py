@@ -17,7 +17,8 @@ Two modes:
   tells) and report. The summary is written on close. A path is locked for the writer's
   life (:func:`dalog.fsio.lock_recording`): a second writer is refused, even with
   ``overwrite``. A failed write (no space left, file too large) is undone (the file is cut
-  back to its last whole group) and raised as one line.
+  back to its last whole group) and raised: as one line (``OutputError``) for a path, as
+  the OSError for a caller's stream.
 * ``bulk`` (replays, simulations, recoveries): chunks of :data:`BULK_CHUNK_SIZE`,
   compressed on a worker thread. A path is written through :class:`dalog.fsio.AtomicFile`:
   it appears only when :meth:`~RecordingWriter.close` completes; an exception or a signal
@@ -45,7 +46,6 @@ from dalog import __version__, codec, fsio
 from dalog import events as ev
 from dalog.errors import (
     DalogError,
-    OutputExistsError,
     ParameterError,
     ProtocolError,
 )
@@ -97,27 +97,6 @@ def session_metadata(event: ev.SessionStart) -> dict[str, str]:
     }
 
 
-def _open_live(path: Path, overwrite: bool) -> int:
-    """The file of a live recording, opened for writing and locked; emptied only once
-    the lock is held (so a second writer never truncates the first one's file)."""
-    fsio.check_output(path, overwrite=True)  # the folder, not a directory
-    flags = os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC | (0 if overwrite else os.O_EXCL)
-    try:
-        fd = os.open(path, flags, 0o666)
-    except FileExistsError:
-        raise OutputExistsError(f"{path}: file exists; refusing to overwrite it "
-                                "(use --force)") from None
-    except OSError as exc:
-        raise fsio.output_error(path, exc) from None
-    try:
-        fsio.lock_recording(fd, path)
-        os.ftruncate(fd, 0)
-    except BaseException:
-        os.close(fd)
-        raise
-    return fd
-
-
 _ENCODE: Final = codec.encode
 _SESSION_START: Final = ev.SessionStart
 #: An event ready to be written: the event, its type, its message bytes, seq, log time.
@@ -154,7 +133,11 @@ class RecordingWriter:
         if isinstance(target, str | os.PathLike):
             path = Path(target)
             if mode == "durable":
-                self._fd = _open_live(path, overwrite)
+                fsio.check_output(path, overwrite=True)  # a folder, not a directory
+                try:
+                    self._fd = fsio.open_live(path, overwrite=overwrite)
+                except OSError as exc:
+                    raise fsio.output_error(path, exc) from None
                 stream = cast(IO[bytes], io.FileIO(self._fd, "wb", closefd=False))
             else:
                 self._atomic = fsio.AtomicFile(path, overwrite=overwrite, inputs=inputs)
@@ -176,8 +159,9 @@ class RecordingWriter:
                     stream.flush()
                     self._sync()
         except OSError as exc:
+            error = self._write_error(exc)
             self._release()
-            raise fsio.output_error(self.name, exc) from None
+            raise error from None
         except BaseException:
             self._release()
             raise
@@ -190,6 +174,13 @@ class RecordingWriter:
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
+
+    def _write_error(self, exc: OSError) -> Exception:
+        """What a failed write raises: one line naming the file for a path this writer
+        opened; the OSError itself for a caller's stream (the caller words it)."""
+        if self._atomic is None and self._fd < 0:
+            return exc
+        return fsio.output_error(self.name, exc)
 
     def _sync(self) -> None:
         if self._fsync:
@@ -281,7 +272,7 @@ class RecordingWriter:
                         try:
                             sink.end_chunk()
                         except OSError as exc:
-                            raise fsio.output_error(self.name, exc) from None
+                            raise self._write_error(exc) from None
                     return
         self._write(event, log_time_ns)
 
@@ -294,7 +285,7 @@ class RecordingWriter:
         try:
             self._append(prepared)
         except OSError as exc:
-            raise fsio.output_error(self.name, exc) from None
+            raise self._write_error(exc) from None
 
     def _append(self, prepared: _Prepared) -> None:
         """A checked message into the bulk chunk being built."""
@@ -329,7 +320,7 @@ class RecordingWriter:
                     for one in prepared:
                         self._append(one)
                 except OSError as exc:
-                    raise fsio.output_error(self.name, exc) from None
+                    raise self._write_error(exc) from None
                 return
             self._live_group(prepared)
 
@@ -354,7 +345,7 @@ class RecordingWriter:
             sink.restore(saved)
             self._kinds = kinds
             self._cut_back(saved.pos)
-            raise fsio.output_error(self.name, exc) from None
+            raise self._write_error(exc) from None
         self._last_seq = prepared[-1][3]
         self.messages_written += len(prepared)
 
@@ -363,6 +354,8 @@ class RecordingWriter:
         with contextlib.suppress(OSError, AttributeError, io.UnsupportedOperation):
             if self._fd >= 0:
                 os.ftruncate(self._fd, pos)
+            else:
+                self._stream.truncate(pos)
             self._stream.seek(pos)
 
     # ---- closing
@@ -388,7 +381,7 @@ class RecordingWriter:
             except OSError as exc:
                 if self.mode == "durable":
                     self._cut_back(end)  # unfinished, but every group is there
-                raise fsio.output_error(self.name, exc) from None
+                raise self._write_error(exc) from None
             finally:
                 self._release()
 
