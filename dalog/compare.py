@@ -16,7 +16,7 @@ from dalog.errors import DalogError, FileFormatError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
 from dalog.protocol import kept_rewards
-from dalog.reduce import derive_groups
+from dalog.reduce import Divergence, derive_groups
 
 
 def start_of(events: Sequence[ev.Event], where: str) -> ev.SessionStart:
@@ -189,6 +189,30 @@ def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = 
         splits_a=_splits(a), splits_b=_splits(b), final=compare_final(a, b))
 
 
+class DivergenceCounts:
+    """Takes the divergences of a re-reduction (as :class:`dalog.reduce.Tally` appends
+    them) and keeps only what a replay's summary says of them (as
+    :class:`dalog.reduce.DivergenceReport` computes it), in constant memory."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first_turn: int | None = None
+        self._blocks: dict[str, int] = {}
+
+    def append(self, divergence: Divergence) -> None:
+        self.count += 1
+        if self.first_turn is None:
+            self.first_turn = divergence.turn
+        for b in divergence.blocks:
+            self._blocks[b] = self._blocks.get(b, 0) + 1
+
+    def __iter__(self) -> Iterator[Divergence]:
+        return iter(())
+
+    def by_block(self) -> dict[str, int]:
+        return dict(self._blocks)
+
+
 class VerifyResult(msgspec.Struct, frozen=True):
     file: str
     ok: bool
@@ -228,6 +252,7 @@ def verify_events(events: Iterable[ev.Event], *, name: str,
     start = start_of([first] if first is not None else [], name)
     groups, tally = derive_groups(itertools.chain([start], stream),
                                   forced="replay" in start.metadata)
+    tally.divergences = DivergenceCounts()  # type: ignore[assignment]  # (not kept)
     mismatch: Mismatch | None = None
     missing: ev.Event | None = None  # the first recomputed event the recording lacks
     i = 0

@@ -51,6 +51,7 @@ from dalog import events as ev
 from dalog import fsio
 from dalog.compare import (
     DiffResult,
+    DivergenceCounts,
     Mismatch,
     VerifyResult,
     compare_final,
@@ -67,7 +68,7 @@ from dalog.errors import DalogError, ParameterError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
 from dalog.protocol import kept_rewards
-from dalog.reduce import Divergence, DivergenceReport, derive_groups
+from dalog.reduce import DivergenceReport, derive_groups
 
 if TYPE_CHECKING:
     from dalog.mcap import RawMessage
@@ -208,7 +209,7 @@ class Replay:
             seed=self._seed, forced=True)
         # The summary needs only how many, the first and how many per block: counted as
         # they come instead of kept (a million-turn replay diverges ~200,000 times).
-        counts = tally.divergences = _DivergenceCounts()  # type: ignore[assignment]
+        counts = tally.divergences = DivergenceCounts()  # type: ignore[assignment]
         rewards = 0
         splits_new: list[tuple[int, str, str]] = []
         last_new: dict[str, ev.QSnapshot] = {}
@@ -318,30 +319,6 @@ class _Divergences(Protocol):
     @property
     def first_turn(self) -> int | None: ...
     def by_block(self) -> dict[str, int]: ...
-
-
-class _DivergenceCounts:
-    """Takes the divergences of a re-reduction (as :class:`dalog.reduce.Tally` appends
-    them) and keeps only what a replay's summary says of them (as
-    :class:`dalog.reduce.DivergenceReport` computes it), in constant memory."""
-
-    def __init__(self) -> None:
-        self.count = 0
-        self.first_turn: int | None = None
-        self._blocks: dict[str, int] = {}
-
-    def append(self, divergence: Divergence) -> None:
-        self.count += 1
-        if self.first_turn is None:
-            self.first_turn = divergence.turn
-        for b in divergence.blocks:
-            self._blocks[b] = self._blocks.get(b, 0) + 1
-
-    def __iter__(self) -> Iterator[Divergence]:
-        return iter(())
-
-    def by_block(self) -> dict[str, int]:
-        return dict(self._blocks)
 
 
 def _summary(source: str, learner: str, turns: int, changed: dict[str, dict[str, Any]],
