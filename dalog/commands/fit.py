@@ -32,8 +32,8 @@ def fit(
 ) -> None:
     """Grid-search unreported parameters on half of the participants; score the other half.
 
-    Example: [bold]dalog fit -e 1 --grid recall_threshold=0.1:0.7:25 --grid
-    memory_update=always,memorize_only --grid q_init=-0.5:0.5:21[/bold]
+    Example: [bold]dalog fit -e 1 --grid recall_threshold=0.1:0.7:13 --grid
+    memory_update=always,memorize_only --seeds 20[/bold]
 
     Chooses by the score of the odd-numbered participants (fit half) and reports the
     even-numbered (held-out) half beside it, with a sensitivity table. alpha and tau may

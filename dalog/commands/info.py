@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
 def info(files: FilesArg) -> None:
     """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
 
-    Example: [bold]dalog info recordings/stepwise-tightening.mcap[/bold]
+    Example: [bold]dalog info recordings/tightening-stepwise.mcap[/bold]
     """
     from dalog.recording import summarize_file
     from dalog.render import print_info

@@ -1,0 +1,190 @@
+"""Every example a user is shown runs as written, on the recordings.
+
+Protects (issue 14.6): each example of every command's ``--help`` (the ``[bold]dalog
+...[/bold]`` spans of its help text), every ``dalog`` line of the README's shell blocks,
+the README's line-protocol transcript (replayed: dalog prints exactly its replies) and the
+README's Python API block. Each runs as a real subprocess in a fresh folder holding a copy
+of ``recordings/`` and nothing else but what an earlier example of the same source wrote
+(the record example makes ``S13.mcap``, replay makes ``S13-a02.mcap``, ...), plus
+``crashed.mcap``: a live session killed with SIGKILL mid-way, for the recover examples.
+
+How an example is fed: ``dalog record`` at the terminal gets a few scripted key presses
+(:data:`TERMINAL_KEYS`), ``dalog record --jsonl`` a few protocol turns
+(:data:`JSONL_TURNS`); in a pipeline (``robot-bridge | dalog record --jsonl ... |
+robot-actuators``) only the ``dalog`` part runs, with that input. ``make`` lines are the
+Makefile's targets, which CI runs on their own (``make test``) or which have their own
+tests (``tests/test_analysis_scripts.py``). An example passes when it exits 0 with no
+``dalog: error`` and no traceback on stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+import typer.main
+
+from dalog.cli import app
+from dalog.commands import VERBS
+
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "CI": "1", "COLUMNS": "200", "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}"}
+
+#: Key presses for the terminal recorder: two turns (the second one's reward undone and
+#: given again), then quit.
+TERMINAL_KEYS = "a\nringo da yo\n+\nb\nbanana desu ka\n-\nu\n+\nq\n"
+
+#: Two turns of the line protocol, then ``end``.
+JSONL_TURNS = "".join(json.dumps(line) + "\n" for line in [
+    {"type": "perception", "object": "apple"},
+    {"type": "utterance", "text": "ringo da yo"},
+    {"type": "reward", "value": 1},
+    {"type": "perception", "object": "banana"},
+    {"type": "utterance", "text": "banana desu ka"},
+    {"type": "reward", "value": -1},
+    {"type": "end"},
+])
+
+EXAMPLE = re.compile(r"\[bold\](dalog\s.*?)\[/bold\]", re.S)
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
+
+
+def help_examples() -> list[tuple[str, str]]:
+    """(verb, example) for every example of every command's help text, in VERBS order."""
+    group = typer.main.get_command(app)
+    commands = group.commands  # type: ignore[attr-defined]
+    out = []
+    for verb in VERBS:
+        text = commands[verb].help or ""
+        out += [(verb, " ".join(m.group(1).split())) for m in EXAMPLE.finditer(text)]
+    return out
+
+
+def readme_blocks(language: str) -> list[str]:
+    return [m.group(2) for m in FENCE.finditer(README.read_text(encoding="utf-8"))
+            if m.group(1) == language]
+
+
+def readme_shell_lines() -> list[str]:
+    """Every command line of the README's ``sh`` blocks, comments removed."""
+    lines = []
+    for block in readme_blocks("sh"):
+        for line in block.splitlines():
+            line = re.sub(r"\s+#\s.*$", "", line).strip()
+            if line and not line.startswith("#"):
+                lines.append(line)
+    return lines
+
+
+def _sandbox(folder: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copytree(ROOT / "recordings", folder / "recordings",
+                    ignore=shutil.ignore_patterns("*.py", "*.md"))
+    _crashed(folder / "crashed.mcap")
+    return folder
+
+
+def _crashed(path: Path) -> None:
+    """A live recording of a few turns whose process was killed with SIGKILL."""
+    proc = subprocess.Popen([sys.executable, "-m", "dalog", "record", "--jsonl", "-o",
+                             str(path), "-p", "K1", "--seed", "3"], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=ENV)
+    assert proc.stdin is not None and proc.stdout is not None
+    assert json.loads(proc.stdout.readline())["type"] == "ready"
+    for _ in range(3):
+        proc.stdin.write(b'{"type":"perception","object":"apple"}\n'
+                         b'{"type":"utterance","text":"ringo desu ka"}\n')
+        proc.stdin.flush()
+        assert json.loads(proc.stdout.readline())["type"] == "decision"
+        proc.stdin.write(b'{"type":"reward","value":1}\n')
+        proc.stdin.flush()
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+
+
+def _feed(command: str) -> tuple[str, str]:
+    """The command to run (the ``dalog`` part of a pipeline) and what it reads."""
+    if "|" in command:
+        command = next(part.strip() for part in command.split("|")
+                       if part.strip().startswith("dalog "))
+    if command.startswith("dalog record"):
+        return command, JSONL_TURNS if "--jsonl" in command else TERMINAL_KEYS
+    return command, ""
+
+
+def _run(command: str, cwd: Path) -> None:
+    command, stdin = _feed(command)
+    proc = subprocess.run(["bash", "-c", command], cwd=cwd, input=stdin, text=True,
+                          capture_output=True, env=ENV, timeout=300)
+    problem = ("Traceback" in proc.stderr or "dalog: error" in proc.stderr
+               or proc.returncode != 0)
+    assert not problem, (f"example failed (exit {proc.returncode}): {command}\n"
+                         f"{proc.stderr[-2000:]}")
+
+
+def test_every_command_shows_at_least_one_runnable_example() -> None:
+    verbs = {verb for verb, _ in help_examples()}
+    assert verbs == set(VERBS), f"no [bold]dalog ...[/bold] example: {set(VERBS) - verbs}"
+
+
+def test_every_help_example_runs_as_written(tmp_path: Path) -> None:
+    folder = _sandbox(tmp_path / "help")
+    for _verb, example in help_examples():
+        _run(example, folder)
+
+
+def test_every_readme_command_runs_as_written(tmp_path: Path) -> None:
+    folder = _sandbox(tmp_path / "readme")
+    lines = readme_shell_lines()
+    assert len(lines) >= 20  # the parser found the tour, not nothing
+    for line in lines:
+        if line.startswith("make "):
+            continue
+        _run(line, folder)
+
+
+def _is_input(line: str) -> bool:
+    # The transcript's convention: the robot writes JSON as Python's json.dumps does
+    # ('": "'), dalog replies compactly ('":"')
+    return line.startswith('{"type": ')
+
+
+def test_readme_line_protocol_transcript_is_what_dalog_prints(tmp_path: Path) -> None:
+    (block,) = [b for b in readme_blocks("text") if b.startswith("$ dalog record --jsonl")]
+    first, *rest = block.splitlines()
+    lines = [re.sub(r"\s+(->|<-) std(in|out)$", "", line).strip() for line in rest]
+    inputs = [line for line in lines if _is_input(line)]
+    expected = [json.loads(line) for line in lines if line and not _is_input(line)]
+    assert len(inputs) >= 5 and len(expected) >= 5
+    proc = subprocess.run(["bash", "-c", first.removeprefix("$ ")], cwd=tmp_path,
+                          input="\n".join(inputs) + "\n", text=True, capture_output=True,
+                          env=ENV, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    got = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert got == expected
+
+
+def test_readme_python_api_block_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (block,) = [b for b in readme_blocks("python") if "dalog.Session" in b]
+    monkeypatch.chdir(tmp_path)
+    acted: list[tuple[str, str]] = []
+    robot = SimpleNamespace(act=lambda motion, speech: acted.append((motion, speech)))
+    exec(compile(block, "README.md", "exec"), {"robot": robot})  # noqa: S102
+    assert len(acted) == 1
+    from dalog.mcap import read_events
+    from dalog.replay import verify_file
+
+    assert any(type(e).__name__ == "Undo" for e in read_events(tmp_path / "S13.mcap"))
+    assert verify_file(tmp_path / "S13.mcap").ok
