@@ -1,7 +1,7 @@
 """Shared plumbing of the analysis scripts: arguments, loading recordings, writing output.
 
 Not a script. Every script reads a folder of recordings (``*.mcap``, default
-``recordings/``) through :func:`dalog.commands.table.read_tables` and prints markdown, or
+``recordings/``) through :func:`dalog.load` and prints markdown, or
 writes it with ``-o FILE``.
 """
 
@@ -40,9 +40,9 @@ def recordings(folder: Path) -> list[Path]:
 
 def load(folder: Path) -> dict[str, pl.DataFrame]:
     """The export tables of every recording in ``folder``."""
-    from dalog.commands.table import read_tables
+    import dalog
 
-    return read_tables(recordings(folder))
+    return {name: lf.collect() for name, lf in dalog.load(recordings(folder)).items()}
 
 
 def emit(text: str, out: Path | None) -> None:

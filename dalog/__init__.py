@@ -1,7 +1,8 @@
 """dalog: experiment logger and analyser for robots learning dialogue acts from people.
 
-``dalog.Session`` records a live session (see :mod:`dalog.session`); it is imported
-lazily so that ``import dalog`` stays light.
+``dalog.Session`` records a live session (see :mod:`dalog.session`); ``dalog.load`` gives
+the tables of many sessions as polars LazyFrames (see :mod:`dalog.data`). Both are
+imported lazily so that ``import dalog`` stays light.
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ except PackageNotFoundError:  # running from a source tree that was never instal
     __version__ = "0.0.0+unknown"
 
 if TYPE_CHECKING:
+    from dalog.data import load
     from dalog.session import Session
 
-__all__ = ["Session", "__version__"]
+__all__ = ["Session", "__version__", "load"]
 
 
 def __getattr__(name: str) -> Any:
@@ -25,4 +27,8 @@ def __getattr__(name: str) -> Any:
         from dalog.session import Session
 
         return Session
+    if name == "load":
+        from dalog.data import load
+
+        return load
     raise AttributeError(f"module 'dalog' has no attribute {name!r}")

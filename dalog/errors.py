@@ -43,6 +43,14 @@ class OutputExistsError(DalogError):
     """Refusing to overwrite an existing file (or the input itself)."""
 
 
+class DatasetError(DalogError):
+    """A folder is not a dalog dataset, or a recording conflicts with what one holds."""
+
+
+class ClusterError(DalogError):
+    """A Dask cluster cannot be reached or failed (``--cluster``)."""
+
+
 class VerificationError(DalogError):
     """A recording's derived events differ from a re-reduction."""
 

@@ -1,31 +1,39 @@
-"""Event streams as polars tables, one per event kind (pure transforms, then writers).
+"""Event streams as polars tables with one fixed schema per event kind (pure), and writers.
 
-Decisions (written down here, relied on by ``dalog.analysis``):
+Decisions (written down here and in ``docs/DATA.md``, relied on by ``dalog.analysis``,
+``dalog.dataset`` and ``dalog.load``):
 
-* One table per event kind (``session_start``, ``perception``, ``utterance``,
-  ``decision``, ``reward``, ``q_snapshot``, ``state_split``, ``policy_change``,
-  ``correction``, ``session_end``), named by the event tag.
-* Nested fields are flattened to columns joined by ``.``:
-  ``blocks.motion.probabilities.nod``, ``states.ka.nod.p``, ``world.objects``. Columns
-  that only some rows have (a split state, another learner's block) are null elsewhere,
-  so tables of many sessions concatenate (``how="diagonal"``).
-* Every row carries ``file`` (the recording's file name), ``participant``, ``learner``,
-  ``seq``, ``turn`` and ``log_time_ns``.
-* Besides the wide ``q_snapshot`` table there is a tidy ``q_values`` table: one row per
-  (snapshot, block, state, action) with ``q`` and ``p``, the form analysis wants.
-* Lists (``world.objects``, ``children``) stay list columns in parquet and ndjson and are
-  joined with ``|`` in csv, which has no lists.
+* One table per event kind (``session_start``, ``perception``, ``utterance``, ``reward``,
+  ``correction``, ``undo``, ``session_end``, ``decision``, ``q_snapshot``,
+  ``state_split``, ``policy_change``), named by the event tag, plus ``sessions`` (one row
+  per recording: who, learner, parameters, file, hash, answered turns) and the tidy
+  ``q_values`` (one row per snapshot, state and action), derived from ``q_snapshot``.
+* Every table has **the same columns whatever the learner, the world or the splits**
+  (:data:`SCHEMAS`): typed, never of dtype Null, so tables of any sessions concatenate
+  vertically. Every event table starts with ``file`` (the recording's name: the session's
+  key), ``participant``, ``learner``, ``seq``, ``turn`` and ``log_time`` (the MCAP log
+  time, a UTC timestamp in ns).
+* Fields with fixed names are columns (nested structs joined by ``.``: ``world.objects``);
+  maps keyed by names that vary are lists of structs with the key as a field:
+  ``decision.blocks`` is ``[{block, state, action, draw, probabilities: [{action, p}]}]``,
+  ``q_snapshot.states`` is ``[{state, action, q, p}]`` (one element per state and
+  action). The free-form ``params`` and ``metadata`` of a session start are JSON strings
+  (``pl.col("params").str.json_decode()``).
+* csv, which has no lists, gets lists of names joined with ``|`` and lists of structs as
+  JSON; parquet and ndjson keep them as they are.
 """
 
 from __future__ import annotations
 
+import os
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Final, Literal, NamedTuple
 
 import msgspec
 import polars as pl
+import pyarrow as pa
 
 from dalog import events as ev
 from dalog.errors import DalogError, OutputExistsError
@@ -33,100 +41,358 @@ from dalog.errors import DalogError, OutputExistsError
 Format = Literal["parquet", "csv", "ndjson"]
 FORMATS: tuple[Format, ...] = ("parquet", "csv", "ndjson")
 
-TABLE_NAMES: tuple[str, ...] = (*(ev.kind_of(t) for t in ev.EVENT_TYPES), "q_values")
+STR: Final = pl.String()
+INT: Final = pl.Int64()
+FLOAT: Final = pl.Float64()
+BOOL: Final = pl.Boolean()
+TIME: Final = pl.Datetime("ns", "UTC")
+NAMES: Final = pl.List(pl.String())
+
+#: The first columns of every event table.
+COMMON: Final[dict[str, pl.DataType]] = {
+    "file": STR, "participant": STR, "learner": STR, "seq": INT, "turn": INT, "log_time": TIME}
+
+_PROBABILITIES: Final = pl.List(pl.Struct({"action": STR, "p": FLOAT}))
+_BLOCKS: Final = pl.List(pl.Struct({"block": STR, "state": STR, "action": STR, "draw": FLOAT,
+                                    "probabilities": _PROBABILITIES}))
+_STATES: Final = pl.List(pl.Struct({"state": STR, "action": STR, "q": FLOAT, "p": FLOAT}))
+
+#: The columns after :data:`COMMON` of each event kind, in the event's field order.
+_EVENT_COLUMNS: Final[dict[str, dict[str, pl.DataType]]] = {
+    "session_start": {
+        "seed": INT, "rng": STR, "experiment": STR, "operator": STR, "lexicon": STR,
+        "dalog_version": STR, "schema_version": INT, "world.name": STR, "world.objects": NAMES,
+        "world.words": NAMES, "world.particles": NAMES,
+        "world.true_pairs": pl.List(pl.Struct({"object": STR, "word": STR})),
+        "params": STR, "metadata": STR},
+    "perception": {"object": STR, "source": STR, "confidence": FLOAT},
+    "utterance": {"text": STR, "word": STR, "particle": STR, "label": STR},
+    "reward": {"value": INT, "judged_turn": INT, "latency_s": FLOAT},
+    "correction": {"target": STR, "object": STR, "text": STR, "word": STR, "particle": STR,
+                   "label": STR, "reason": STR},
+    "undo": {"undone_seq": INT, "target": STR, "reason": STR},
+    "session_end": {"reason": STR, "turns": INT},
+    "decision": {"object": STR, "word": STR, "particle": STR, "blocks": _BLOCKS, "motion": STR,
+                 "speech": STR, "belief": STR, "recall_probability": FLOAT, "verified": BOOL,
+                 "attempt": INT},
+    "q_snapshot": {"block": STR, "states": _STATES},
+    "state_split": {"block": STR, "parent": STR, "children": NAMES, "action": STR,
+                    "probability": FLOAT},
+    "policy_change": {"policy": STR, "old": STR, "new": STR, "reason": STR},
+}
+
+#: One row per recording (the dataset's sessions index).
+SESSIONS: Final[dict[str, pl.DataType]] = {
+    "file": STR, "participant": STR, "learner": STR, "path": STR, "sha256": STR, "bytes": INT,
+    "finished": BOOL, "seed": INT, "rng": STR, "experiment": STR, "operator": STR, "world": STR,
+    "dalog_version": STR, "schema_version": INT, "params": STR, "simulated": BOOL, "teacher": STR,
+    "start_time": TIME, "end_time": TIME, "end_reason": STR, "turns": INT, "events": INT}
+
+#: The tidy Q table: one row per snapshot, state and action.
+Q_VALUES: Final[dict[str, pl.DataType]] = {
+    **COMMON, "block": STR, "state": STR, "action": STR, "q": FLOAT, "p": FLOAT}
+
+EVENT_KINDS: Final[tuple[str, ...]] = tuple(ev.kind_of(t) for t in ev.EVENT_TYPES)
+
+#: The fixed schema of every table: event kinds, ``sessions`` and ``q_values``.
+SCHEMAS: Final[dict[str, pl.Schema]] = {
+    **{k: pl.Schema({**COMMON, **_EVENT_COLUMNS[k]}) for k in EVENT_KINDS},
+    "sessions": pl.Schema(SESSIONS), "q_values": pl.Schema(Q_VALUES)}
+
+TABLE_NAMES: Final[tuple[str, ...]] = (*EVENT_KINDS, "sessions", "q_values")
 
 
-def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
-    if isinstance(value, dict):
-        for k, v in value.items():
-            _flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
-    else:
-        out[prefix] = value
+class FileInfo(NamedTuple):
+    """Where a recording's events came from (the sessions index columns of a file)."""
+
+    path: str
+    sha256: str
+    bytes: int
+    finished: bool
 
 
-def flatten_event(event: ev.Event) -> dict[str, Any]:
-    """One event as a flat row: nested maps become dotted column names."""
-    row: dict[str, Any] = {}
-    _flatten("", msgspec.to_builtins(event), row)
-    row.pop("kind", None)
-    return row
+# --------------------------------------------------------------------------- building
+
+_json = msgspec.json.Encoder(order="sorted")
 
 
-def tables(
-    messages: Iterable[tuple[ev.Event, int]], *, file: str
-) -> dict[str, pl.DataFrame]:
-    """Tables of one recording (events with their log times), keyed by event kind.
+def _start_row(e: ev.SessionStart) -> tuple[Any, ...]:
+    w = e.world
+    return (e.seed, e.rng, e.experiment, e.operator, e.lexicon, e.dalog_version,
+            e.schema_version, w.name, list(w.objects), list(w.words), list(w.particles),
+            [{"object": p.object, "word": p.word} for p in w.true_pairs],
+            _json.encode(e.params).decode(), _json.encode(e.metadata).decode())
 
-    Kinds with no events are absent. ``participant`` and ``learner`` come from the
-    session start (empty strings when the stream has none).
+
+class _Lists:
+    """A column of lists of structs, built flat: the fields' values and the offsets."""
+
+    def __init__(self, *fields: str) -> None:
+        self.fields = fields
+        self.values: tuple[list[Any], ...] = tuple([] for _ in fields)
+        self.offsets = [0]
+
+    def close(self) -> None:
+        """End the current list."""
+        self.offsets.append(len(self.values[0]))
+
+    def array(self, dtype: pl.DataType, inner: pa.Array | None = None) -> pa.Array:
+        """The column as arrow (``inner``: the last field as an arrow array, nested)."""
+        struct = dtype.inner  # type: ignore[attr-defined]
+        arrays = [pa.array(v, type=pa.string() if dt == STR else pa.float64())
+                  for v, dt in zip(self.values, (f.dtype for f in struct.fields),
+                                   strict=False)]
+        if inner is not None:
+            arrays.append(inner)
+        items = pa.StructArray.from_arrays(arrays, names=[f.name for f in struct.fields])
+        return pa.ListArray.from_arrays(pa.array(self.offsets, type=pa.int32()), items)
+
+
+class _Builder:
+    """The rows of one recording, kind by kind (scalar fields as row tuples; the maps of
+    decisions and snapshots flat, see :class:`_Lists`)."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[tuple[Any, ...]]] = defaultdict(list)
+        self.blocks = _Lists("block", "state", "action", "draw")
+        self.probabilities = _Lists("action", "p")
+        self.states = _Lists("state", "action", "q", "p")
+
+    def add(self, e: ev.Event, log_time: int) -> None:
+        cls = type(e)
+        head = (e.seq, e.turn, log_time)
+        if cls is ev.QSnapshot:
+            st = self.states.values
+            for s, acts in e.states.items():  # type: ignore[attr-defined]
+                for a, av in acts.items():
+                    st[0].append(s)
+                    st[1].append(a)
+                    st[2].append(av.q)
+                    st[3].append(av.p)
+            self.states.close()
+            self.rows["q_snapshot"].append((*head, e.block))  # type: ignore[attr-defined]
+        elif cls is ev.Decision:
+            bl, pr = self.blocks.values, self.probabilities.values
+            for b, c in e.blocks.items():  # type: ignore[attr-defined]
+                bl[0].append(b)
+                bl[1].append(c.state)
+                bl[2].append(c.action)
+                bl[3].append(c.draw)
+                pr[0].extend(c.probabilities)
+                pr[1].extend(c.probabilities.values())
+                self.probabilities.close()
+            self.blocks.close()
+            t = msgspec.structs.astuple(e)  # blocks (4th) is nested
+            self.rows["decision"].append((*head, *t[:3], *t[4:-2]))
+        elif cls is ev.SessionStart:
+            self.rows["session_start"].append((*head, *_start_row(e)))  # type: ignore[arg-type]
+        else:
+            # Scalar kinds: the struct's own fields in order (seq and turn, the last two,
+            # are common columns); tuples (children) become lists.
+            self.rows[ev.kind_of(cls)].append(
+                (*head, *(list(v) if type(v) is tuple else v
+                          for v in msgspec.structs.astuple(e)[:-2])))
+
+    def frame(self, kind: str, file: str, participant: str, learner: str) -> pl.DataFrame:
+        rows = self.rows.get(kind, [])
+        cols = {"seq": INT, "turn": INT, "log_time": INT, **_EVENT_COLUMNS[kind]}
+        nested: dict[str, pa.Array] = {}
+        if kind == "q_snapshot":
+            nested["states"] = self.states.array(_STATES)
+        elif kind == "decision":
+            nested["blocks"] = self.blocks.array(
+                _BLOCKS, self.probabilities.array(_PROBABILITIES))
+        names = [c for c in cols if c not in nested]
+        data = {c: pl.Series(c, v, dtype=cols[c]) for c, v in
+                zip(names, zip(*rows, strict=True) if rows else ([] for _ in names),
+                    strict=True)}
+        data |= {c: pl.Series(c, pl.from_arrow(a)).cast(cols[c]) for c, a in nested.items()}
+        df = pl.DataFrame(data)
+        return df.select(pl.lit(file, STR).alias("file"),
+                         pl.lit(participant, STR).alias("participant"),
+                         pl.lit(learner, STR).alias("learner"), "seq", "turn",
+                         pl.col("log_time").cast(TIME), *_EVENT_COLUMNS[kind])
+
+
+def tables(messages: Iterable[tuple[ev.Event, int]], *, file: str,
+           source: FileInfo | None = None) -> dict[str, pl.DataFrame]:
+    """Every table of one recording (events with their log times), keyed by name.
+
+    All of :data:`TABLE_NAMES` are present, with their fixed schema (kinds without
+    events have no rows). ``participant`` and ``learner`` come from the session start
+    (empty strings when the stream has none); ``source`` fills the file columns of
+    ``sessions`` (null without it).
     """
-    participant, learner = "", ""
-    rows: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    q_rows: list[dict[str, Any]] = []
-    for event, log_time_ns in messages:
-        if isinstance(event, ev.SessionStart):
-            participant, learner = event.participant, event.learner
-        base = {"file": file, "participant": participant, "learner": learner,
-                "log_time_ns": log_time_ns}
-        row = base | flatten_event(event)
-        rows[ev.kind_of(type(event))].append(row)
-        if isinstance(event, ev.QSnapshot):
-            for state, actions in event.states.items():
-                for action, av in actions.items():
-                    q_rows.append(base | {"seq": event.seq, "turn": event.turn,
-                                          "block": event.block, "state": state,
-                                          "action": action, "q": av.q, "p": av.p})
-    out = {kind: pl.DataFrame(r, infer_schema_length=None) for kind, r in rows.items()}
-    if q_rows:
-        out["q_values"] = pl.DataFrame(q_rows)
+    start: ev.SessionStart | None = None
+    end: tuple[ev.SessionEnd, int] | None = None
+    first_time: int | None = None
+    build = _Builder()
+    rewards: list[int] = []
+    undone: set[int] = set()
+    events = 0
+    for event, log_time in messages:
+        events += 1
+        build.add(event, log_time)
+        cls = type(event)
+        if cls is ev.Reward:
+            rewards.append(event.seq)
+        elif cls is ev.Undo:
+            undone.add(event.undone_seq)  # type: ignore[attr-defined]
+        elif cls is ev.SessionStart and start is None:
+            start = event  # type: ignore[assignment]
+            first_time = log_time
+        elif cls is ev.SessionEnd:
+            end = (event, log_time)  # type: ignore[assignment]
+    participant = start.participant if start else ""
+    learner = start.learner if start else ""
+    out = {kind: build.frame(kind, file, participant, learner) for kind in EVENT_KINDS}
+    out["sessions"] = _session_row(file, start, first_time, end, source,
+                                   turns=sum(s not in undone for s in rewards),
+                                   events=events)
+    out["q_values"] = q_values(out["q_snapshot"].lazy()).collect()
     return out
 
 
+def _session_row(file: str, start: ev.SessionStart | None, start_time: int | None,
+                 end: tuple[ev.SessionEnd, int] | None, source: FileInfo | None, *,
+                 turns: int, events: int) -> pl.DataFrame:
+    meta = start.metadata if start else {}
+    row: dict[str, Any] = {
+        "file": file, "participant": start.participant if start else "",
+        "learner": start.learner if start else "", "turns": turns, "events": events,
+        "start_time": start_time, "end_time": end[1] if end else None,
+        "end_reason": end[0].reason if end else None,
+        "simulated": bool(meta.get("simulated", False)),
+        "teacher": str(meta["teacher"]) if "teacher" in meta else None}
+    if start is not None:
+        row |= {"seed": start.seed, "rng": start.rng, "experiment": start.experiment,
+                "operator": start.operator, "world": start.world.name,
+                "dalog_version": start.dalog_version, "schema_version": start.schema_version,
+                "params": _json.encode(start.params).decode()}
+    if source is not None:
+        row |= source._asdict()
+    schema = {**SESSIONS, "start_time": INT, "end_time": INT}
+    df = pl.DataFrame([row], schema=schema)
+    return df.with_columns(pl.col("start_time", "end_time").cast(TIME)).match_to_schema(
+        pl.Schema(SESSIONS))
+
+
+def q_values(q_snapshot: pl.LazyFrame) -> pl.LazyFrame:
+    """The tidy Q table of ``q_snapshot`` rows: one per snapshot, state and action."""
+    return (q_snapshot.select(*COMMON, "block", "states").explode("states")
+            .drop_nulls("states").unnest("states"))
+
+
 def concat_tables(per_file: Iterable[Mapping[str, pl.DataFrame]]) -> dict[str, pl.DataFrame]:
-    """Concatenate the tables of many recordings kind by kind (columns unioned)."""
+    """Concatenate the tables of many recordings name by name (same schemas)."""
     grouped: dict[str, list[pl.DataFrame]] = defaultdict(list)
     for t in per_file:
         for kind, df in t.items():
             grouped[kind].append(df)
-    return {kind: pl.concat(dfs, how="diagonal_relaxed") for kind, dfs in grouped.items()}
+    return {kind: pl.concat(dfs, how="vertical") for kind, dfs in grouped.items()}
 
 
-def _for_csv(df: pl.DataFrame) -> pl.DataFrame:
-    list_cols = [c for c, t in df.schema.items() if isinstance(t, pl.List)]
-    if not list_cols:
-        return df
-    return df.with_columns(
-        pl.col(c).cast(pl.List(pl.String)).list.join("|") for c in list_cols
-    )
+# --------------------------------------------------------------------------- writing
 
 
-def write_tables(
-    tabs: Mapping[str, pl.DataFrame], out_dir: str | Path, fmt: Format, *, overwrite: bool = False
-) -> list[Path]:
-    """Write each table to ``out_dir/<kind>.<fmt>``; refuses to overwrite unless asked.
+def _json_column(name: str) -> pl.Expr:
+    prefix = f'{{"{name}":'
+    return (pl.struct(pl.col(name)).struct.json_encode().str.strip_prefix(prefix)
+            .str.strip_suffix("}").alias(name))
 
-    Every target is checked before anything is written, so a refusal writes nothing.
-    """
-    if fmt not in FORMATS:
-        raise DalogError(f"unknown export format '{fmt}' (choose from {', '.join(FORMATS)})")
+
+def for_csv(schema: pl.Schema) -> list[pl.Expr]:
+    """The columns of ``schema`` for csv: lists of names joined by ``|``, lists of structs
+    as JSON."""
+    out = []
+    for c, t in schema.items():
+        if isinstance(t, pl.List) and isinstance(t.inner, pl.Struct):
+            out.append(_json_column(c))
+        elif isinstance(t, pl.List):
+            out.append(pl.col(c).list.join("|"))
+        else:
+            out.append(pl.col(c))
+    return out
+
+
+def write_frame(df: pl.DataFrame | pl.LazyFrame, path: Path, fmt: Format) -> None:
+    """Write one table in ``fmt`` (a lazy one streams from its source to the file)."""
+    lf = df.lazy()
+    if fmt == "parquet":
+        lf.sink_parquet(path)
+    elif fmt == "csv":
+        lf.select(for_csv(lf.collect_schema())).sink_csv(path)
+    else:
+        lf.sink_ndjson(path)
+
+
+def targets(names: Iterable[str], out_dir: str | Path, fmt: str, *, overwrite: bool = False
+            ) -> dict[str, Path]:
+    """``out_dir/<name>.<fmt>`` of each table, checked: refuses (one line) an existing
+    one unless ``overwrite``, and an ``out_dir`` that is not a folder."""
+    check_format(fmt)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a directory")
-    targets = {kind: out / f"{kind}.{fmt}" for kind in tabs}
+    paths = {name: out / f"{name}.{fmt}" for name in names}
     if not overwrite:
-        existing = [str(p) for p in targets.values() if p.exists()]
+        existing = [str(p) for p in paths.values() if p.exists()]
         if existing:
             raise OutputExistsError(
                 f"{existing[0]}: already exists (use --force to overwrite)")
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for kind, df in tabs.items():
-        path = targets[kind]
-        if fmt == "parquet":
-            df.write_parquet(path)
-        elif fmt == "csv":
-            _for_csv(df).write_csv(path)
-        else:
-            df.write_ndjson(path)
-        written.append(path)
-    return written
+    return paths
+
+
+def write_tables(tabs: Mapping[str, pl.DataFrame | pl.LazyFrame], out_dir: str | Path,
+                 fmt: Format, *, overwrite: bool = False) -> list[Path]:
+    """Write each table to ``out_dir/<name>.<fmt>``; refuses to overwrite unless asked.
+
+    Every target is checked before anything is written, so a refusal writes nothing; each
+    file is written under a temporary name and renamed when complete.
+    """
+    paths = targets(tabs, out_dir, fmt, overwrite=overwrite)
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    for name, df in tabs.items():
+        tmp = paths[name].with_name(f".{paths[name].name}.tmp")
+        try:
+            write_frame(df, tmp, fmt)
+            os.replace(tmp, paths[name])
+        finally:
+            tmp.unlink(missing_ok=True)
+    return list(paths.values())
+
+
+def check_format(fmt: str) -> Format:
+    """``fmt`` if it is an export format, else a one-line DalogError."""
+    if fmt not in FORMATS:
+        raise DalogError(f"unknown export format '{fmt}' (choose from {', '.join(FORMATS)})")
+    return fmt
+
+
+# --------------------------------------------------------------------------- docs
+
+
+def dtype_name(dt: Any) -> str:
+    """A short name of a dtype for the docs: ``str``, ``i64``, ``list[struct{...}]``."""
+    if isinstance(dt, pl.List):
+        return f"list[{dtype_name(dt.inner)}]"
+    if isinstance(dt, pl.Struct):
+        return "struct{" + ", ".join(f"{f.name}: {dtype_name(f.dtype)}"
+                                     for f in dt.fields) + "}"
+    if isinstance(dt, pl.Datetime):
+        return f"timestamp[{dt.time_unit}, {dt.time_zone}]"
+    names: dict[Any, str] = {pl.String: "str", pl.Int64: "i64", pl.Float64: "f64",
+                             pl.Boolean: "bool"}
+    return names[type(dt)]
+
+
+def schema_markdown() -> str:
+    """The fixed schema of every table as markdown (the reference part of docs/DATA.md)."""
+    lines = ["Every event table starts with "
+             + ", ".join(f"`{c}` ({dtype_name(t)})" for c, t in COMMON.items()) + "."]
+    for name in TABLE_NAMES:
+        own = [(c, t) for c, t in SCHEMAS[name].items()
+               if name == "sessions" or c not in COMMON]
+        lines += ["", f"`{name}`:", "", "| column | type |", "|---|---|"]
+        lines += [f"| `{c}` | {dtype_name(t)} |" for c, t in own]
+    return "\n".join(lines) + "\n"

@@ -49,16 +49,32 @@ def _session_cols(extra: Mapping[str, pl.DataType] | None = None) -> dict[str, p
     return {"file": STR, "participant": STR, "learner": STR, **(extra or {})}
 
 
+def collect(lf: pl.LazyFrame) -> pl.DataFrame:
+    """``lf`` computed by polars' streaming engine: memory bounded by the query (its
+    joins' and groups' state, its result), not by the rows it reads."""
+    return lf.collect(engine="streaming")
+
+
 def sessions(tables: Tables) -> pl.DataFrame:
-    """Every session the tables know (``file``, ``participant``, ``learner``), by file."""
+    """Every session the tables know (``file``, ``participant``, ``learner``), by file:
+    the ``sessions`` index when there is one, else every file any event table names."""
     if "_sessions" in tables:
         return tables["_sessions"].lazy().collect()
+    if "sessions" in tables:
+        return collect(_frame(tables, "sessions", _session_cols()).sort("file"))
     kinds = ("session_start", "perception", "utterance", "reward", "session_end")
     parts = [_frame(tables, k, _session_cols()) for k in kinds if k in tables]
     if not parts:
         return pl.DataFrame(schema=_session_cols())
-    return (pl.concat(parts).unique(subset="file", keep="first", maintain_order=True)
-            .sort("file").collect())
+    return collect(pl.concat(parts).unique(subset="file", keep="first", maintain_order=True)
+                   .sort("file"))
+
+
+def answered(tables: Tables) -> pl.LazyFrame:
+    """Answered turns per session (``file``, ``turns``): its rewards not undone (the
+    protocol allows one per turn), for the sessions that have any."""
+    return (_frame(tables, "reward", {"file": STR, "turn": INT}).group_by("file")
+            .agg(pl.len().cast(INT).alias("turns")))
 
 
 def of_learner(tables: Tables, learner: str) -> dict[str, pl.LazyFrame]:
@@ -74,13 +90,11 @@ def particles_of(tables: Tables) -> list[str]:
     out: list[str] = []
     start = tables.get("session_start")
     if start is not None and "world.particles" in start.lazy().collect_schema().names():
-        lists = start.lazy().select("world.particles").collect().to_series().to_list()
-        for ps in lists:
-            for p in ps or []:
-                if p not in out:
-                    out.append(p)
-    heard = _frame(tables, "utterance", {"particle": STR}).unique(maintain_order=True)
-    for p in heard.collect().to_series().drop_nulls().to_list():
+        world = (start.lazy().select(pl.col("world.particles").explode().alias("p"))
+                 .drop_nulls().unique(maintain_order=True))
+        out.extend(collect(world).to_series().to_list())
+    heard = _frame(tables, "utterance", {"particle": STR}).drop_nulls().unique()
+    for p in sorted(collect(heard).to_series().to_list()):
         if p not in out:
             out.append(p)
     return out or list(DEFAULT_PARTICLES)
@@ -105,7 +119,6 @@ def _splits(tables: Tables) -> pl.LazyFrame:
             .rename({"parent": "state"}))
 
 
-
 def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.DataFrame:
     """Sort by participant, file, then ``keys`` where ``"_s"`` stands for state order."""
     if df.is_empty():
@@ -115,7 +128,6 @@ def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.D
     return (df.with_columns(pl.col("state").replace_strict(order, return_dtype=INT)
                             .alias("_s"))
             .pipe(_session_order, *keys).drop("_s"))
-
 
 
 def _particle_order(df: pl.DataFrame, particles: Sequence[str], *rest: str) -> pl.DataFrame:

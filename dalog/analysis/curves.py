@@ -5,21 +5,25 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Final
 
-import numpy as np
 import polars as pl
 
 from dalog.analysis._base import (
     DEFAULT_THRESHOLD,
     FLOAT,
     INT,
+    SESSION_KEYS,
     STR,
     Tables,
     _sort_states,
     _splits,
+    collect,
     particles_of,
 )
-from dalog.analysis.qtables import _WIDE_KEYS, _q_values, _state_action, _wide
+from dalog.analysis.qtables import _q_values
 
+#: The correct response of each state: learner -> block -> state -> action; ``"*"`` is
+#: the block's default. Stepwise motion: nod to every unsplit particle and to Yes-states,
+#: shake to No-states (the paper states ka_yes/ka_no; yo/ne alike is this table's choice).
 CORRECT_RESPONSES: Final[Mapping[str, Mapping[str, Mapping[str, str]]]] = {
     "stepwise": {
         "motion": {"yo": "nod", "ne": "nod", "ka": "nod", "yo_yes": "nod", "ne_yes": "nod",
@@ -33,8 +37,6 @@ CORRECT_RESPONSES: Final[Mapping[str, Mapping[str, Mapping[str, str]]]] = {
 }
 
 
-
-
 CURVE_SCHEMA: Final[dict[str, pl.DataType]] = {
     "file": STR, "participant": STR, "learner": STR, "block": STR, "state": STR,
     "action": STR, "turn": INT, "p": FLOAT, "q": FLOAT,
@@ -45,7 +47,7 @@ def _curves_lazy(tables: Tables, blocks: Sequence[str] | None) -> pl.LazyFrame:
     q = _q_values(tables).select(list(CURVE_SCHEMA))
     if blocks is not None:
         q = q.filter(pl.col("block").is_in(list(blocks)))
-    splits = _splits(tables).collect()
+    splits = collect(_splits(tables))
     if splits.is_empty():
         return q
     # Only rows of a state that split somewhere need the join (speed: most rows do not).
@@ -67,7 +69,7 @@ def curves(tables: Tables, *, blocks: Sequence[str] | None = None) -> pl.DataFra
     curve keep the input's order (an export's: turn order); curves come in no particular
     order (sorting millions of rows by strings would cost more than everything else).
     """
-    return _curves_lazy(tables, blocks).collect()
+    return collect(_curves_lazy(tables, blocks))
 
 
 CRITERION_SCHEMA: Final[dict[str, pl.DataType]] = {
@@ -88,80 +90,25 @@ def turns_to_criterion(tables: Tables, *, threshold: float = DEFAULT_THRESHOLD,
     session, block and state that has a correct response; ``criterion_turn`` is null
     when it was not reached. ``first_turn``/``last_turn`` bound the state's curve.
     """
-    wide, pcols = _wide(tables)
-    splits = _splits(tables).collect()
-    needed: dict[tuple[str, str], dict[str, str]] = {}  # (learner, block) -> column -> state
-    for lrn, blocks in correct.items():
-        for block, states in blocks.items():
-            cols = {}
-            for c in pcols:
-                state, action = _state_action(c)
-                if states.get(state, states.get("*")) == action:
-                    cols[c] = state
-            needed[(lrn, block)] = cols
-    jobs = [(lrn, block, cols) for (lrn, block), cols in needed.items() if cols]
-    frames = pl.collect_all([
-        wide.filter((pl.col("learner") == lrn) & (pl.col("block") == block))
-        .select(*_WIDE_KEYS, *cols) for lrn, block, cols in jobs])
-    parts = [_criterion_block(rows, cols, splits.filter(pl.col("block") == block), threshold)
-             for (_, block, cols), rows in zip(jobs, frames, strict=True) if rows.height]
-    out = (pl.concat(parts) if parts else pl.DataFrame(schema=CRITERION_SCHEMA))
-    return _sort_states(out, particles_of(tables), "block", "_s")
-
-
-def _criterion_block(rows: pl.DataFrame, cols: Mapping[str, str], splits: pl.DataFrame,
-                     threshold: float) -> pl.DataFrame:
-    """:func:`turns_to_criterion` of one (learner, block): numpy over the wide snapshots."""
-    names = list(cols)
-    fcode = rows["file"].cast(pl.Categorical).to_physical().to_numpy()
-    order = np.lexsort((rows["seq"].to_numpy(), fcode))
-    fcode = fcode[order]
-    t = rows["turn"].to_numpy()[order]
-    # (columns x snapshots), C-contiguous: every reduction runs along contiguous memory.
-    p = np.ascontiguousarray(rows.select(names).to_numpy().astype(np.float64).T[:, order])
-    k, n = p.shape
-    starts = np.flatnonzero(np.r_[True, fcode[1:] != fcode[:-1]])
-    sizes = np.diff(np.r_[starts, n])
-    keys = rows.select("file", "participant", "learner", "block")[order[starts]]
-    if not splits.is_empty():  # a frozen parent's curve ends at its split turn
-        group_of = {f: g for g, f in enumerate(keys["file"].to_list())}
-        col_of: dict[str, list[int]] = {}
-        for j, c in enumerate(names):
-            col_of.setdefault(cols[c], []).append(j)
-        split_at = np.full((k, len(starts)), np.iinfo(np.int64).max)
-        g_of = np.array([group_of.get(f, -1) for f in splits["file"].to_list()], dtype=np.int64)
-        s_state = splits["state"].to_numpy()
-        s_turn = splits["split_turn"].to_numpy()
-        for state, js in col_of.items():
-            m = (s_state == state) & (g_of >= 0)
-            for j in js:
-                split_at[j, g_of[m]] = s_turn[m]
-        p[t[None, :] > np.repeat(split_at, sizes, axis=1)] = np.nan
-    valid = ~np.isnan(p)
-    big = np.iinfo(np.int64).max
-    tt = t[None, :]
-    first = np.minimum.reduceat(np.where(valid, tt, big), starts, axis=1).T
-    last = np.maximum.reduceat(np.where(valid, tt, -1), starts, axis=1).T
-    last_row = np.maximum.reduceat(np.where(valid, np.arange(n)[None, :], -1), starts,
-                                   axis=1)
-    final = p[np.arange(k)[:, None], np.maximum(last_row, 0)].T
-    last_bad = np.maximum.reduceat(np.where(valid & (p <= threshold), tt, -1), starts,
-                                   axis=1)
-    after = valid & (tt > np.repeat(last_bad, sizes, axis=1))
-    crit = np.minimum.reduceat(np.where(after, tt, big), starts, axis=1).T
-    gi, ci = np.nonzero(last >= 0)
-    states = [_state_action(c) for c in names]
-    return keys[gi].with_columns(
-        pl.Series("state", [states[x][0] for x in ci], dtype=STR),
-        pl.Series("action", [states[x][1] for x in ci], dtype=STR),
-        pl.Series("first_turn", first[gi, ci], dtype=INT),
-        pl.Series("last_turn", last[gi, ci], dtype=INT),
-        pl.Series("final_p", final[gi, ci], dtype=FLOAT),
-        pl.Series("criterion_turn", np.where(crit[gi, ci] == big, 0, crit[gi, ci]),
-                  dtype=INT),
-        pl.Series("_reached", crit[gi, ci] != big),
-    ).with_columns(
-        pl.when(pl.col("_reached")).then(pl.col("criterion_turn")).alias("criterion_turn")
-    ).select(list(CRITERION_SCHEMA))
-
-
+    explicit = pl.LazyFrame(
+        [(lrn, b, st, a) for lrn, blocks in correct.items() for b, states in blocks.items()
+         for st, a in states.items() if st != "*"],
+        schema={"learner": STR, "block": STR, "state": STR, "_correct": STR}, orient="row")
+    default = pl.LazyFrame(
+        [(lrn, b, states["*"]) for lrn, blocks in correct.items()
+         for b, states in blocks.items() if "*" in states],
+        schema={"learner": STR, "block": STR, "_default": STR}, orient="row")
+    blocks = explicit.select("learner", "block").unique()
+    rows = (_curves_lazy(tables, None)
+            .join(blocks, on=["learner", "block"], how="semi")
+            .join(explicit, on=["learner", "block", "state"], how="left")
+            .join(default, on=["learner", "block"], how="left")
+            .filter(pl.col("action") == pl.coalesce("_correct", "_default")))
+    # The criterion turn: the first turn after the last one at or below the threshold.
+    last_bad = pl.col("turn").filter(pl.col("p") <= threshold).max().fill_null(-1)
+    out = collect(rows.group_by(*SESSION_KEYS, "block", "state", "action").agg(
+        pl.col("turn").min().alias("first_turn"), pl.col("turn").max().alias("last_turn"),
+        pl.col("p").sort_by("turn").last().alias("final_p"),
+        pl.col("turn").filter(pl.col("turn") > last_bad).min().alias("criterion_turn")))
+    return _sort_states(out.select([pl.col(c).cast(dt) for c, dt in CRITERION_SCHEMA.items()]),
+                        particles_of(tables), "block", "_s")

@@ -19,11 +19,13 @@ from dalog.analysis._base import (
     _session_order,
     _sort_states,
     _splits,
+    answered,
+    collect,
     particles_of,
     sessions,
     state_sort_key,
 )
-from dalog.analysis.qtables import _WIDE_KEYS, _state_action, _wide
+from dalog.analysis.qtables import _q_values
 from dalog.analysis.turns import _turns_of
 
 KEY_ACTIONS: Final[Mapping[str, tuple[tuple[str, str | None, str], ...]]] = {
@@ -34,11 +36,6 @@ KEY_ACTIONS: Final[Mapping[str, tuple[tuple[str, str | None, str], ...]]] = {
                  ("motion", None, "none"), ("speech", None, "nee")),
 }
 
-#: The correct response of each state: learner -> block -> state -> action; ``"*"`` is
-#: the block's default. Stepwise motion: nod to every unsplit particle and to Yes-states,
-#: shake to No-states (the paper states ka_yes/ka_no; yo/ne alike is this table's choice).
-
-
 
 def utterance_table(tables: Tables, *, particles: Sequence[str] | None = None
                     ) -> pl.DataFrame:
@@ -48,13 +45,12 @@ def utterance_table(tables: Tables, *, particles: Sequence[str] | None = None
     """
     ps = list(particles) if particles is not None else particles_of(tables)
     names = [f"{p}_{lab}" for p in ps for lab in ("yes", "no")]
-    counts = (_turns_of(tables)
+    counts = collect(_turns_of(tables)
               .group_by("file")
               .agg(pl.len().cast(INT).alias("turns"),
                    *[((pl.col("particle") == p) & (pl.col("label") == lab)).sum()
                      .cast(INT).alias(f"{p}_{lab}")
-                     for p in ps for lab in ("yes", "no")])
-              .collect())
+                     for p in ps for lab in ("yes", "no")]))
     out = (sessions(tables).join(counts, on="file", how="left")
            .with_columns(pl.col("turns", *names).fill_null(0)))
     return _session_order(out)
@@ -66,14 +62,12 @@ def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,
 
     ``short``: turns < ``short_below``; ``long``: turns >= ``long_from``; else ``middle``.
     """
-    counts = _turns_of(tables).group_by("file").agg(pl.len().cast(INT).alias("turns"))
-    out = (sessions(tables).lazy().join(counts, on="file", how="left")
+    out = (sessions(tables).lazy().join(answered(tables), on="file", how="left")
            .with_columns(pl.col("turns").fill_null(0))
            .with_columns(group=pl.when(pl.col("turns") < short_below).then(pl.lit("short"))
                          .when(pl.col("turns") >= long_from).then(pl.lit("long"))
-                         .otherwise(pl.lit("middle")))
-           .collect())
-    return _session_order(out)
+                         .otherwise(pl.lit("middle"))))
+    return _session_order(collect(out))
 
 
 
@@ -100,34 +94,23 @@ def outcomes(tables: Tables, *, at_turn: int | None = None,
     snapshot at a turn <= ``at_turn`` (``at_turn`` is that snapshot's turn; ``turns`` the
     session's answered turns). States frozen by a split are left out.
     """
-    wide, pcols = _wide(tables)
-    actions = {a for spec in key_actions.values() for _, _, a in spec}
-    cols = [c for c in pcols if _state_action(c)[1] in actions]
+    keys = _key_frame(key_actions)
+    q = (_q_values(tables).select(*SESSION_KEYS, "seq", "turn", "block", "state", "action", "p")
+         .join(keys.select("learner", "block", "action").unique(),
+               on=["learner", "block", "action"], how="semi"))
     if at_turn is not None:
-        wide = wide.filter(pl.col("turn") <= at_turn)
-    last = (wide.select(*_WIDE_KEYS, *cols)
-            .filter(pl.col("seq") == pl.col("seq").max().over("file", "block"))
-            .collect())
-    names = {c: _state_action(c) for c in cols}
-    snap = (last.unpivot(index=list(_WIDE_KEYS), on=cols, variable_name="_c",
-                         value_name="p")
-            .with_columns(pl.col("p").cast(FLOAT), pl.col("_c").cast(STR))
-            .drop_nulls("p")
-            .with_columns(state=pl.col("_c").replace_strict({c: v[0] for c, v in names.items()},
-                                                            return_dtype=STR),
-                          action=pl.col("_c").replace_strict({c: v[1] for c, v in names.items()},
-                                                             return_dtype=STR))
-            .lazy())
-    keyed = (snap.join(_key_frame(key_actions), on=["learner", "block", "action"],
-                       how="inner")
+        q = q.filter(pl.col("turn") <= at_turn)
+    # Every snapshot holds every state of its block: the last one per (file, block) is
+    # the one with the largest seq among the key actions' rows.
+    last = q.group_by("file", "block").agg(pl.col("seq").max())
+    keyed = (q.join(last, on=["file", "block", "seq"], how="semi")
+             .join(keys, on=["learner", "block", "action"], how="inner")
              .filter(pl.col("key_state").is_null() | (pl.col("key_state") == pl.col("state")))
              .join(_splits(tables), on=["file", "block", "state"], how="left")
              .filter(pl.col("split_turn").is_null() | (pl.col("split_turn") > pl.col("turn"))))
-    counts = _turns_of(tables).group_by("file").agg(pl.len().cast(INT).alias("turns"))
-    out = (keyed.join(counts, on="file", how="left")
-           .with_columns(pl.col("turns").fill_null(0), at_turn=pl.col("turn"))
-           .select(*OUTCOME_SCHEMA, "key_order")
-           .collect())
+    out = collect(keyed.join(answered(tables), on="file", how="left")
+                  .with_columns(pl.col("turns").fill_null(0), at_turn=pl.col("turn"))
+                  .select(*OUTCOME_SCHEMA, "key_order"))
     return _sort_states(out, particles_of(tables), "_s", "key_order").drop("key_order")
 
 

@@ -1,4 +1,4 @@
-"""``dalog export``: one table per event kind of many recordings."""
+"""``dalog export``: the tables of many recordings, as files or as a session dataset."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from dalog.commands._common import FilesArg, ForceOpt
+from dalog.commands._common import ClusterOpt, FilesArg, ForceOpt, JobsOpt, QuietOpt
 
 console = Console()
 
@@ -19,16 +19,48 @@ def register(app: typer.Typer) -> None:
 
 def export(
     files: FilesArg,
-    out: Annotated[Path, typer.Option("-o", "--out", help="Output directory.")],
+    out: Annotated[Path | None, typer.Option(
+        "-o", "--out", help="Output directory: one file per table.", show_default=False)]
+    = None,
+    dataset: Annotated[Path | None, typer.Option(
+        "--dataset", help="Add the recordings to this dataset (created if new).",
+        show_default=False)] = None,
     fmt: Annotated[str, typer.Option("--format", "-f",
-                                     help="parquet, csv or ndjson.")] = "parquet",
+                                     help="parquet, csv or ndjson (with -o).")] = "parquet",
     force: ForceOpt = False,
+    jobs: JobsOpt = None,
+    cluster: ClusterOpt = None,
+    quiet: QuietOpt = False,
 ) -> None:
-    """Export recordings as one table per event kind (many sessions concatenate).
+    """Export recordings: one table per event kind (fixed columns, see docs/DATA.md).
 
     Example: [bold]dalog export recordings/*.mcap --format parquet -o tables/[/bold]
-    """
-    from dalog.recording import export_files
 
-    for path in export_files(files, out, fmt, overwrite=force):
-        console.print(str(path))
+    A session dataset, appended to by every export (a file already there is skipped):
+    [bold]dalog export recordings/*.mcap --dataset sessions.dataset[/bold]
+    """
+    from dalog import dataset as ds
+    from dalog.errors import ParameterError
+    from dalog.progress import describe_files, progress
+    from dalog.tasks import executor_for
+
+    if (out is None) == (dataset is None):
+        raise ParameterError("give either -o OUT (one file per table) or --dataset DIR")
+    if dataset is not None and (fmt != "parquet" or force):
+        raise ParameterError("a dataset is parquet and never overwritten: --format and "
+                             "--force go with -o only")
+    label = f"exporting {describe_files(files)}"
+    work = max(1, -(-len(files) // ds.CHUNK_FILES))
+    with executor_for(work, jobs, cluster) as ex, progress(len(files), label,
+                                                            quiet=quiet) as advance:
+        if dataset is not None:
+            s = ds.append(dataset, files, executor=ex, advance=advance)
+            kept = f"; {len(s.skipped):,} already there" if s.skipped else ""
+            console.print(f"{s.root}: {len(s.added):,} recordings added{kept}",
+                          soft_wrap=True)
+            return
+        assert out is not None
+        written = ds.export_folder(files, out, fmt, overwrite=force, executor=ex,
+                                   advance=advance)
+    console.print(f"{out}: {len(written)} tables ({fmt}) of {describe_files(files)}",
+                  soft_wrap=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 from rich.console import Console
 
-from dalog.commands._common import FilesArg
+from dalog.commands._common import FilesArg, JobsOpt, QuietOpt
 
 console = Console()
 
@@ -14,12 +14,19 @@ def register(app: typer.Typer) -> None:
     app.command()(info)
 
 
-def info(files: FilesArg) -> None:
+def info(files: FilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
     """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
 
-    Example: [bold]dalog info recordings/stepwise-tightening.mcap[/bold]
+    Example: [bold]dalog info recordings/tightening-stepwise.mcap[/bold]
+
+    Many files are read on every core ([bold]--jobs[/bold]); the output is the same.
     """
+    from dalog.progress import describe_files, progress
     from dalog.recording import summarize_file
     from dalog.render import print_info
+    from dalog.tasks import executor_for, run
 
-    print_info([summarize_file(f) for f in files], console)
+    with executor_for(len(files), jobs) as ex, progress(
+            len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
+        infos = list(run(summarize_file, files, ex, advance=advance))
+    print_info(infos, console)

@@ -1,24 +1,30 @@
 """``dalog table``: the paper's tables of many recordings (Table I, Table II, curves, ...).
 
-Reads recordings through :mod:`dalog.mcap_io`, builds the export tables
-(:func:`dalog.export.tables`) and computes one :mod:`dalog.analysis` table, shown as a
+Over a dataset (``--from DIR``, :mod:`dalog.dataset`) the table is a polars lazy query
+over its parquet files; over recordings, they are first read (on every core, only the
+messages the table needs) into a scratch dataset in a temporary folder, and then the same
+query runs. Memory is bounded by the query, not by the number of sessions. Shown as a
 rich table (default, one per learner for ``outcomes``) or written as markdown, csv or
-parquet. Rows are sorted by participant, then file.
+parquet; rows are sorted by participant, then file.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from dalog.errors import FileFormatError, OutputExistsError, ParameterError
+from dalog.commands._common import JobsOpt, QuietOpt
+from dalog.errors import OutputExistsError, ParameterError
 
 if TYPE_CHECKING:
     import polars as pl
+
+    from dalog.analysis import Tables
 
 
 class What(StrEnum):
@@ -41,50 +47,71 @@ def register(app: typer.Typer) -> None:
     app.command(name="table")(table)
 
 
-def read_tables(files: Sequence[Path]) -> dict[str, pl.DataFrame]:
-    """The export tables of ``files`` concatenated (``file`` = the file name, or the path
-    as given when two files share a name)."""
-    from dalog import export
-    from dalog.mcap_io import open_recording
-
-    seen: set[Path] = set()
-    for f in files:
-        if not f.exists():
-            raise FileFormatError(f"{f}: no such file")
-        if f.is_dir():
-            raise FileFormatError(f"{f}: is a directory, not a recording")
-        if f.resolve() in seen:
-            raise ParameterError(f"{f}: given twice")
-        seen.add(f.resolve())
-    by_name = len({f.name for f in files}) == len(files)
-    per = []
-    for f in files:
-        rec = open_recording(f)
-        per.append(export.tables(((m.event, m.log_time_ns) for m in rec.messages()),
-                                 file=f.name if by_name else str(f)))
-    return export.concat_tables(per)
+#: The tables each analysis reads (the rest of a recording is not decoded).
+_TURN_TABLES = ("sessions", "session_start", "perception", "utterance", "correction",
+                "decision", "reward", "undo")
+NEEDS: dict[What, tuple[str, ...]] = {
+    What.utterances: _TURN_TABLES,
+    What.outcomes: (*_TURN_TABLES, "q_snapshot", "state_split"),
+    What.curves: ("sessions", "session_start", "utterance", "reward", "undo", "q_snapshot",
+                  "state_split"),
+    What.tightening: _TURN_TABLES,
+    What.stages: _TURN_TABLES,
+}
 
 
-def compute(what: What, tabs: dict[str, pl.DataFrame], at_turn: int | None = None
-            ) -> pl.DataFrame:
+@contextmanager
+def open_tables(what: What, files: Sequence[Path], source: Path | None, *,
+                jobs: int | None = None, quiet: bool = False) -> Iterator[Tables]:
+    """The lazy tables ``what`` needs: of the dataset ``source``, or of ``files`` (read
+    into a scratch dataset that lives as long as the context)."""
+    import tempfile
+
+    from dalog import dataset as ds
+    from dalog.progress import describe_files, progress
+    from dalog.tasks import executor_for
+
+    if source is not None:
+        if files:
+            raise ParameterError("give recordings or --from DATASET, not both")
+        yield ds.open_dataset(source).tables()
+        return
+    if not files:
+        raise ParameterError("no recordings: give .mcap files or --from DATASET")
+    keys = ds.keys_of(files)  # checks files given twice before any work
+    with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
+        sources = [ds.source_of(f, k) for f, k in zip(files, keys, strict=True)]
+        work = ds.chunks(sources, NEEDS[what])
+        with executor_for(len(work), jobs) as ex, progress(
+                len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
+            ds.write_parts(Path(tmp) / "parts" / "000001", work, ex, advance)
+        yield ds.Dataset(Path(tmp)).tables()
+
+
+def compute(what: What, tabs: Mapping[str, pl.DataFrame | pl.LazyFrame],
+            at_turn: int | None = None) -> pl.DataFrame:
     """The table ``what`` of the recordings' tables, sorted by participant."""
     from dalog import analysis as an
 
+    _check_at_turn(what, at_turn)
+    if what is What.utterances:
+        groups = an.durations(tabs).select("file", "group")
+        return an.utterance_table(tabs).join(groups, on="file", how="left")
+    if what is What.outcomes:
+        return an.outcome_table(tabs, at_turn=at_turn)
+    if what is What.curves:
+        return an.curves(tabs).sort("participant", "file", "block", "state", "action",
+                                    "turn")
+    if what is What.tightening:
+        return an.tightening(tabs)
+    return an.stages(tabs)
+
+
+def _check_at_turn(what: What, at_turn: int | None) -> None:
     if at_turn is not None and what is not What.outcomes:
         raise ParameterError(f"--at-turn applies to 'outcomes' only, not to '{what.value}'")
     if at_turn is not None and at_turn < 0:
         raise ParameterError(f"--at-turn = {at_turn} is out of range: allowed turns >= 0")
-    t = an.with_turns(tabs)
-    if what is What.utterances:
-        groups = an.durations(t).select("file", "group")
-        return an.utterance_table(t).join(groups, on="file", how="left")
-    if what is What.outcomes:
-        return an.outcome_table(t, at_turn=at_turn)
-    if what is What.curves:
-        return an.curves(t).sort("participant", "file", "block", "state", "action", "turn")
-    if what is What.tightening:
-        return an.tightening(t)
-    return an.stages(t)
 
 
 def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path]) -> None:
@@ -119,7 +146,7 @@ def _terminal_columns(df: pl.DataFrame) -> pl.DataFrame:
     return df.drop(drop)
 
 
-def _rich_tables(what: What, df: pl.DataFrame, tabs: dict[str, pl.DataFrame] | None = None,
+def _rich_tables(what: What, df: pl.DataFrame, tabs: Tables | None = None,
                  at_turn: int | None = None) -> list[object]:
     from rich.table import Table
 
@@ -161,8 +188,11 @@ def table(
     what: Annotated[What, typer.Argument(
         help="utterances (Table I), outcomes (Table II), curves (Figs. 8-10), tightening "
              "or stages (of the No-ratio).", show_default=False)],
-    files: Annotated[list[Path], typer.Argument(help="Recordings (.mcap).",
-                                                show_default=False)],
+    files: Annotated[list[Path] | None, typer.Argument(
+        help="Recordings (.mcap); or give --from DATASET.", show_default=False)] = None,
+    source: Annotated[Path | None, typer.Option(
+        "--from", help="A dataset (dalog export --dataset) instead of recordings.",
+        show_default=False)] = None,
     fmt: Annotated[Format, typer.Option("--format", "-f", help="How to show the table.")]
     = Format.table,
     out: Annotated[Path | None, typer.Option(
@@ -172,10 +202,14 @@ def table(
     = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")]
     = False,
+    jobs: JobsOpt = None,
+    quiet: QuietOpt = False,
 ) -> None:
     """Tables of many recordings (the paper's Tables I-II, Figs. 3 and 8-10), by participant.
 
     Example: [bold]dalog table outcomes recordings/*.mcap --at-turn 68 --format markdown[/bold]
+
+    Over a dataset: [bold]dalog table utterances --from sessions.dataset[/bold]
 
     utterances: turns, Yes/No-utterances per particle (Table I), duration group.
     outcomes: key action probabilities at the end or after --at-turn (Table II).
@@ -187,14 +221,16 @@ def table(
 
     from dalog.analysis import to_markdown
 
-    _check_out(out, fmt, force, files)
-    tabs = read_tables(files)
-    df = compute(what, tabs, at_turn)
-    if fmt is Format.table:
-        console = Console()
-        for renderable in _rich_tables(what, df, tabs, at_turn):
-            console.print(renderable)
-        return
+    inputs = list(files or [])
+    _check_at_turn(what, at_turn)
+    _check_out(out, fmt, force, inputs)
+    with open_tables(what, inputs, source, jobs=jobs, quiet=quiet) as tabs:
+        df = compute(what, tabs, at_turn)
+        if fmt is Format.table:
+            console = Console()
+            for renderable in _rich_tables(what, df, tabs, at_turn):
+                console.print(renderable)
+            return
     if fmt is Format.parquet:
         assert out is not None
         df.write_parquet(out)

@@ -1,4 +1,4 @@
-"""``dalog verify``: re-derive every derived event of recordings and compare."""
+"""``dalog verify``: re-reduce recordings and compare with what they recorded."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dalog.commands._common import JobsOpt, QuietOpt
+
 console = Console()
 
 
@@ -15,19 +17,32 @@ def register(app: typer.Typer) -> None:
     app.command()(verify)
 
 
-def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verify.")]) -> None:
+def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verify.")],
+           jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
     """Re-reduce each file with its recorded learner, parameters and seed and compare.
 
     Example: [bold]dalog verify recordings/*.mcap[/bold]
 
     Exits 0 when every derived event matches exactly; otherwise prints the first mismatch
     (turn, topic, field, recorded, recomputed) and exits 1. Unfinished (crashed) files are
-    checked up to their last complete event.
+    checked up to their last complete event. Many files are verified on every core
+    ([bold]--jobs[/bold]), one line each in the order given, then a summary.
     """
+    from dalog.progress import describe_files, progress
     from dalog.render import print_verify
     from dalog.replay import verify_file
+    from dalog.tasks import executor_for, run
 
-    results = [verify_file(f) for f in files]
-    print_verify(results, console)
-    if not all(r.ok for r in results):
+    with executor_for(len(files), jobs) as ex, progress(
+            len(files), f"verifying {describe_files(files)}", quiet=quiet) as advance:
+        results = []
+        for r in run(verify_file, files, ex, advance=advance):
+            print_verify([r], console)
+            results.append(r)
+    bad = sum(not r.ok for r in results)
+    if len(files) > 1:
+        console.print(f"{describe_files(files)}: " + (
+            f"{bad:,} of {len(files):,} MISMATCH" if bad else f"all {len(files):,} OK"),
+            soft_wrap=True)
+    if bad:
         raise typer.Exit(1)

@@ -1,0 +1,383 @@
+"""A session dataset: many recordings as one partitioned parquet dataset.
+
+``dalog export --dataset DIR`` writes and appends to it; ``dalog table --from DIR``,
+:func:`dalog.load` and :mod:`dalog.analysis` read it as polars lazy queries. Decisions
+(also in ``docs/DATA.md``):
+
+* **Layout.** ``DIR/dalog-dataset.json`` marks the folder (format and version).
+  ``DIR/parts/<part>/<table>/<chunk>.parquet``: one part per export that added
+  recordings, one folder per table (every event kind and ``sessions``, with the fixed
+  schemas of :data:`dalog.export.SCHEMAS`), one file per chunk of recordings. The tidy
+  ``q_values`` is not stored: reading derives it from ``q_snapshot``.
+* **Identity.** A recording's file name is its key (``file`` in every table) and its
+  SHA-256 its content. A file whose content is already in the dataset is skipped, so
+  re-exporting changes nothing; a file named like one in the dataset but with another
+  content (changed since its export, or another recording of the same name) is refused
+  with one line, and so is a folder that is not a dataset (an empty or new folder
+  becomes one).
+* **Atomic appends.** Every check is made before anything is written. The new part is
+  written under ``DIR/.incoming-<part>`` and renamed to ``DIR/parts/<part>`` in one step
+  (after an fsync of its files), so an interrupted export leaves the dataset as it was
+  (its leftover ``.incoming-*`` folder is removed by the next export) or complete. One
+  export at a time: a second one is refused while ``DIR/.lock`` is held.
+* **Determinism.** Recordings are chunked by count and size (:data:`CHUNK_FILES`,
+  :data:`CHUNK_BYTES`), not by workers, and chunks are written in input order, so the
+  dataset is byte-identical whatever ``--jobs`` or ``--cluster``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import gc
+import hashlib
+import io
+import os
+import shutil
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Final, NamedTuple
+
+import msgspec
+import polars as pl
+
+from dalog import events as ev
+from dalog import export as ex
+from dalog.errors import DatasetError, FileFormatError, ParameterError
+from dalog.mcap_io import RawMessage, Recording
+from dalog.parallel import Executor
+from dalog.tasks import run
+
+MARKER: Final = "dalog-dataset.json"
+FORMAT: Final = "dalog-dataset"
+VERSION: Final = 1
+#: The stored tables (``q_values`` is derived from ``q_snapshot`` on reading).
+STORED: Final[tuple[str, ...]] = (*ex.EVENT_KINDS, "sessions")
+#: At most this many recordings, and about this many bytes of them, per chunk (task).
+CHUNK_FILES: Final = 32
+CHUNK_BYTES: Final = 8 << 20
+
+_TOPIC_OF: Final = {ev.kind_of(t): topic for t, topic in ev.TOPICS.items()}
+
+
+class Source(NamedTuple):
+    """One recording to read: its path, its key in the tables, its SHA-256 and size."""
+
+    path: str
+    file: str
+    sha256: str
+    bytes: int
+
+
+class Chunk(NamedTuple):
+    """A task: recordings read together into one parquet file per table."""
+
+    sources: tuple[Source, ...]
+    tables: tuple[str, ...]
+
+
+class ExportSummary(NamedTuple):
+    """What :func:`append` did."""
+
+    root: Path
+    added: tuple[str, ...]
+    skipped: tuple[str, ...]
+    part: str | None
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def sha256_of(path: Path) -> str:
+    with path.open("rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def source_of(path: Path, file: str | None = None) -> Source:
+    """A recording to read (checked to exist and to be a file), hashed."""
+    if not path.exists():
+        raise FileFormatError(f"{path}: no such file")
+    if path.is_dir():
+        raise FileFormatError(f"{path}: is a directory, not a recording")
+    return Source(str(path), file or path.name, sha256_of(path), path.stat().st_size)
+
+
+@contextmanager
+def _gc_paused() -> Iterator[None]:
+    """No cyclic GC while tables are built: their many small, acyclic objects would be
+    traversed again by every full collection (reference counting frees them)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def read_tables(source: Source, tables: Sequence[str] = STORED) -> dict[str, pl.DataFrame]:
+    """The tables of one recording (only the messages ``tables`` need are decoded)."""
+    data = Path(source.path).read_bytes()
+    if hashlib.sha256(data).hexdigest() != source.sha256:
+        raise DatasetError(f"{source.path}: changed while being read")
+    rec = Recording(source.path, data)
+    need = set(tables) | {"sessions", "session_start"}
+    skip = {topic for kind, topic in _TOPIC_OF.items() if kind not in need
+            and not (kind == "q_snapshot" and "q_values" in need)}
+    info = ex.FileInfo(source.path, source.sha256, source.bytes, rec.finished)
+    with _gc_paused():
+        messages = ((m.event, m.log_time_ns) for m in rec.messages_skipping(skip)
+                    if not isinstance(m, RawMessage))
+        out = ex.tables(messages, file=source.file, source=info)
+    if out["session_start"].is_empty():
+        raise FileFormatError(f"{source.path}: no session start (not a dalog recording, or "
+                              "cut before its first message)")
+    return out
+
+
+def read_chunk(chunk: Chunk) -> dict[str, bytes]:
+    """The parquet bytes of each of ``chunk.tables`` for its recordings (a worker task)."""
+    per = [read_tables(s, chunk.tables) for s in chunk.sources]
+    out = {}
+    for name, df in ex.concat_tables(per).items():
+        if name in chunk.tables:
+            buf = io.BytesIO()
+            df.write_parquet(buf)
+            out[name] = buf.getvalue()
+    return out
+
+
+def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED) -> list[Chunk]:
+    """``sources`` in input order, cut into tasks of at most :data:`CHUNK_FILES` files and
+    about :data:`CHUNK_BYTES` bytes."""
+    out: list[Chunk] = []
+    cur: list[Source] = []
+    size = 0
+    for s in sources:
+        if cur and (len(cur) >= CHUNK_FILES or size + s.bytes > CHUNK_BYTES):
+            out.append(Chunk(tuple(cur), tuple(tables)))
+            cur, size = [], 0
+        cur.append(s)
+        size += s.bytes
+    if cur:
+        out.append(Chunk(tuple(cur), tuple(tables)))
+    return out
+
+
+def write_parts(folder: Path, work: Sequence[Chunk], executor: Executor | None = None,
+                advance: Callable[[int], None] | None = None) -> None:
+    """Read ``work`` (on ``executor``) into ``folder/<table>/<chunk>.parquet``, synced."""
+    for name in work[0].tables if work else ():
+        (folder / name).mkdir(parents=True, exist_ok=True)
+    sizes = [len(c.sources) for c in work]
+    for i, parts in enumerate(run(read_chunk, work, executor, advance=advance, sizes=sizes)):
+        for name, data in parts.items():
+            _write_synced(folder / name / f"{i:06d}.parquet", data)
+
+
+def _write_synced(path: Path, data: bytes) -> None:
+    with path.open("wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# --------------------------------------------------------------------------- the dataset
+
+
+class Dataset:
+    """A dataset folder opened for reading (see the module docstring)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    @property
+    def parts(self) -> list[Path]:
+        """The committed parts, oldest first."""
+        folder = self.root / "parts"
+        return sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
+
+    def files(self, table: str) -> list[Path]:
+        """The parquet files of one stored table, in part and chunk order."""
+        return [f for part in self.parts for f in sorted((part / table).glob("*.parquet"))]
+
+    def scan(self, table: str) -> pl.LazyFrame:
+        """One table as a lazy frame with its fixed schema (``q_values`` derived)."""
+        if table == "q_values":
+            return ex.q_values(self.scan("q_snapshot"))
+        if table not in STORED:
+            raise ParameterError(f"no table '{table}' (tables: {', '.join(ex.TABLE_NAMES)})")
+        files = self.files(table)
+        schema = ex.SCHEMAS[table]
+        if not files:
+            return pl.LazyFrame(schema=schema)
+        return pl.scan_parquet(files, schema=schema)
+
+    def tables(self) -> dict[str, pl.LazyFrame]:
+        """Every table (:data:`dalog.export.TABLE_NAMES`) as a lazy frame."""
+        return {name: self.scan(name) for name in ex.TABLE_NAMES}
+
+    def index(self) -> dict[str, tuple[str, str]]:
+        """file -> (sha256, path) of every recording in the dataset."""
+        df = self.scan("sessions").select("file", "sha256", "path").collect()
+        return {f: (h, p) for f, h, p in df.iter_rows()}
+
+
+def is_dataset(root: Path) -> bool:
+    return (root / MARKER).is_file()
+
+
+def open_dataset(root: str | Path) -> Dataset:
+    """The dataset at ``root``; DatasetError (one line) if the folder is not one."""
+    path = Path(root)
+    if not path.exists():
+        raise DatasetError(f"{path}: no such dataset folder")
+    if not is_dataset(path):
+        raise DatasetError(f"{path}: not a dalog dataset (no {MARKER}); write one with "
+                           f"'dalog export FILES --dataset {path}'")
+    try:
+        marker = msgspec.json.decode((path / MARKER).read_bytes())
+    except (OSError, msgspec.DecodeError) as exc:
+        raise DatasetError(f"{path / MARKER}: unreadable: {exc}") from None
+    if not isinstance(marker, dict) or marker.get("format") != FORMAT:
+        raise DatasetError(f"{path / MARKER}: not a dalog dataset marker")
+    if marker.get("version") != VERSION:
+        raise DatasetError(f"{path}: dataset version {marker.get('version')}; this dalog "
+                           f"reads version {VERSION} (export the recordings again)")
+    return Dataset(path)
+
+
+def _create(root: Path) -> Dataset:
+    if root.exists() and not root.is_dir():
+        raise DatasetError(f"{root}: exists and is not a folder")
+    if root.exists() and not is_dataset(root) and any(root.iterdir()):
+        raise DatasetError(f"{root}: not a dalog dataset (no {MARKER}) and not empty; "
+                           "give a new or empty folder, or an existing dataset")
+    if not root.exists() or not is_dataset(root):
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = root / f".{MARKER}.tmp"
+        _write_synced(tmp, msgspec.json.encode({"format": FORMAT, "version": VERSION}))
+        os.replace(tmp, root / MARKER)
+        _fsync_dir(root)
+    return open_dataset(root)
+
+
+@contextmanager
+def _locked(root: Path) -> Iterator[None]:
+    with (root / ".lock").open("a") as lock:
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise DatasetError(f"{root}: another export is writing this dataset") from None
+        yield
+
+
+def plan(ds: Dataset, paths: Sequence[Path]) -> tuple[list[Source], list[str]]:
+    """The recordings of ``paths`` to add and those already there (by content); refuses
+    (one line) a name the dataset or an earlier path holds with another content."""
+    have = ds.index()
+    hashes = {h for h, _ in have.values()}
+    new: dict[str, Source] = {}
+    skipped: list[str] = []
+    for path in paths:
+        s = source_of(path)
+        if s.file in have and have[s.file][0] != s.sha256:
+            old = have[s.file][1]
+            what = ("changed since it was exported" if old == str(path.resolve()) else
+                    f"another recording named {s.file} is already there (from {old})")
+            raise DatasetError(f"{path}: {what}: sha256 differs from the dataset's "
+                               f"({ds.root}); export it to another dataset or rename it")
+        if s.file in new and new[s.file].sha256 != s.sha256:
+            raise DatasetError(f"{path}: two different recordings named {s.file} "
+                               f"({new[s.file].path} and {path})")
+        if s.sha256 in hashes or s.file in new:
+            skipped.append(str(path))
+            continue
+        hashes.add(s.sha256)
+        new[s.file] = s._replace(path=str(path.resolve()))
+    return list(new.values()), skipped
+
+
+def append(root: str | Path, paths: Sequence[Path], *, executor: Executor | None = None,
+           advance: Callable[[int], None] | None = None) -> ExportSummary:
+    """Add the recordings of ``paths`` to the dataset at ``root`` (created if new)."""
+    ds = _create(Path(root))
+    with _locked(ds.root):
+        for stale in ds.root.glob(".incoming-*"):
+            shutil.rmtree(stale)
+        new, skipped = plan(ds, paths)
+        if not new:
+            return ExportSummary(ds.root, (), tuple(skipped), None)
+        part = f"{len(ds.parts) + 1:06d}"
+        while (ds.root / "parts" / part).exists():
+            part = f"{int(part) + 1:06d}"
+        incoming = ds.root / f".incoming-{part}"
+        try:
+            write_parts(incoming, chunks(new), executor, advance)
+            for folder in (incoming, *incoming.iterdir()):
+                _fsync_dir(folder)
+            (ds.root / "parts").mkdir(exist_ok=True)
+            os.replace(incoming, ds.root / "parts" / part)
+            _fsync_dir(ds.root / "parts")
+        except BaseException:
+            shutil.rmtree(incoming, ignore_errors=True)
+            raise
+    return ExportSummary(ds.root, tuple(s.path for s in new), tuple(skipped), part)
+
+
+def keys_of(paths: Sequence[Path]) -> list[str]:
+    """The ``file`` key of each recording: its name, or the path as given when two share
+    a name. Refuses a file given twice."""
+    seen: set[Path] = set()
+    for p in paths:
+        if p.exists() and p.resolve() in seen:
+            raise ParameterError(f"{p}: given twice")
+        seen.add(p.resolve())
+    by_name = len({p.name for p in paths}) == len(paths)
+    return [p.name if by_name else str(p) for p in paths]
+
+
+def read(paths: Sequence[Path], folder: Path, tables: Sequence[str] = STORED, *,
+         executor: Executor | None = None, advance: Callable[[int], None] | None = None
+         ) -> Dataset:
+    """The recordings of ``paths`` as a dataset of only ``tables``, written into
+    ``folder`` (a new or empty scratch folder: none of a real dataset's checks)."""
+    sources = [source_of(p, k) for p, k in zip(paths, keys_of(paths), strict=True)]
+    write_parts(folder / "parts" / "000001", chunks(sources, tables), executor, advance)
+    return Dataset(folder)
+
+
+def read_frames(paths: Sequence[Path], tables: Sequence[str] = STORED, *,
+                executor: Executor | None = None,
+                advance: Callable[[int], None] | None = None) -> dict[str, pl.DataFrame]:
+    """The tables of ``paths`` in memory, concatenated (for a few recordings)."""
+    sources = [source_of(p, k) for p, k in zip(paths, keys_of(paths), strict=True)]
+    work = chunks(sources, tables)
+    parts: dict[str, list[pl.DataFrame]] = {name: [] for name in tables}
+    sizes = [len(c.sources) for c in work]
+    for result in run(read_chunk, work, executor, advance=advance, sizes=sizes):
+        for name, data in result.items():
+            parts[name].append(pl.read_parquet(data))
+    return {name: (pl.concat(dfs) if dfs else pl.DataFrame(schema=ex.SCHEMAS[name]))
+            for name, dfs in parts.items()}
+
+
+def export_folder(paths: Sequence[Path], out_dir: Path, fmt: str, *, overwrite: bool = False,
+                  executor: Executor | None = None,
+                  advance: Callable[[int], None] | None = None) -> list[Path]:
+    """Every table of the recordings of ``paths`` as one file each in ``out_dir``
+    (``dalog export -o``): checked first, read into a scratch dataset, then streamed out."""
+    import tempfile
+
+    ex.targets(ex.TABLE_NAMES, out_dir, fmt, overwrite=overwrite)  # refuse before reading
+    with tempfile.TemporaryDirectory(prefix="dalog-export-") as tmp:
+        tabs = read(paths, Path(tmp), executor=executor, advance=advance).tables()
+        return ex.write_tables(tabs, out_dir, ex.check_format(fmt), overwrite=overwrite)

@@ -1,0 +1,59 @@
+"""Running one pure function over many tasks for a command: the executor of ``--jobs`` /
+``--cluster`` sized to the work, the workers' warnings raised in the parent, progress.
+
+A worker's warnings (an unfinished recording, ...) come back with its result and are
+raised again here in task order, so stderr is the same whatever the executor.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Generic, TypeVar
+
+from dalog.parallel import Executor, Serial, available_cores, make_executor
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+@contextmanager
+def executor_for(tasks: int, jobs: int | None, cluster: str | None = None
+                 ) -> Iterator[Executor]:
+    """The executor of ``--jobs``/``--cluster`` for ``tasks`` tasks (never more worker
+    processes than tasks: one task runs in this process), closed after use."""
+    if cluster is None and (jobs is None or jobs >= 1):
+        jobs = min(available_cores() if jobs is None else jobs, max(1, tasks))
+    ex = make_executor(jobs, cluster)
+    try:
+        yield ex
+    finally:
+        ex.close()
+
+
+class WithWarnings(Generic[T, R]):
+    """``fn``, returning the warnings it raised with its result (picklable)."""
+
+    def __init__(self, fn: Callable[[T], R]) -> None:
+        self.fn = fn
+
+    def __call__(self, task: T) -> tuple[R, list[tuple[str, type[Warning]]]]:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = self.fn(task)
+        return result, [(str(w.message), w.category) for w in caught]
+
+
+def run(fn: Callable[[T], R], tasks: Iterable[T], executor: Executor | None = None, *,
+        advance: Callable[[int], None] | None = None,
+        sizes: Sequence[int] | None = None) -> Iterator[R]:
+    """``fn(task)`` for every task, in task order, on ``executor`` (default: here); the
+    workers' warnings raised here; ``advance(size)`` after each (``sizes``: default 1)."""
+    results = (executor or Serial()).map(WithWarnings(fn), tasks)
+    for i, (result, caught) in enumerate(results):
+        for message, category in caught:
+            warnings.warn(message, category, stacklevel=2)
+        if advance is not None:
+            advance(1 if sizes is None else sizes[i])
+        yield result
