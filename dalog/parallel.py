@@ -107,7 +107,7 @@ def make_executor(jobs: int | None = None, cluster: str | None = None) -> Execut
         if jobs is not None:
             raise ParameterError("--jobs and --cluster exclude each other")
         try:
-            from dalog import cluster as dask_cluster
+            import dalog.cluster as dask_cluster
         except ImportError as exc:
             raise ParameterError(
                 f"--cluster needs the optional extra: pip install 'dalog[cluster]' ({exc})"
