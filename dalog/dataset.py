@@ -61,12 +61,13 @@ _TOPIC_OF: Final = {ev.kind_of(t): topic for t, topic in ev.TOPICS.items()}
 
 
 class Source(NamedTuple):
-    """One recording to read: its path, its key in the tables, its SHA-256 and size."""
+    """One recording to read: its path, its key in the tables, its size and SHA-256
+    (None: computed by the reader, from the bytes it reads)."""
 
     path: str
     file: str
-    sha256: str
     bytes: int
+    sha256: str | None = None
 
 
 class Chunk(NamedTuple):
@@ -93,13 +94,15 @@ def sha256_of(path: Path) -> str:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
 
-def source_of(path: Path, file: str | None = None) -> Source:
-    """A recording to read (checked to exist and to be a file), hashed."""
+def source_of(path: Path, file: str | None = None, *, hashed: bool = True) -> Source:
+    """A recording to read (checked to exist and to be a file), ``hashed`` now or by its
+    reader."""
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
     if path.is_dir():
         raise FileFormatError(f"{path}: is a directory, not a recording")
-    return Source(str(path), file or path.name, sha256_of(path), path.stat().st_size)
+    return Source(str(path), file or path.name, path.stat().st_size,
+                  sha256_of(path) if hashed else None)
 
 
 @contextmanager
@@ -115,35 +118,40 @@ def _gc_paused() -> Iterator[None]:
             gc.enable()
 
 
-def read_tables(source: Source, tables: Sequence[str] = STORED) -> dict[str, pl.DataFrame]:
-    """The tables of one recording (only the messages ``tables`` need are decoded)."""
-    data = Path(source.path).read_bytes()
-    if hashlib.sha256(data).hexdigest() != source.sha256:
+def add_recording(build: ex.TableBuilder, source: Source, tables: Sequence[str]) -> None:
+    """Add one recording to ``build`` (only the messages ``tables`` need are decoded)."""
+    try:
+        data = Path(source.path).read_bytes()
+    except OSError as exc:
+        raise FileFormatError(f"{source.path}: cannot read: {exc.strerror or exc}") from None
+    sha = hashlib.sha256(data).hexdigest()
+    if source.sha256 is not None and sha != source.sha256:
         raise DatasetError(f"{source.path}: changed while being read")
     rec = Recording(source.path, data)
     need = set(tables) | {"sessions", "session_start"}
     skip = {topic for kind, topic in _TOPIC_OF.items() if kind not in need
             and not (kind == "q_snapshot" and "q_values" in need)}
-    info = ex.FileInfo(source.path, source.sha256, source.bytes, rec.finished)
-    with _gc_paused():
-        messages = ((m.event, m.log_time_ns) for m in rec.messages_skipping(skip)
-                    if not isinstance(m, RawMessage))
-        out = ex.tables(messages, file=source.file, source=info)
-    if out["session_start"].is_empty():
+    info = ex.FileInfo(source.path, sha, source.bytes, rec.finished)
+    starts = len(build.rows["session_start"])
+    build.add(((m.event, m.log_time_ns) for m in rec.messages_skipping(skip)
+               if not isinstance(m, RawMessage)), file=source.file, source=info)
+    if len(build.rows["session_start"]) == starts:
         raise FileFormatError(f"{source.path}: no session start (not a dalog recording, or "
                               "cut before its first message)")
-    return out
 
 
 def read_chunk(chunk: Chunk) -> dict[str, bytes]:
     """The parquet bytes of each of ``chunk.tables`` for its recordings (a worker task)."""
-    per = [read_tables(s, chunk.tables) for s in chunk.sources]
+    build = ex.TableBuilder()
+    with _gc_paused():
+        for s in chunk.sources:
+            add_recording(build, s, chunk.tables)
+        frames = build.frames(chunk.tables)
     out = {}
-    for name, df in ex.concat_tables(per).items():
-        if name in chunk.tables:
-            buf = io.BytesIO()
-            df.write_parquet(buf)
-            out[name] = buf.getvalue()
+    for name, df in frames.items():
+        buf = io.BytesIO()
+        df.write_parquet(buf)
+        out[name] = buf.getvalue()
     return out
 
 
@@ -165,14 +173,19 @@ def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED) -> list[Ch
 
 
 def write_parts(folder: Path, work: Sequence[Chunk], executor: Executor | None = None,
-                advance: Callable[[int], None] | None = None) -> None:
-    """Read ``work`` (on ``executor``) into ``folder/<table>/<chunk>.parquet``, synced."""
+                advance: Callable[[int], None] | None = None, *, sync: bool = False) -> None:
+    """Read ``work`` (on ``executor``) into ``folder/<table>/<chunk>.parquet`` (``sync``:
+    each file fsynced)."""
     for name in work[0].tables if work else ():
         (folder / name).mkdir(parents=True, exist_ok=True)
     sizes = [len(c.sources) for c in work]
     for i, parts in enumerate(run(read_chunk, work, executor, advance=advance, sizes=sizes)):
         for name, data in parts.items():
-            _write_synced(folder / name / f"{i:06d}.parquet", data)
+            path = folder / name / f"{i:06d}.parquet"
+            if sync:
+                _write_synced(path, data)
+            else:
+                path.write_bytes(data)
 
 
 def _write_synced(path: Path, data: bytes) -> None:
@@ -301,7 +314,7 @@ def plan(ds: Dataset, paths: Sequence[Path]) -> tuple[list[Source], list[str]]:
         if s.sha256 in hashes or s.file in new:
             skipped.append(str(path))
             continue
-        hashes.add(s.sha256)
+        hashes.add(s.sha256 or "")
         new[s.file] = s._replace(path=str(path.resolve()))
     return list(new.values()), skipped
 
@@ -321,7 +334,7 @@ def append(root: str | Path, paths: Sequence[Path], *, executor: Executor | None
             part = f"{int(part) + 1:06d}"
         incoming = ds.root / f".incoming-{part}"
         try:
-            write_parts(incoming, chunks(new), executor, advance)
+            write_parts(incoming, chunks(new), executor, advance, sync=True)
             for folder in (incoming, *incoming.iterdir()):
                 _fsync_dir(folder)
             (ds.root / "parts").mkdir(exist_ok=True)
@@ -350,7 +363,8 @@ def read(paths: Sequence[Path], folder: Path, tables: Sequence[str] = STORED, *,
          ) -> Dataset:
     """The recordings of ``paths`` as a dataset of only ``tables``, written into
     ``folder`` (a new or empty scratch folder: none of a real dataset's checks)."""
-    sources = [source_of(p, k) for p, k in zip(paths, keys_of(paths), strict=True)]
+    sources = [source_of(p, k, hashed=False) for p, k in zip(paths, keys_of(paths),
+                                                              strict=True)]
     write_parts(folder / "parts" / "000001", chunks(sources, tables), executor, advance)
     return Dataset(folder)
 
@@ -359,7 +373,8 @@ def read_frames(paths: Sequence[Path], tables: Sequence[str] = STORED, *,
                 executor: Executor | None = None,
                 advance: Callable[[int], None] | None = None) -> dict[str, pl.DataFrame]:
     """The tables of ``paths`` in memory, concatenated (for a few recordings)."""
-    sources = [source_of(p, k) for p, k in zip(paths, keys_of(paths), strict=True)]
+    sources = [source_of(p, k, hashed=False) for p, k in zip(paths, keys_of(paths),
+                                                              strict=True)]
     work = chunks(sources, tables)
     parts: dict[str, list[pl.DataFrame]] = {name: [] for name in tables}
     sizes = [len(c.sources) for c in work]

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
 import msgspec
+import numpy as np
 import polars as pl
 import pyarrow as pa
 
@@ -148,70 +149,115 @@ class _Lists:
         return pa.ListArray.from_arrays(pa.array(self.offsets, type=pa.int32()), items)
 
 
-class _Builder:
-    """The rows of one recording, kind by kind (scalar fields as row tuples; the maps of
-    decisions and snapshots flat, see :class:`_Lists`)."""
+_KIND: Final = {t: ev.kind_of(t) for t in ev.EVENT_TYPES}
+
+
+class TableBuilder:
+    """The tables of many recordings, built together: every event's fields are appended
+    to plain lists (scalar fields as row tuples, the maps of decisions and snapshots flat,
+    see :class:`_Lists`), and each table's columns are made once, in :meth:`frames`."""
 
     def __init__(self) -> None:
-        self.rows: dict[str, list[tuple[Any, ...]]] = defaultdict(list)
+        self.rows: dict[str, list[tuple[Any, ...]]] = {k: [] for k in EVENT_KINDS}
         self.blocks = _Lists("block", "state", "action", "draw")
         self.probabilities = _Lists("action", "p")
         self.states = _Lists("state", "action", "q", "p")
+        #: (file, participant, learner) of each recording, and where its rows end
+        self.files: list[tuple[str, str, str]] = []
+        self.ends: dict[str, list[int]] = {k: [] for k in EVENT_KINDS}
+        self.sessions: list[dict[str, Any]] = []
 
-    def add(self, e: ev.Event, log_time: int) -> None:
-        cls = type(e)
-        head = (e.seq, e.turn, log_time)
-        if cls is ev.QSnapshot:
-            st = self.states.values
-            for s, acts in e.states.items():  # type: ignore[attr-defined]
-                for a, av in acts.items():
-                    st[0].append(s)
-                    st[1].append(a)
-                    st[2].append(av.q)
-                    st[3].append(av.p)
-            self.states.close()
-            self.rows["q_snapshot"].append((*head, e.block))  # type: ignore[attr-defined]
-        elif cls is ev.Decision:
-            bl, pr = self.blocks.values, self.probabilities.values
-            for b, c in e.blocks.items():  # type: ignore[attr-defined]
-                bl[0].append(b)
-                bl[1].append(c.state)
-                bl[2].append(c.action)
-                bl[3].append(c.draw)
-                pr[0].extend(c.probabilities)
-                pr[1].extend(c.probabilities.values())
-                self.probabilities.close()
-            self.blocks.close()
-            t = msgspec.structs.astuple(e)  # blocks (4th) is nested
-            self.rows["decision"].append((*head, *t[:3], *t[4:-2]))
-        elif cls is ev.SessionStart:
-            self.rows["session_start"].append((*head, *_start_row(e)))  # type: ignore[arg-type]
-        else:
-            # Scalar kinds: the struct's own fields in order (seq and turn, the last two,
-            # are common columns); tuples (children) become lists.
-            self.rows[ev.kind_of(cls)].append(
-                (*head, *(list(v) if type(v) is tuple else v
-                          for v in msgspec.structs.astuple(e)[:-2])))
+    def add(self, messages: Iterable[tuple[ev.Event, int]], *, file: str,
+            source: FileInfo | None = None) -> None:
+        """The events (with their log times) of one recording, keyed ``file``."""
+        rows = self.rows
+        before = {k: len(r) for k, r in rows.items()}
+        start: ev.SessionStart | None = None
+        start_time: int | None = None
+        for e, log_time in messages:
+            cls = type(e)
+            head = (e.seq, e.turn, log_time)
+            if cls is ev.QSnapshot:
+                self._snapshot(e, head)  # type: ignore[arg-type]
+            elif cls is ev.Decision:
+                self._decision(e, head)  # type: ignore[arg-type]
+            elif cls is ev.SessionStart:
+                if start is None:
+                    start, start_time = e, log_time  # type: ignore[assignment]
+                rows["session_start"].append((*head, *_start_row(e)))  # type: ignore[arg-type]
+            else:
+                # Scalar kinds: the struct's own fields in order (seq and turn, the last
+                # two, are common columns); tuples (children) become lists.
+                rows[_KIND[cls]].append(
+                    (*head, *(list(v) if type(v) is tuple else v
+                              for v in msgspec.structs.astuple(e)[:-2])))
+        mine = {k: r[before[k]:] for k, r in rows.items()}
+        undone = {r[3] for r in mine["undo"]}
+        end = mine["session_end"][-1] if mine["session_end"] else None
+        self.sessions.append(_session_row(
+            file, start, start_time, end, source, events=sum(map(len, mine.values())),
+            turns=sum(r[0] not in undone for r in mine["reward"])))
+        self.files.append((file, start.participant if start else "",
+                           start.learner if start else ""))
+        for k, r in rows.items():
+            self.ends[k].append(len(r))
 
-    def frame(self, kind: str, file: str, participant: str, learner: str) -> pl.DataFrame:
-        rows = self.rows.get(kind, [])
-        cols = {"seq": INT, "turn": INT, "log_time": INT, **_EVENT_COLUMNS[kind]}
+    def _snapshot(self, e: ev.QSnapshot, head: tuple[int, int, int]) -> None:
+        state, action, q, p = self.states.values
+        for s, acts in e.states.items():
+            for a, av in acts.items():
+                state.append(s)
+                action.append(a)
+                q.append(av.q)
+                p.append(av.p)
+        self.states.close()
+        self.rows["q_snapshot"].append((*head, e.block))
+
+    def _decision(self, e: ev.Decision, head: tuple[int, int, int]) -> None:
+        bl, pr = self.blocks.values, self.probabilities.values
+        for b, c in e.blocks.items():
+            bl[0].append(b)
+            bl[1].append(c.state)
+            bl[2].append(c.action)
+            bl[3].append(c.draw)
+            pr[0].extend(c.probabilities)
+            pr[1].extend(c.probabilities.values())
+            self.probabilities.close()
+        self.blocks.close()
+        t = msgspec.structs.astuple(e)  # blocks (4th) is nested
+        self.rows["decision"].append((*head, *t[:3], *t[4:-2]))
+
+    def frame(self, kind: str) -> pl.DataFrame:
+        """One event table of every recording added, with its fixed schema."""
+        rows = self.rows[kind]
+        own = _EVENT_COLUMNS[kind]
         nested: dict[str, pa.Array] = {}
         if kind == "q_snapshot":
             nested["states"] = self.states.array(_STATES)
         elif kind == "decision":
             nested["blocks"] = self.blocks.array(
                 _BLOCKS, self.probabilities.array(_PROBABILITIES))
-        names = [c for c in cols if c not in nested]
-        data = {c: pl.Series(c, v, dtype=cols[c]) for c, v in
-                zip(names, zip(*rows, strict=True) if rows else ([] for _ in names),
-                    strict=True)}
-        data |= {c: pl.Series(c, pl.from_arrow(a)).cast(cols[c]) for c, a in nested.items()}
-        df = pl.DataFrame(data)
-        return df.select(pl.lit(file, STR).alias("file"),
-                         pl.lit(participant, STR).alias("participant"),
-                         pl.lit(learner, STR).alias("learner"), "seq", "turn",
-                         pl.col("log_time").cast(TIME), *_EVENT_COLUMNS[kind])
+        names = ["seq", "turn", "log_time", *(c for c in own if c not in nested)]
+        values: list[Any] = list(zip(*rows, strict=True)) if rows else [[]] * len(names)
+        cols = {c: pl.Series(c, v, dtype=own.get(c, INT)) for c, v in
+                zip(names, values, strict=True)}
+        cols["log_time"] = cols["log_time"].cast(TIME)
+        cols |= {c: pl.Series(c, pl.from_arrow(a)).cast(own[c]) for c, a in nested.items()}
+        counts = np.diff(np.asarray([0, *self.ends[kind]], dtype=np.int64)).astype(np.int64)
+        which = pl.Series(np.repeat(np.arange(len(self.files)), counts), dtype=pl.UInt32)
+        keys = {name: pl.Series(name, [f[i] for f in self.files], dtype=STR).gather(which)
+                for i, name in enumerate(("file", "participant", "learner"))}
+        return pl.DataFrame({**keys, **{c: cols[c] for c in SCHEMAS[kind] if c in cols}})
+
+    def frames(self, names: Iterable[str] = TABLE_NAMES) -> dict[str, pl.DataFrame]:
+        """The tables ``names`` of every recording added (``q_values`` derived)."""
+        out = {k: self.frame(k) for k in EVENT_KINDS if k in names or
+               (k == "q_snapshot" and "q_values" in names)}
+        if "sessions" in names:
+            out["sessions"] = _sessions_frame(self.sessions)
+        if "q_values" in names:
+            out["q_values"] = q_values(out["q_snapshot"].lazy()).collect()
+        return {k: out[k] for k in TABLE_NAMES if k in names}
 
 
 def tables(messages: Iterable[tuple[ev.Event, int]], *, file: str,
@@ -223,45 +269,22 @@ def tables(messages: Iterable[tuple[ev.Event, int]], *, file: str,
     (empty strings when the stream has none); ``source`` fills the file columns of
     ``sessions`` (null without it).
     """
-    start: ev.SessionStart | None = None
-    end: tuple[ev.SessionEnd, int] | None = None
-    first_time: int | None = None
-    build = _Builder()
-    rewards: list[int] = []
-    undone: set[int] = set()
-    events = 0
-    for event, log_time in messages:
-        events += 1
-        build.add(event, log_time)
-        cls = type(event)
-        if cls is ev.Reward:
-            rewards.append(event.seq)
-        elif cls is ev.Undo:
-            undone.add(event.undone_seq)  # type: ignore[attr-defined]
-        elif cls is ev.SessionStart and start is None:
-            start = event  # type: ignore[assignment]
-            first_time = log_time
-        elif cls is ev.SessionEnd:
-            end = (event, log_time)  # type: ignore[assignment]
-    participant = start.participant if start else ""
-    learner = start.learner if start else ""
-    out = {kind: build.frame(kind, file, participant, learner) for kind in EVENT_KINDS}
-    out["sessions"] = _session_row(file, start, first_time, end, source,
-                                   turns=sum(s not in undone for s in rewards),
-                                   events=events)
-    out["q_values"] = q_values(out["q_snapshot"].lazy()).collect()
-    return out
+    build = TableBuilder()
+    build.add(messages, file=file, source=source)
+    return build.frames()
 
 
 def _session_row(file: str, start: ev.SessionStart | None, start_time: int | None,
-                 end: tuple[ev.SessionEnd, int] | None, source: FileInfo | None, *,
-                 turns: int, events: int) -> pl.DataFrame:
+                 end: tuple[Any, ...] | None, source: FileInfo | None, *,
+                 turns: int, events: int) -> dict[str, Any]:
+    """The sessions index row of one recording (``end``: its SessionEnd's row)."""
     meta = start.metadata if start else {}
-    row: dict[str, Any] = {
+    row: dict[str, Any] = dict.fromkeys(SESSIONS)
+    row |= {
         "file": file, "participant": start.participant if start else "",
         "learner": start.learner if start else "", "turns": turns, "events": events,
-        "start_time": start_time, "end_time": end[1] if end else None,
-        "end_reason": end[0].reason if end else None,
+        "start_time": start_time, "end_time": end[2] if end else None,
+        "end_reason": end[3] if end else None,
         "simulated": bool(meta.get("simulated", False)),
         "teacher": str(meta["teacher"]) if "teacher" in meta else None}
     if start is not None:
@@ -271,10 +294,15 @@ def _session_row(file: str, start: ev.SessionStart | None, start_time: int | Non
                 "params": _json.encode(start.params).decode()}
     if source is not None:
         row |= source._asdict()
+    return row
+
+
+def _sessions_frame(rows: list[dict[str, Any]]) -> pl.DataFrame:
     schema = {**SESSIONS, "start_time": INT, "end_time": INT}
-    df = pl.DataFrame([row], schema=schema)
-    return df.with_columns(pl.col("start_time", "end_time").cast(TIME)).match_to_schema(
-        pl.Schema(SESSIONS))
+    cols = {c: pl.Series(c, [r[c] for r in rows], dtype=dt) for c, dt in schema.items()}
+    for c in ("start_time", "end_time"):
+        cols[c] = cols[c].cast(TIME)
+    return pl.DataFrame(cols)
 
 
 def q_values(q_snapshot: pl.LazyFrame) -> pl.LazyFrame:

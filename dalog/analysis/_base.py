@@ -152,11 +152,25 @@ def kept(tables: Tables, kind: str, lf: pl.LazyFrame) -> pl.LazyFrame:
     undo = tables.get("undo")
     if kind not in REWARD_KINDS or undo is None:
         return lf
+    undo_turns = _undo_turns(tables, undo.lazy())
+    if undo_turns is None:
+        return lf
+    return (lf.join(undo_turns.lazy(), on=["file", "turn"], how="left", maintain_order="left")
+            .filter(pl.col("_undo").is_null()
+                    | (pl.col("_kept").is_not_null() & (pl.col("seq") >= pl.col("_kept"))))
+            .drop("_kept", "_undo"))
+
+
+def _undo_turns(tables: Tables, undo: pl.LazyFrame) -> pl.DataFrame | None:
+    """(file, turn, _kept = the seq of its kept Reward or null, _undo) of every turn with
+    an Undo, or None when there is none (a small frame: undos are rare)."""
+    if collect(undo.select(pl.len())).item() == 0:
+        return None
     cols = {"file": STR, "turn": INT, "seq": INT, "undone_seq": INT}
     reward = tables.get("reward")
-    undone = undo.lazy().select([pl.col(c).cast(cols[c]) for c in ("file", "undone_seq")])
+    undone = undo.select([pl.col(c).cast(cols[c]) for c in ("file", "undone_seq")])
     if reward is None:  # the undone rewards' turns are the undos' own
-        touched = undo.lazy().select(pl.col("file").cast(STR), pl.col("turn").cast(INT))
+        touched = undo.select(pl.col("file").cast(STR), pl.col("turn").cast(INT))
         kept_seq = touched.unique().with_columns(_kept=pl.lit(None, dtype=INT))
     else:
         rewards = reward.lazy().select([pl.col(c).cast(cols[c]) for c in ("file", "turn",
@@ -168,8 +182,4 @@ def kept(tables: Tables, kind: str, lf: pl.LazyFrame) -> pl.LazyFrame:
                                        right_on=["file", "undone_seq"], how="anti"),
                           on=["file", "turn"], how="left")
                     .group_by("file", "turn").agg(pl.col("seq").max().alias("_kept")))
-    return (lf.join(kept_seq.with_columns(_undo=pl.lit(True)), on=["file", "turn"],
-                    how="left", maintain_order="left")
-            .filter(pl.col("_undo").is_null()
-                    | (pl.col("_kept").is_not_null() & (pl.col("seq") >= pl.col("_kept"))))
-            .drop("_kept", "_undo"))
+    return collect(kept_seq.with_columns(_undo=pl.lit(True)))

@@ -43,10 +43,17 @@ CURVE_SCHEMA: Final[dict[str, pl.DataType]] = {
 }
 
 
-def _curves_lazy(tables: Tables, blocks: Sequence[str] | None) -> pl.LazyFrame:
-    q = _q_values(tables).select(list(CURVE_SCHEMA))
+def _curves_lazy(tables: Tables, blocks: Sequence[str] | None,
+                 rows: pl.Expr | None = None, snapshots: pl.Expr | None = None
+                 ) -> pl.LazyFrame:
+    """The curves' rows (only ``rows`` of ``snapshots``), a split parent's cut at its
+    split."""
     if blocks is not None:
-        q = q.filter(pl.col("block").is_in(list(blocks)))
+        only = pl.col("block").is_in(list(blocks))
+        snapshots = only if snapshots is None else snapshots & only
+    q = _q_values(tables, snapshots=snapshots).select(list(CURVE_SCHEMA))
+    if rows is not None:
+        q = q.filter(rows)
     splits = collect(_splits(tables))
     if splits.is_empty():
         return q
@@ -90,25 +97,40 @@ def turns_to_criterion(tables: Tables, *, threshold: float = DEFAULT_THRESHOLD,
     session, block and state that has a correct response; ``criterion_turn`` is null
     when it was not reached. ``first_turn``/``last_turn`` bound the state's curve.
     """
-    explicit = pl.LazyFrame(
-        [(lrn, b, st, a) for lrn, blocks in correct.items() for b, states in blocks.items()
-         for st, a in states.items() if st != "*"],
-        schema={"learner": STR, "block": STR, "state": STR, "_correct": STR}, orient="row")
-    default = pl.LazyFrame(
-        [(lrn, b, states["*"]) for lrn, blocks in correct.items()
-         for b, states in blocks.items() if "*" in states],
-        schema={"learner": STR, "block": STR, "_default": STR}, orient="row")
-    blocks = explicit.select("learner", "block").unique()
-    rows = (_curves_lazy(tables, None)
-            .join(blocks, on=["learner", "block"], how="semi")
-            .join(explicit, on=["learner", "block", "state"], how="left")
-            .join(default, on=["learner", "block"], how="left")
-            .filter(pl.col("action") == pl.coalesce("_correct", "_default")))
+    # The rows of a correct action: per (learner, block), the action's states, or any
+    # state but those listed for the block's default action.
+    blocks = pl.lit(False)
+    is_correct = pl.lit(False)
+    for lrn, by_block in correct.items():
+        for b, states in by_block.items():
+            here = (pl.col("learner") == lrn) & (pl.col("block") == b)
+            listed = [st for st in states if st != "*"]
+            right = pl.lit(False)
+            for a in dict.fromkeys(states.values()):
+                mine = [st for st in listed if states[st] == a]
+                right |= (pl.col("action") == a) & (
+                    pl.col("state").is_in(mine) | (~pl.col("state").is_in(listed)
+                                                   if states.get("*") == a else False))
+            blocks |= here
+            is_correct |= here & right
+    # Each curve's turns and probabilities as lists first: the correct ones are chosen
+    # and cut at their split as few rows (one per curve), then exploded and aggregated
+    # by an integer key (row-level string work once, in the group_by).
+    key = ["file", "block", "state", "action"]
+    curves_ = (_q_values(tables, snapshots=blocks).group_by(key)
+               .agg(pl.col("participant", "learner").first(), "turn", "p")
+               .filter(is_correct)
+               .join(_splits(tables), on=["file", "block", "state"], how="left")
+               .with_row_index("_c"))
+    points = (curves_.select("_c", "split_turn", "turn", "p").explode("turn", "p")
+              .filter(pl.col("split_turn").is_null() | (pl.col("turn") <= pl.col("split_turn"))))
     # The criterion turn: the first turn after the last one at or below the threshold.
     last_bad = pl.col("turn").filter(pl.col("p") <= threshold).max().fill_null(-1)
-    out = collect(rows.group_by(*SESSION_KEYS, "block", "state", "action").agg(
+    stats = points.group_by("_c").agg(
         pl.col("turn").min().alias("first_turn"), pl.col("turn").max().alias("last_turn"),
-        pl.col("p").sort_by("turn").last().alias("final_p"),
-        pl.col("turn").filter(pl.col("turn") > last_bad).min().alias("criterion_turn")))
+        pl.col("p").get(pl.col("turn").arg_max()).alias("final_p"),
+        pl.col("turn").filter(pl.col("turn") > last_bad).min().alias("criterion_turn"))
+    out = collect(curves_.select("_c", *SESSION_KEYS, "block", "state", "action")
+                  .join(stats, on="_c"))
     return _sort_states(out.select([pl.col(c).cast(dt) for c, dt in CRITERION_SCHEMA.items()]),
                         particles_of(tables), "block", "_s")

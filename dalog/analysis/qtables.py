@@ -7,23 +7,48 @@ from typing import Final
 
 import polars as pl
 
-from dalog.analysis._base import FLOAT, INT, STR, Tables, _frame, _session_cols, kept
+from dalog.analysis._base import (
+    FLOAT,
+    INT,
+    STR,
+    Tables,
+    _frame,
+    _session_cols,
+    collect,
+    kept,
+)
 
 TIDY_Q: Final[dict[str, pl.DataType]] = _session_cols(
     {"seq": INT, "turn": INT, "block": STR, "state": STR, "action": STR, "q": FLOAT,
      "p": FLOAT})
 
 
-def _q_values(tables: Tables) -> pl.LazyFrame:
+def _last(lf: pl.LazyFrame, at_turn: int | None, last: bool) -> pl.LazyFrame:
+    if at_turn is not None:
+        lf = lf.filter(pl.col("turn") <= at_turn)
+    if last:  # each block's last snapshot of each session (the keys first: a small frame)
+        keys = collect(lf.group_by("file", "block").agg(pl.col("seq").max()))
+        lf = lf.join(keys.lazy(), on=["file", "block", "seq"], how="semi")
+    return lf
+
+
+def _q_values(tables: Tables, *, at_turn: int | None = None, last: bool = False,
+              snapshots: pl.Expr | None = None) -> pl.LazyFrame:
     """The tidy Q table (one row per snapshot, state and action), undone rewards' left
-    out: ``q_values``, else exploded from ``q_snapshot``'s ``states``."""
+    out: ``q_values``, else exploded from ``q_snapshot``'s ``states``. Only snapshots at
+    turns <= ``at_turn``, only each block's ``last`` one per session, only those where
+    ``snapshots`` (of learner, block, ...) holds, if asked: chosen before the snapshots
+    are exploded."""
     snap = tables.get("q_snapshot")
     if "q_values" in tables or snap is None:
-        return _frame(tables, "q_values", TIDY_Q)
+        lf = _frame(tables, "q_values", TIDY_Q)
+        return _last(lf if snapshots is None else lf.filter(snapshots), at_turn, last)
     lf = snap.lazy()
     if "states" not in lf.collect_schema().names():
         return pl.LazyFrame(schema=TIDY_Q)
-    rows = (kept(tables, "q_snapshot", lf).select(*_session_cols(), "seq", "turn", "block",
-                                                  "states")
-            .explode("states").drop_nulls("states").unnest("states"))
+    lf = kept(tables, "q_snapshot", lf).select(*_session_cols(), "seq", "turn", "block",
+                                               "states")
+    if snapshots is not None:
+        lf = lf.filter(snapshots)
+    rows = _last(lf, at_turn, last).explode("states").drop_nulls("states").unnest("states")
     return rows.select([pl.col(c).cast(dt) for c, dt in TIDY_Q.items()])

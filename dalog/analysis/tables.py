@@ -95,16 +95,9 @@ def outcomes(tables: Tables, *, at_turn: int | None = None,
     session's answered turns). States frozen by a split are left out.
     """
     keys = _key_frame(key_actions)
-    q = (_q_values(tables).select(*SESSION_KEYS, "seq", "turn", "block", "state", "action", "p")
-         .join(keys.select("learner", "block", "action").unique(),
-               on=["learner", "block", "action"], how="semi"))
-    if at_turn is not None:
-        q = q.filter(pl.col("turn") <= at_turn)
-    # Every snapshot holds every state of its block: the last one per (file, block) is
-    # the one with the largest seq among the key actions' rows.
-    last = q.group_by("file", "block").agg(pl.col("seq").max())
-    keyed = (q.join(last, on=["file", "block", "seq"], how="semi")
-             .join(keys, on=["learner", "block", "action"], how="inner")
+    q = _q_values(tables, at_turn=at_turn, last=True).select(
+        *SESSION_KEYS, "seq", "turn", "block", "state", "action", "p")
+    keyed = (q.join(keys, on=["learner", "block", "action"], how="inner")
              .filter(pl.col("key_state").is_null() | (pl.col("key_state") == pl.col("state")))
              .join(_splits(tables), on=["file", "block", "state"], how="left")
              .filter(pl.col("split_turn").is_null() | (pl.col("split_turn") > pl.col("turn"))))

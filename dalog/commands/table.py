@@ -80,7 +80,7 @@ def open_tables(what: What, files: Sequence[Path], source: Path | None, *,
         raise ParameterError("no recordings: give .mcap files or --from DATASET")
     keys = ds.keys_of(files)  # checks files given twice before any work
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
-        sources = [ds.source_of(f, k) for f, k in zip(files, keys, strict=True)]
+        sources = [ds.source_of(f, k, hashed=False) for f, k in zip(files, keys, strict=True)]
         work = ds.chunks(sources, NEEDS[what])
         with executor_for(len(work), jobs) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
