@@ -238,6 +238,20 @@ class Dataset:
         """Every table (:data:`dalog.export.TABLE_NAMES`) as a lazy frame."""
         return {name: self.scan(name) for name in ex.TABLE_NAMES}
 
+    def batches(self, sessions: int = 1024) -> Iterator[dict[str, pl.LazyFrame]]:
+        """The tables of about ``sessions`` sessions at a time (whole chunks, in order):
+        every batch holds all the events of its sessions, so a per-session analysis of
+        the dataset is that of its batches, in memory bounded by a batch."""
+        names = [(part, f.name) for part in self.parts
+                 for f in sorted((part / "sessions").glob("*.parquet"))]
+        step = max(1, sessions // CHUNK_FILES)
+        for i in range(0, len(names), step):
+            group = names[i:i + step]
+            tables = {t: pl.scan_parquet([part / t / name for part, name in group],
+                                         schema=ex.SCHEMAS[t]) for t in STORED}
+            tables["q_values"] = ex.q_values(tables["q_snapshot"])
+            yield tables
+
     def index(self) -> dict[str, tuple[str, str]]:
         """file -> (sha256, path) of every recording in the dataset."""
         df = self.scan("sessions").select("file", "sha256", "path").collect()

@@ -206,3 +206,36 @@ def test_open_dataset_names_the_problem(tmp_path: Path) -> None:
     (tmp_path / "old" / ds.MARKER).write_text('{"format": "dalog-dataset", "version": 99}')
     with pytest.raises(DatasetError, match="version 99"):
         ds.open_dataset(tmp_path / "old")
+
+
+@pytest.mark.parametrize("what", ["utterances", "outcomes", "curves", "tightening",
+                                  "stages"])
+def test_tables_batch_by_batch_are_the_tables_of_all_sessions(
+        files: list[Path], tmp_path: Path, what: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Two chunks in two batches of 32 sessions: the table of every batch, concatenated, is
+    # the table of all the sessions at once (curves: in session order).
+    from dalog import analysis as an
+    from dalog import tables_of
+
+    root = tmp_path / "ds"
+    ds.append(root, files)
+    monkeypatch.setattr(tables_of, "BATCH", {})
+    monkeypatch.setattr(tables_of, "DEFAULT_BATCH", ds.CHUNK_FILES)
+    data = ds.open_dataset(root)
+    assert len(list(data.batches(ds.CHUNK_FILES))) == 2
+    w = tables_of.What(what)
+    got = tables_of.compute(w, tables_of.Context(data, w))
+    got = got if isinstance(got, pl.DataFrame) else pl.concat(list(got))
+    full = data.tables()
+    if what == "utterances":
+        want = an.utterance_table(full).join(an.durations(full).select("file", "group"),
+                                             on="file", how="left")
+    elif what == "curves":
+        order = {f.name: i for i, f in enumerate(files)}
+        want = an.curves(full).sort(pl.col("file").replace_strict(order), "block", "state",
+                                    "action", maintain_order=True)
+    else:
+        want = {"outcomes": an.outcome_table, "tightening": an.tightening,
+                "stages": an.stages}[what](full)
+    assert_frame_equal(got, want)
+    assert got.height > 0

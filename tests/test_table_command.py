@@ -89,7 +89,9 @@ def test_parquet_needs_out_and_refuses_to_overwrite(what: str, recordings: tuple
     code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target))
     assert code == 0, exc
     written = pl.read_parquet(target)
-    assert written.height == table.compute(table.What(what), tabs).height
+    fn = {"curves": an.curves, "tightening": an.tightening, "stages": an.stages}[what]
+    assert written.height == fn(tabs).height > 0
+    assert written.schema == fn(tabs).schema
     before = target.read_bytes()
     code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target))
     assert isinstance(exc, OutputExistsError) and "--force" in str(exc)

@@ -108,6 +108,7 @@ from dalog.analysis.tables import (
     durations,
     outcome_table,
     outcomes,
+    pivot_outcomes,
     utterance_table,
 )
 from dalog.analysis.turns import TURN_SCHEMA, turns, with_turns
@@ -119,6 +120,6 @@ __all__ = [
     "STAGE_SCHEMA", "STR", "TIGHTENING_SCHEMA", "TURN_SCHEMA", "WALK_SCHEMA", "Frame",
     "Tables", "all_tables", "change_points", "change_points_batch", "concat_frames",
     "curves", "durations", "of_learner", "outcome_table", "outcomes", "particles_of",
-    "segment_cost", "sessions", "stages", "state_sort_key", "tightening", "to_markdown",
-    "turns", "turns_to_criterion", "utterance_table", "with_turns", "yes_no_walk",
+    "pivot_outcomes", "segment_cost", "sessions", "stages", "state_sort_key", "tightening",
+    "to_markdown", "turns", "turns_to_criterion", "utterance_table", "with_turns", "yes_no_walk",
 ]

@@ -72,15 +72,19 @@ def sessions(tables: Tables) -> pl.DataFrame:
 
 def answered(tables: Tables) -> pl.LazyFrame:
     """Answered turns per session (``file``, ``turns``): its rewards not undone (the
-    protocol allows one per turn), for the sessions that have any."""
+    protocol allows one per turn), as the sessions index counted them, else counted."""
+    index = tables.get("sessions")
+    if index is not None and "turns" in index.lazy().collect_schema().names():
+        return index.lazy().select(pl.col("file").cast(STR), pl.col("turns").cast(INT))
     return (_frame(tables, "reward", {"file": STR, "turn": INT}).group_by("file")
             .agg(pl.len().cast(INT).alias("turns")))
 
 
 def of_learner(tables: Tables, learner: str) -> dict[str, pl.LazyFrame]:
-    """The sessions of one learner only (every table filtered on ``learner``)."""
-    return {k: v.lazy().filter(pl.col("learner") == learner)
-            for k, v in tables.items() if not k.startswith("_")}
+    """The sessions of one learner only (every table filtered on ``learner``; of the
+    cached tables of :func:`with_turns` only the particles kept)."""
+    return {k: v.lazy() if k == "_particles" else v.lazy().filter(pl.col("learner") == learner)
+            for k, v in tables.items() if k == "_particles" or not k.startswith("_")}
 
 
 def particles_of(tables: Tables) -> list[str]:

@@ -132,8 +132,18 @@ def outcome_table(tables: Tables, *, at_turn: int | None = None,
     stays narrow for the stepwise learner's many split states.
     """
     long = outcomes(tables, at_turn=at_turn, key_actions=key_actions)
+    base = sessions(tables).join(durations(tables).select("file", "turns"), on="file",
+                                 how="left")
+    return pivot_outcomes(long, base, particles_of(tables), key_actions=key_actions,
+                          by_state=by_state)
+
+
+def pivot_outcomes(long: pl.DataFrame, base: pl.DataFrame, ps: Sequence[str], *,
+                   key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
+                   = KEY_ACTIONS, by_state: bool = False) -> pl.DataFrame:
+    """:func:`outcome_table` of :func:`outcomes` ``long``, for the sessions of ``base``
+    (``file``, ``participant``, ``learner``, ``turns``) and the particles ``ps``."""
     needs_block = _column_names(key_actions)
-    ps = particles_of(tables)
     names: list[tuple[str, str, str, str, str]] = []
     sort_key: dict[str, tuple[int, ...]] = {}
     for lrn, b, st, a in long.select("learner", "block", "state", "action").unique(
@@ -147,8 +157,6 @@ def outcome_table(tables: Tables, *, at_turn: int | None = None,
         key = (k,) if by_state else (*state_sort_key(st, ps)[:2], k)
         sort_key[col] = min(sort_key.get(col, key), key)
     order = sorted(sort_key, key=lambda c: (sort_key[c], c))
-    base = (sessions(tables).join(durations(tables).select("file", "turns"), on="file",
-                                  how="left"))
     if long.is_empty():
         empty = base.with_columns(at_turn=pl.lit(None, dtype=INT))
         if by_state:

@@ -1,17 +1,16 @@
 """``dalog table``: the paper's tables of many recordings (Table I, Table II, curves, ...).
 
-Over a dataset (``--from DIR``, :mod:`dalog.dataset`) the table is a polars lazy query
-over its parquet files; over recordings, they are first read (on every core, only the
-messages the table needs) into a scratch dataset in a temporary folder, and then the same
-query runs. Memory is bounded by the query, not by the number of sessions. Shown as a
-rich table (default, one per learner for ``outcomes``) or written as markdown, csv or
-parquet; rows are sorted by participant, then file.
+The tables are computed by :mod:`dalog.tables_of` (over a dataset or over recordings, a
+batch of sessions at a time) and shown as a rich table (default, one per learner for
+``outcomes``) or written as markdown, csv or parquet (written under a temporary name,
+then renamed).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+import os
+import sys
+from collections.abc import Iterator, Sequence
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -20,19 +19,12 @@ import typer
 
 from dalog.commands._common import JobsOpt, QuietOpt
 from dalog.errors import OutputExistsError, ParameterError
+from dalog.tables_of import What
 
 if TYPE_CHECKING:
     import polars as pl
 
-    from dalog.analysis import Tables
-
-
-class What(StrEnum):
-    utterances = "utterances"
-    outcomes = "outcomes"
-    curves = "curves"
-    tightening = "tightening"
-    stages = "stages"
+    from dalog.tables_of import Context
 
 
 class Format(StrEnum):
@@ -45,73 +37,6 @@ class Format(StrEnum):
 def register(app: typer.Typer) -> None:
     """Add ``dalog table`` to ``app``."""
     app.command(name="table")(table)
-
-
-#: The tables each analysis reads (the rest of a recording is not decoded).
-_TURN_TABLES = ("sessions", "session_start", "perception", "utterance", "correction",
-                "decision", "reward", "undo")
-NEEDS: dict[What, tuple[str, ...]] = {
-    What.utterances: _TURN_TABLES,
-    What.outcomes: (*_TURN_TABLES, "q_snapshot", "state_split"),
-    What.curves: ("sessions", "session_start", "utterance", "reward", "undo", "q_snapshot",
-                  "state_split"),
-    What.tightening: _TURN_TABLES,
-    What.stages: _TURN_TABLES,
-}
-
-
-@contextmanager
-def open_tables(what: What, files: Sequence[Path], source: Path | None, *,
-                jobs: int | None = None, quiet: bool = False) -> Iterator[Tables]:
-    """The lazy tables ``what`` needs: of the dataset ``source``, or of ``files`` (read
-    into a scratch dataset that lives as long as the context)."""
-    import tempfile
-
-    from dalog import dataset as ds
-    from dalog.progress import describe_files, progress
-    from dalog.tasks import executor_for
-
-    if source is not None:
-        if files:
-            raise ParameterError("give recordings or --from DATASET, not both")
-        yield ds.open_dataset(source).tables()
-        return
-    if not files:
-        raise ParameterError("no recordings: give .mcap files or --from DATASET")
-    keys = ds.keys_of(files)  # checks files given twice before any work
-    with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
-        sources = [ds.source_of(f, k, hashed=False) for f, k in zip(files, keys, strict=True)]
-        work = ds.chunks(sources, NEEDS[what])
-        with executor_for(len(work), jobs) as ex, progress(
-                len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
-            ds.write_parts(Path(tmp) / "parts" / "000001", work, ex, advance)
-        yield ds.Dataset(Path(tmp)).tables()
-
-
-def compute(what: What, tabs: Mapping[str, pl.DataFrame | pl.LazyFrame],
-            at_turn: int | None = None) -> pl.DataFrame:
-    """The table ``what`` of the recordings' tables, sorted by participant."""
-    from dalog import analysis as an
-
-    _check_at_turn(what, at_turn)
-    if what is What.utterances:
-        groups = an.durations(tabs).select("file", "group")
-        return an.utterance_table(tabs).join(groups, on="file", how="left")
-    if what is What.outcomes:
-        return an.outcome_table(tabs, at_turn=at_turn)
-    if what is What.curves:
-        return an.curves(tabs).sort("participant", "file", "block", "state", "action",
-                                    "turn")
-    if what is What.tightening:
-        return an.tightening(tabs)
-    return an.stages(tabs)
-
-
-def _check_at_turn(what: What, at_turn: int | None) -> None:
-    if at_turn is not None and what is not What.outcomes:
-        raise ParameterError(f"--at-turn applies to 'outcomes' only, not to '{what.value}'")
-    if at_turn is not None and at_turn < 0:
-        raise ParameterError(f"--at-turn = {at_turn} is out of range: allowed turns >= 0")
 
 
 def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path]) -> None:
@@ -146,7 +71,7 @@ def _terminal_columns(df: pl.DataFrame) -> pl.DataFrame:
     return df.drop(drop)
 
 
-def _rich_tables(what: What, df: pl.DataFrame, tabs: Tables | None = None,
+def _rich_tables(what: What, df: pl.DataFrame, ctx: Context | None = None,
                  at_turn: int | None = None) -> list[object]:
     from rich.table import Table
 
@@ -157,16 +82,13 @@ def _rich_tables(what: What, df: pl.DataFrame, tabs: Tables | None = None,
             return f"{v:.3f}"
         return str(v)
 
-    if what is What.outcomes and tabs is not None and df.height:
-        from dalog import analysis as an
-
+    if what is What.outcomes and ctx is not None and df.height:
         # One table per learner; the stepwise learner's many states go one per row.
         parts = []
         for lrn in df["learner"].unique(maintain_order=True).to_list():
-            sub = an.of_learner(tabs, lrn)
-            wide = an.outcome_table(sub, at_turn=at_turn)
+            wide = ctx.outcomes(at_turn, lrn)
             if wide.width > 12:
-                wide = an.outcome_table(sub, at_turn=at_turn, by_state=True)
+                wide = ctx.outcomes(at_turn, lrn, by_state=True)
             parts.append((f"outcomes: {lrn}", wide))
     else:
         parts = [(what.value, df)]
@@ -182,6 +104,46 @@ def _rich_tables(what: What, df: pl.DataFrame, tabs: Tables | None = None,
             tab.add_row(*(cell(v) for v in row))
         out.append(tab)
     return out
+
+
+def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None) -> None:
+    """Write a table part by part (csv, parquet), or whole (markdown), to ``out`` (written
+    under a temporary name and renamed when complete) or stdout."""
+    import polars as pl
+
+    from dalog.analysis import to_markdown
+
+    if fmt is Format.markdown:
+        text = to_markdown(pl.concat(list(parts), how="diagonal_relaxed"))
+        parts = iter(())
+    tmp = None if out is None else out.with_name(f".{out.name}.tmp")
+    try:
+        if fmt is Format.parquet:
+            import pyarrow.parquet as pq
+
+            assert tmp is not None
+            writer = None
+            for part in parts:
+                table = part.to_arrow()
+                writer = writer or pq.ParquetWriter(tmp, table.schema)
+                writer.write_table(table)
+            if writer is not None:
+                writer.close()
+        else:
+            stream = sys.stdout if tmp is None else tmp.open("w")
+            try:
+                if fmt is Format.markdown:
+                    stream.write(text)
+                for i, part in enumerate(parts):
+                    stream.write(part.write_csv(include_header=i == 0))
+            finally:
+                if tmp is not None:
+                    stream.close()
+        if tmp is not None and out is not None:
+            os.replace(tmp, out)
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
 
 
 def table(
@@ -213,30 +175,27 @@ def table(
 
     utterances: turns, Yes/No-utterances per particle (Table I), duration group.
     outcomes: key action probabilities at the end or after --at-turn (Table II).
-    curves: every action's probability by turn (Figs. 8-10).
+    curves: every action's probability by turn (Figs. 8-10), sessions in the order given.
     tightening: + then - for the same situation and the same robot response.
     stages: change points of the No-ratio per particle (Fig. 3).
     """
-    from rich.console import Console
+    import polars as pl
 
-    from dalog.analysis import to_markdown
+    from dalog.tables_of import Context, check_at_turn, compute, dataset_of
 
     inputs = list(files or [])
-    _check_at_turn(what, at_turn)
+    check_at_turn(what, at_turn)
     _check_out(out, fmt, force, inputs)
-    with open_tables(what, inputs, source, jobs=jobs, quiet=quiet) as tabs:
-        df = compute(what, tabs, at_turn)
+    with dataset_of(what, inputs, source, jobs=jobs, quiet=quiet) as data:
+        ctx = Context(data, what)
+        result = compute(what, ctx, at_turn)
+        parts = iter([result]) if isinstance(result, pl.DataFrame) else result
         if fmt is Format.table:
+            from rich.console import Console
+
+            df = pl.concat(list(parts), how="diagonal_relaxed")
             console = Console()
-            for renderable in _rich_tables(what, df, tabs, at_turn):
+            for renderable in _rich_tables(what, df, ctx, at_turn):
                 console.print(renderable)
             return
-    if fmt is Format.parquet:
-        assert out is not None
-        df.write_parquet(out)
-        return
-    text = to_markdown(df) if fmt is Format.markdown else df.write_csv()
-    if out is None:
-        typer.echo(text, nl=False)
-    else:
-        out.write_text(text)
+        _write(parts, fmt, out)

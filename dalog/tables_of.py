@@ -1,0 +1,126 @@
+"""The tables of ``dalog table`` over a dataset, a batch of sessions at a time.
+
+Over a dataset (``--from DIR``) or over recordings (read first, on every core and only
+the messages the table needs, into a scratch dataset in a temporary folder), each table
+is computed batch by batch (:meth:`dalog.dataset.Dataset.batches`,
+:mod:`dalog.analysis.batches`): memory is bounded by a batch, not by the number of
+sessions. Rows are sorted by participant, then file, except ``curves``: millions of rows,
+written part by part in the order of the sessions (as given, or as stored), each curve in
+turn order.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from enum import StrEnum
+from pathlib import Path
+from typing import Final
+
+import polars as pl
+
+from dalog import analysis as an
+from dalog import dataset as ds
+from dalog.analysis import batches as by
+from dalog.errors import ParameterError
+
+
+class What(StrEnum):
+    utterances = "utterances"
+    outcomes = "outcomes"
+    curves = "curves"
+    tightening = "tightening"
+    stages = "stages"
+
+
+#: The tables each analysis reads (the rest of a recording is not decoded).
+_TURN_TABLES: Final = ("sessions", "session_start", "perception", "utterance", "correction",
+                       "decision", "reward", "undo")
+NEEDS: Final[dict[What, tuple[str, ...]]] = {
+    What.utterances: _TURN_TABLES,
+    What.outcomes: (*_TURN_TABLES, "q_snapshot", "state_split"),
+    What.curves: ("sessions", "session_start", "utterance", "reward", "undo", "q_snapshot",
+                  "state_split"),
+    What.tightening: _TURN_TABLES,
+    What.stages: _TURN_TABLES,
+}
+#: Sessions per batch: curves have ~5,000 rows a session, the others a few.
+BATCH: Final = {What.curves: 128}
+DEFAULT_BATCH: Final = 1024
+
+
+@contextmanager
+def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
+               jobs: int | None = None, quiet: bool = False) -> Iterator[ds.Dataset]:
+    """The dataset ``source``, or a scratch one of ``files`` (only the tables ``what``
+    needs, read on ``jobs`` workers with a progress bar) that lives as long as the
+    context."""
+    from dalog.progress import describe_files, progress
+    from dalog.tasks import executor_for
+
+    if source is not None:
+        if files:
+            raise ParameterError("give recordings or --from DATASET, not both")
+        yield ds.open_dataset(source)
+        return
+    if not files:
+        raise ParameterError("no recordings: give .mcap files or --from DATASET")
+    ds.keys_of(files)  # a file given twice is refused before any work
+    with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
+        tasks = -(-len(files) // ds.CHUNK_FILES)
+        with executor_for(tasks, jobs) as ex, progress(
+                len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
+            data = ds.read(files, Path(tmp), NEEDS[what], executor=ex, advance=advance)
+        yield data
+
+
+class Context:
+    """What every batch needs of the whole dataset: its sessions and their particles."""
+
+    def __init__(self, data: ds.Dataset, what: What) -> None:
+        full = data.tables()
+        self.data, self.what = data, what
+        self.particles = an.particles_of(full)
+        self.base = an.sessions(full).join(an.durations(full).select("file", "turns"),
+                                           on="file", how="left")
+
+    def batches(self) -> Iterator[dict[str, pl.LazyFrame | pl.DataFrame]]:
+        shared = pl.DataFrame({"particle": self.particles}, schema={"particle": pl.String})
+        for b in self.data.batches(BATCH.get(self.what, DEFAULT_BATCH)):
+            batch: dict[str, pl.LazyFrame | pl.DataFrame] = dict(b)
+            batch["_particles"] = shared
+            yield batch
+
+    def outcomes(self, at_turn: int | None, learner: str | None = None,
+                 by_state: bool = False) -> pl.DataFrame:
+        """Table II (of one learner's sessions)."""
+        batches = self.batches() if learner is None else (
+            an.of_learner(b, learner) for b in self.batches())
+        base = self.base if learner is None else self.base.filter(
+            pl.col("learner") == learner)
+        return by.outcome_table(batches, base, self.particles, at_turn=at_turn,
+                                by_state=by_state)
+
+
+def compute(what: What, ctx: Context, at_turn: int | None = None
+            ) -> pl.DataFrame | Iterator[pl.DataFrame]:
+    """The table ``what`` (``curves``: its parts, in session order)."""
+    check_at_turn(what, at_turn)
+    if what is What.utterances:
+        return by.across(lambda b: an.utterance_table(b).join(
+            an.durations(b).select("file", "group"), on="file", how="left"), ctx.batches())
+    if what is What.outcomes:
+        return ctx.outcomes(at_turn)
+    if what is What.curves:
+        return by.in_order(an.curves, ctx.batches(), then=("block", "state", "action"))
+    if what is What.tightening:
+        return by.across(an.tightening, ctx.batches())
+    return by.across(an.stages, ctx.batches())
+
+
+def check_at_turn(what: What, at_turn: int | None) -> None:
+    if at_turn is not None and what is not What.outcomes:
+        raise ParameterError(f"--at-turn applies to 'outcomes' only, not to '{what.value}'")
+    if at_turn is not None and at_turn < 0:
+        raise ParameterError(f"--at-turn = {at_turn} is out of range: allowed turns >= 0")
