@@ -20,7 +20,7 @@ import dalog
 from dalog import dataset as ds
 from dalog import export as ex
 from dalog.errors import DatasetError
-from dalog.mcap_io import write_recording
+from dalog.mcap_io import session_start, write_recording
 from dalog.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]
@@ -83,7 +83,9 @@ def test_a_dataset_holds_the_tables_of_its_recordings(files: list[Path], tmp_pat
                                             for f in files]
     assert sessions["path"].to_list() == [str(f.resolve()) for f in files]
     assert sessions["turns"].to_list() == [30] * 40 and sessions["finished"].all()
-    assert sessions["teacher"].to_list()[:3] == ["staged", "tightening", "no-from-start"]
+    assert sessions["teacher"].to_list() == [session_start(f).metadata["teacher"]
+                                             for f in files]
+    assert sessions["simulated"].all() and sessions["teacher"].n_unique() == 3
 
 
 def test_re_exporting_changes_nothing_and_new_files_append(files: list[Path],

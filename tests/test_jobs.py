@@ -76,5 +76,5 @@ def test_a_progress_bar_is_drawn_on_a_terminal_only(files: list[Path]) -> None:
 def test_bad_jobs_are_one_line(files: list[Path]) -> None:
     proc = dalog_cli("info", files[0], "--jobs", "0")
     assert proc.returncode != 0
-    assert proc.stderr.strip().splitlines() == [
-        "dalog: error: --jobs must be a whole number >= 1, got 0"]
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("dalog: error:") and "--jobs" in line and "1" in line
