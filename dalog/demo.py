@@ -6,7 +6,9 @@
    ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
 2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
 3. replays the recording with a changed parameter and prints ``dalog diff``;
-4. prints the utterance (Table I) and outcome (Table II) tables of ``recordings/``;
+4. exports ``recordings/`` as a session dataset (``OUTDIR/recordings.dataset``, built
+   afresh) and prints the utterance table (Table I) from it, and the outcome table
+   (Table II) of the recordings themselves;
 5. replicates the paper under the default parameters (every participant persona, 100
    seeds, the batch closed loop: a few seconds) and prints the score; the whole report
    goes to ``OUTDIR/replication.md``.
@@ -18,12 +20,14 @@ from __future__ import annotations
 
 import os
 import shlex
+import shutil
 import sys
 from pathlib import Path
 
 from rich.console import Console
 
 from dalog.cli import app
+from dalog.dataset import is_dataset
 
 console = Console()
 ROOT = Path(__file__).resolve().parent.parent
@@ -55,7 +59,11 @@ def main(argv: list[str] | None = None) -> None:
     run("replay", str(rec), "-o", str(replayed), "--set", "split_threshold=0.9", "--force")
     run("diff", str(rec), str(replayed))
     if recordings:
-        run("table", "utterances", *recordings)
+        dataset = out / "recordings.dataset"
+        if is_dataset(dataset):  # the demo's own output: built afresh each time
+            shutil.rmtree(dataset)
+        run("export", *recordings, "--dataset", str(dataset))
+        run("table", "utterances", "--from", str(dataset))
         run("table", "outcomes", *recordings)
     run("replicate", "--seeds", "100", "--jobs", "1", "--summary", "-o",
         str(out / "replication.md"), "--force")
