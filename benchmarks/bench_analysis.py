@@ -3,11 +3,11 @@
 Simulates ``--sessions`` sessions (default 1,000) of ``--turns`` turns (default 200) with
 :func:`dalog.simulate.simulate` (the five built-in personas in turn, both learners in
 turn; ``--source synthetic``, or when the simulator cannot be imported, a hand-made
-stepwise-like generator over :func:`dalog.export.tables`), exports them as one parquet
-file per table (``dalog export`` layout), then times
+stepwise-like generator), writes them as a session dataset (``dalog export --dataset``
+layout: chunks of 32 sessions, one parquet file per stored table and chunk), then times
 
-* baseline: ``pl.scan_parquet(f).collect()`` of every exported file (all columns);
-* analysis: :func:`dalog.analysis.all_tables` over ``pl.scan_parquet`` of the same files
+* baseline: ``pl.scan_parquet(f).collect()`` of every parquet file (all columns);
+* analysis: :func:`dalog.analysis.all_tables` over ``dalog.load`` of the dataset
   (turns, Table I, durations, Table II, curves, criterion, Fig. 3 walk, stages,
   tightening), collected into memory,
 
@@ -15,8 +15,8 @@ best of ``--repeat`` runs each, interleaved in the same run, and prints a markdo
 the ratio (target <= 3x) and the time of each analysis table.
 
 Run: ``.venv/bin/python benchmarks/bench_analysis.py [--sessions N] [--turns T]
-[--repeat R] [--cache DIR]``. ``--cache`` keeps the exported parquet (re-used when it
-exists), since simulating and exporting 1,000 sessions takes about a minute per core.
+[--repeat R] [--cache DIR] [--quick]``. ``--cache`` keeps the dataset (re-used when it
+exists), since simulating 1,000 sessions takes about a minute per core.
 """
 
 from __future__ import annotations
@@ -30,12 +30,15 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import msgspec
 import polars as pl
 from _timing import best
 
+import dalog
 from dalog import analysis as an
 from dalog import events as ev
-from dalog.export import concat_tables, tables, write_tables
+from dalog.dataset import CHUNK_FILES, FORMAT, MARKER, STORED, VERSION
+from dalog.export import TableBuilder
 from dalog.world import default_world
 
 PERSONAS = ("yes-only", "no-from-start", "staged", "tightening", "patient")
@@ -126,9 +129,12 @@ def itertools_acc(p: list[float]) -> list[float]:
     return out
 
 
-def _chunk(args: tuple[int, int, int, str]) -> dict[str, pl.DataFrame]:
+def _chunk(args: tuple[int, int, int, str]) -> dict[str, bytes]:
+    """One chunk of a dataset (its stored tables as parquet bytes), like an export's."""
+    import io
+
     start, stop, turns, source = args
-    per = []
+    build = TableBuilder()
     for i in range(start, stop):
         if source == "simulate":
             from dalog.simulate import simulate
@@ -139,8 +145,13 @@ def _chunk(args: tuple[int, int, int, str]) -> dict[str, pl.DataFrame]:
                               participant=f"sim{i:05d}")
         else:
             stream = synthetic(i, turns)
-        per.append(tables(stream, file=f"s{i:05d}.mcap"))
-    return concat_tables(per)
+        build.add(stream, file=f"s{i:05d}.mcap")
+    out = {}
+    for name, df in build.frames(STORED).items():
+        buf = io.BytesIO()
+        df.write_parquet(buf)
+        out[name] = buf.getvalue()
+    return out
 
 
 def simulator_available() -> bool:
@@ -152,12 +163,16 @@ def simulator_available() -> bool:
 
 
 def export(out: Path, sessions: int, turns: int, source: str) -> None:
-    """Generate and export ``sessions`` sessions to ``out`` (one parquet per table)."""
-    step = 25
+    """Generate ``sessions`` sessions as a dataset in ``out`` (chunks of 32, as an export)."""
+    step = CHUNK_FILES
     jobs = [(a, min(a + step, sessions), turns, source) for a in range(0, sessions, step)]
+    part = out / "parts" / "000001"
     with ProcessPoolExecutor(max_workers=os.cpu_count()) as pool:
-        parts = list(pool.map(_chunk, jobs))
-    write_tables(concat_tables(parts), out, "parquet", overwrite=True)
+        for i, chunk in enumerate(pool.map(_chunk, jobs)):
+            for name, data in chunk.items():
+                (part / name).mkdir(parents=True, exist_ok=True)
+                (part / name / f"{i:06d}.parquet").write_bytes(data)
+    (out / MARKER).write_bytes(msgspec.json.encode({"format": FORMAT, "version": VERSION}))
 
 
 def main() -> None:
@@ -170,7 +185,10 @@ def main() -> None:
                          "importable)")
     ap.add_argument("--cache", type=Path, default=None,
                     help="keep the exported parquet here (re-used if present)")
+    ap.add_argument("--quick", action="store_true", help="100 sessions, 1 run")
     args = ap.parse_args()
+    if args.quick:
+        args.sessions, args.repeat = 100, 1
 
     tmp = None
     if args.cache is None:
@@ -182,17 +200,17 @@ def main() -> None:
     if source == "auto":
         source = "simulate" if simulator_available() else "synthetic"
     t0 = time.perf_counter()
-    if not (folder / "q_values.parquet").exists():
+    if not (folder / MARKER).exists():
         export(folder, args.sessions, args.turns, source)
     gen_s = time.perf_counter() - t0
-    files = sorted(folder.glob("*.parquet"))
+    files = sorted(folder.rglob("*.parquet"))
 
     def scan() -> None:
         for f in files:
             pl.scan_parquet(f).collect()
 
     def lazy_tables() -> dict[str, pl.LazyFrame]:
-        return {f.stem: pl.scan_parquet(f) for f in files}
+        return dict(dalog.load(folder))
 
     def analyse() -> dict[str, pl.DataFrame]:
         return an.all_tables(lazy_tables())
@@ -217,7 +235,7 @@ def main() -> None:
         "tightening": lambda: an.tightening(prepared),
     }
     n_sessions = result["utterances"].height
-    q_rows = pl.scan_parquet(folder / "q_values.parquet").select(pl.len()).collect().item()
+    q_rows = dalog.load(folder).q_values.select(pl.len()).collect().item()
     size = sum(f.stat().st_size for f in files)
     print(f"{n_sessions} sessions x {args.turns} turns; {q_rows:,} q_values rows; "
           f"{size / 1e6:.1f} MB of parquet in {len(files)} files "
