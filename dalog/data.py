@@ -22,7 +22,7 @@ import polars as pl
 from dalog import dataset as ds
 from dalog.errors import FileFormatError
 from dalog.export import TABLE_NAMES
-from dalog.parallel import make_executor
+from dalog.tasks import executor_for
 
 Source = str | Path
 
@@ -88,11 +88,9 @@ def load(sources: Source | Sequence[Source], *, jobs: int | None = None) -> Data
     from dalog.progress import describe_files
 
     paths = recordings_in(sources)
-    executor = make_executor(min(jobs or len(paths), len(paths)) if paths else 1)
-    try:
+    with executor_for(-(-len(paths) // ds.CHUNK_FILES), jobs,
+                      preload=["dalog.dataset"]) as executor:
         frames = ds.read_frames(paths, executor=executor)
-    finally:
-        executor.close()
     tables = {name: frames[name].lazy() for name in ds.STORED}
     tables["q_values"] = q_values(tables["q_snapshot"])
     return Data({name: tables[name] for name in TABLE_NAMES}, describe_files(paths))

@@ -69,7 +69,7 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     ds.keys_of(files)  # a file given twice is refused before any work
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
-        with executor_for(tasks, jobs) as ex, progress(
+        with executor_for(tasks, jobs, preload=["dalog.dataset"]) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
             data = ds.read(files, Path(tmp), NEEDS[what], executor=ex, advance=advance)
         yield data

@@ -7,6 +7,7 @@ raised again here in task order, so stderr is the same whatever the executor.
 
 from __future__ import annotations
 
+import multiprocessing
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -19,12 +20,18 @@ R = TypeVar("R")
 
 
 @contextmanager
-def executor_for(tasks: int, jobs: int | None, cluster: str | None = None
-                 ) -> Iterator[Executor]:
+def executor_for(tasks: int, jobs: int | None, cluster: str | None = None,
+                 preload: Sequence[str] = ()) -> Iterator[Executor]:
     """The executor of ``--jobs``/``--cluster`` for ``tasks`` tasks (never more worker
-    processes than tasks: one task runs in this process), closed after use."""
+    processes than tasks: one task runs in this process), closed after use.
+
+    ``preload``: modules the tasks need, imported once by the process the workers are
+    forked from rather than by every worker (a pool starts in about half the time).
+    """
     if cluster is None and (jobs is None or jobs >= 1):
         jobs = min(available_cores() if jobs is None else jobs, max(1, tasks))
+        if jobs > 1 and preload:
+            multiprocessing.set_forkserver_preload(list(preload))
     ex = make_executor(jobs, cluster)
     try:
         yield ex

@@ -51,8 +51,8 @@ def export(
                              "--force go with -o only")
     label = f"exporting {describe_files(files)}"
     work = max(1, -(-len(files) // ds.CHUNK_FILES))
-    with executor_for(work, jobs, cluster) as ex, progress(len(files), label,
-                                                            quiet=quiet) as advance:
+    with executor_for(work, jobs, cluster, ["dalog.dataset"]) as ex, progress(
+            len(files), label, quiet=quiet) as advance:
         if dataset is not None:
             s = ds.append(dataset, files, executor=ex, advance=advance)
             kept = f"; {len(s.skipped):,} already there" if s.skipped else ""

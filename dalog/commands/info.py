@@ -8,6 +8,8 @@ from rich.console import Console
 from dalog.commands._common import FilesArg, JobsOpt, QuietOpt
 
 console = Console()
+#: Where the task function lives (imported once for all workers).
+TASK_MODULE = "dalog.recording"
 
 
 def register(app: typer.Typer) -> None:
@@ -26,7 +28,7 @@ def info(files: FilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None
     from dalog.render import print_info
     from dalog.tasks import executor_for, run
 
-    with executor_for(len(files), jobs) as ex, progress(
+    with executor_for(len(files), jobs, preload=[TASK_MODULE]) as ex, progress(
             len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
         infos = list(run(summarize_file, files, ex, advance=advance))
     print_info(infos, console)

@@ -11,6 +11,8 @@ from rich.console import Console
 from dalog.commands._common import JobsOpt, QuietOpt
 
 console = Console()
+#: Where the task function lives (imported once for all workers).
+TASK_MODULE = "dalog.replay"
 
 
 def register(app: typer.Typer) -> None:
@@ -33,7 +35,7 @@ def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verif
     from dalog.replay import verify_file
     from dalog.tasks import executor_for, run
 
-    with executor_for(len(files), jobs) as ex, progress(
+    with executor_for(len(files), jobs, preload=[TASK_MODULE]) as ex, progress(
             len(files), f"verifying {describe_files(files)}", quiet=quiet) as advance:
         results = []
         for r in run(verify_file, files, ex, advance=advance):
