@@ -268,8 +268,8 @@ def open_dataset(root: str | Path) -> Dataset:
     if not path.exists():
         raise DatasetError(f"{path}: no such dataset folder")
     if not is_dataset(path):
-        raise DatasetError(f"{path}: not a dalog dataset (no {MARKER}); write one with "
-                           f"'dalog export FILES --dataset {path}'")
+        raise DatasetError(f"{path}: not a dalog dataset (no {MARKER}; datasets are "
+                           "written by 'dalog export FILES --dataset DIR')")
     try:
         marker = msgspec.json.decode((path / MARKER).read_bytes())
     except (OSError, msgspec.DecodeError) as exc:
