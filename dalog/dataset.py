@@ -155,14 +155,15 @@ def read_chunk(chunk: Chunk) -> dict[str, bytes]:
     return out
 
 
-def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED) -> list[Chunk]:
-    """``sources`` in input order, cut into tasks of at most :data:`CHUNK_FILES` files and
-    about :data:`CHUNK_BYTES` bytes."""
+def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED, *,
+           files: int = CHUNK_FILES) -> list[Chunk]:
+    """``sources`` in input order, cut into tasks of at most ``files`` files and about
+    :data:`CHUNK_BYTES` bytes."""
     out: list[Chunk] = []
     cur: list[Source] = []
     size = 0
     for s in sources:
-        if cur and (len(cur) >= CHUNK_FILES or size + s.bytes > CHUNK_BYTES):
+        if cur and (len(cur) >= files or size + s.bytes > CHUNK_BYTES):
             out.append(Chunk(tuple(cur), tuple(tables)))
             cur, size = [], 0
         cur.append(s)
@@ -376,10 +377,12 @@ def read(paths: Sequence[Path], folder: Path, tables: Sequence[str] = STORED, *,
          executor: Executor | None = None, advance: Callable[[int], None] | None = None
          ) -> Dataset:
     """The recordings of ``paths`` as a dataset of only ``tables``, written into
-    ``folder`` (a new or empty scratch folder: none of a real dataset's checks)."""
+    ``folder`` (a new or empty scratch folder: none of a real dataset's checks), in
+    chunks of half the size (the workers' loads end closer together)."""
     sources = [source_of(p, k, hashed=False) for p, k in zip(paths, keys_of(paths),
                                                               strict=True)]
-    write_parts(folder / "parts" / "000001", chunks(sources, tables), executor, advance)
+    work = chunks(sources, tables, files=CHUNK_FILES // 2)
+    write_parts(folder / "parts" / "000001", work, executor, advance)
     return Dataset(folder)
 
 

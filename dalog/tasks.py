@@ -8,12 +8,13 @@ raised again here in task order, so stderr is the same whatever the executor.
 from __future__ import annotations
 
 import multiprocessing
+import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Generic, TypeVar
 
-from dalog.parallel import Executor, Serial, available_cores, make_executor
+from dalog.parallel import Executor, Processes, Serial, available_cores, make_executor
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -33,6 +34,10 @@ def executor_for(tasks: int, jobs: int | None, cluster: str | None = None,
         if jobs > 1 and preload:
             multiprocessing.set_forkserver_preload(list(preload))
     ex = make_executor(jobs, cluster)
+    if isinstance(ex, Processes):  # the process workers fork from starts meanwhile
+        from multiprocessing import forkserver
+
+        threading.Thread(target=forkserver.ensure_running, daemon=True).start()
     try:
         yield ex
     finally:

@@ -3,12 +3,26 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 FilesArg = Annotated[
     list[Path], typer.Argument(help="Recordings (.mcap).", show_default=False)]
+
+
+def complete_files(ctx: Any, param: Any, incomplete: str) -> list[Any]:
+    """Shell completion of a file argument (the shell lists the files)."""
+    from typer._click.shell_completion import CompletionItem
+
+    return [CompletionItem(incomplete, type="file")]
+
+
+#: Many recordings: plain strings to the parser (typer converts each ``Path`` through a
+#: validator of its own: 0.1-0.2 s per 1,000 arguments), completed as files.
+ManyFilesArg = Annotated[list[str], typer.Argument(
+    help="Recordings (.mcap).", metavar="FILE", show_default=False,
+    shell_complete=complete_files)]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output.")]
 JobsOpt = Annotated[int | None, typer.Option(
     "--jobs", "-j", help="Worker processes (default: the available cores; 1: none).",

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from dalog.commands._common import ClusterOpt, FilesArg, ForceOpt, JobsOpt, QuietOpt
+from dalog.commands._common import ClusterOpt, ForceOpt, JobsOpt, ManyFilesArg, QuietOpt
 
 console = Console()
 
@@ -18,7 +18,7 @@ def register(app: typer.Typer) -> None:
 
 
 def export(
-    files: FilesArg,
+    files: ManyFilesArg,
     out: Annotated[Path | None, typer.Option(
         "-o", "--out", help="Output directory: one file per table.", show_default=False)]
     = None,
@@ -44,23 +44,24 @@ def export(
     from dalog.progress import describe_files, progress
     from dalog.tasks import executor_for
 
+    paths = [Path(f) for f in files]
     if (out is None) == (dataset is None):
         raise ParameterError("give either -o OUT (one file per table) or --dataset DIR")
     if dataset is not None and (fmt != "parquet" or force):
         raise ParameterError("a dataset is parquet and never overwritten: --format and "
                              "--force go with -o only")
-    label = f"exporting {describe_files(files)}"
-    work = max(1, -(-len(files) // ds.CHUNK_FILES))
+    label = f"exporting {describe_files(paths)}"
+    work = max(1, -(-len(paths) // ds.CHUNK_FILES))
     with executor_for(work, jobs, cluster, ["dalog.dataset"]) as ex, progress(
-            len(files), label, quiet=quiet) as advance:
+            len(paths), label, quiet=quiet) as advance:
         if dataset is not None:
-            s = ds.append(dataset, files, executor=ex, advance=advance)
+            s = ds.append(dataset, paths, executor=ex, advance=advance)
             kept = f"; {len(s.skipped):,} already there" if s.skipped else ""
             console.print(f"{s.root}: {len(s.added):,} recordings added{kept}",
                           soft_wrap=True)
             return
         assert out is not None
-        written = ds.export_folder(files, out, fmt, overwrite=force, executor=ex,
+        written = ds.export_folder(paths, out, fmt, overwrite=force, executor=ex,
                                    advance=advance)
-    console.print(f"{out}: {len(written)} tables ({fmt}) of {describe_files(files)}",
+    console.print(f"{out}: {len(written)} tables ({fmt}) of {describe_files(paths)}",
                   soft_wrap=True)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 from rich.console import Console
 
-from dalog.commands._common import FilesArg, JobsOpt, QuietOpt
+from dalog.commands._common import JobsOpt, ManyFilesArg, QuietOpt
 
 console = Console()
 #: Where the task function lives (imported once for all workers).
@@ -16,7 +18,7 @@ def register(app: typer.Typer) -> None:
     app.command()(info)
 
 
-def info(files: FilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
+def info(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
     """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
 
     Example: [bold]dalog info recordings/tightening-stepwise.mcap[/bold]
@@ -28,7 +30,8 @@ def info(files: FilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None
     from dalog.render import print_info
     from dalog.tasks import executor_for, run
 
-    with executor_for(len(files), jobs, preload=[TASK_MODULE]) as ex, progress(
-            len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
-        infos = list(run(summarize_file, files, ex, advance=advance))
+    paths = [Path(f) for f in files]
+    with executor_for(len(paths), jobs, preload=[TASK_MODULE]) as ex, progress(
+            len(paths), f"reading {describe_files(paths)}", quiet=quiet) as advance:
+        infos = list(run(summarize_file, paths, ex, advance=advance))
     print_info(infos, console)

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from dalog.commands._common import JobsOpt, QuietOpt
+from dalog.commands._common import JobsOpt, QuietOpt, complete_files
 from dalog.errors import OutputExistsError, ParameterError
 from dalog.tables_of import What
 
@@ -150,8 +150,9 @@ def table(
     what: Annotated[What, typer.Argument(
         help="utterances (Table I), outcomes (Table II), curves (Figs. 8-10), tightening "
              "or stages (of the No-ratio).", show_default=False)],
-    files: Annotated[list[Path] | None, typer.Argument(
-        help="Recordings (.mcap); or give --from DATASET.", show_default=False)] = None,
+    files: Annotated[list[str] | None, typer.Argument(
+        help="Recordings (.mcap); or give --from DATASET.", metavar="FILE", show_default=False,
+        shell_complete=complete_files)] = None,
     source: Annotated[Path | None, typer.Option(
         "--from", help="A dataset (dalog export --dataset) instead of recordings.",
         show_default=False)] = None,
@@ -183,7 +184,7 @@ def table(
 
     from dalog.tables_of import Context, check_at_turn, compute, dataset_of
 
-    inputs = list(files or [])
+    inputs = [Path(f) for f in files or []]
     check_at_turn(what, at_turn)
     _check_out(out, fmt, force, inputs)
     with dataset_of(what, inputs, source, jobs=jobs, quiet=quiet) as data:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 from rich.console import Console
 
-from dalog.commands._common import JobsOpt, QuietOpt
+from dalog.commands._common import JobsOpt, ManyFilesArg, QuietOpt
 
 console = Console()
 #: Where the task function lives (imported once for all workers).
@@ -19,8 +18,7 @@ def register(app: typer.Typer) -> None:
     app.command()(verify)
 
 
-def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verify.")],
-           jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
+def verify(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
     """Re-reduce each file with its recorded learner, parameters and seed and compare.
 
     Example: [bold]dalog verify recordings/*.mcap[/bold]
@@ -35,16 +33,17 @@ def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verif
     from dalog.replay import verify_file
     from dalog.tasks import executor_for, run
 
-    with executor_for(len(files), jobs, preload=[TASK_MODULE]) as ex, progress(
-            len(files), f"verifying {describe_files(files)}", quiet=quiet) as advance:
+    paths = [Path(f) for f in files]
+    with executor_for(len(paths), jobs, preload=[TASK_MODULE]) as ex, progress(
+            len(paths), f"verifying {describe_files(paths)}", quiet=quiet) as advance:
         results = []
-        for r in run(verify_file, files, ex, advance=advance):
+        for r in run(verify_file, paths, ex, advance=advance):
             print_verify([r], console)
             results.append(r)
     bad = sum(not r.ok for r in results)
-    if len(files) > 1:
-        console.print(f"{describe_files(files)}: " + (
-            f"{bad:,} of {len(files):,} MISMATCH" if bad else f"all {len(files):,} OK"),
+    if len(paths) > 1:
+        console.print(f"{describe_files(paths)}: " + (
+            f"{bad:,} of {len(paths):,} MISMATCH" if bad else f"all {len(paths):,} OK"),
             soft_wrap=True)
     if bad:
         raise typer.Exit(1)
