@@ -283,19 +283,26 @@ def open_dataset(root: str | Path) -> Dataset:
     return Dataset(path)
 
 
-def _create(root: Path) -> Dataset:
+def _check_folder(root: Path) -> bool:
+    """Whether ``root`` is to become a new dataset (absent or an empty folder); refuses
+    (one line) anything else that is not a dataset."""
     if root.exists() and not root.is_dir():
         raise DatasetError(f"{root}: exists and is not a folder")
-    if root.exists() and not is_dataset(root) and any(root.iterdir()):
+    if is_dataset(root):
+        open_dataset(root)  # its marker is checked
+        return False
+    if root.exists() and any(root.iterdir()):
         raise DatasetError(f"{root}: not a dalog dataset (no {MARKER}) and not empty; "
                            "give a new or empty folder, or an existing dataset")
-    if not root.exists() or not is_dataset(root):
-        root.mkdir(parents=True, exist_ok=True)
-        tmp = root / f".{MARKER}.tmp"
-        _write_synced(tmp, msgspec.json.encode({"format": FORMAT, "version": VERSION}))
-        os.replace(tmp, root / MARKER)
-        _fsync_dir(root)
-    return open_dataset(root)
+    return True
+
+
+def _create(root: Path) -> None:
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = root / f".{MARKER}.tmp"
+    _write_synced(tmp, msgspec.json.encode({"format": FORMAT, "version": VERSION}))
+    os.replace(tmp, root / MARKER)
+    _fsync_dir(root)
 
 
 @contextmanager
@@ -336,28 +343,52 @@ def plan(ds: Dataset, paths: Sequence[Path]) -> tuple[list[Source], list[str]]:
 
 def append(root: str | Path, paths: Sequence[Path], *, executor: Executor | None = None,
            advance: Callable[[int], None] | None = None) -> ExportSummary:
-    """Add the recordings of ``paths`` to the dataset at ``root`` (created if new)."""
-    ds = _create(Path(root))
-    with _locked(ds.root):
-        for stale in ds.root.glob(".incoming-*"):
-            shutil.rmtree(stale)
-        new, skipped = plan(ds, paths)
-        if not new:
-            return ExportSummary(ds.root, (), tuple(skipped), None)
-        part = f"{len(ds.parts) + 1:06d}"
-        while (ds.root / "parts" / part).exists():
-            part = f"{int(part) + 1:06d}"
-        incoming = ds.root / f".incoming-{part}"
-        try:
-            write_parts(incoming, chunks(new), executor, advance, sync=True)
-            for folder in (incoming, *incoming.iterdir()):
-                _fsync_dir(folder)
-            (ds.root / "parts").mkdir(exist_ok=True)
-            os.replace(incoming, ds.root / "parts" / part)
-            _fsync_dir(ds.root / "parts")
-        except BaseException:
-            shutil.rmtree(incoming, ignore_errors=True)
-            raise
+    """Add the recordings of ``paths`` to the dataset at ``root``, created if new (and
+    removed again, as the folder was, if the first export fails)."""
+    root = Path(root)
+    if not _check_folder(root):
+        with _locked(root):
+            for stale in root.glob(".incoming-*"):
+                shutil.rmtree(stale)
+            ds = open_dataset(root)
+            return _add(ds, *plan(ds, paths), executor, advance)
+    existed = root.exists()
+    new, skipped = plan(Dataset(root), paths)  # every file checked before the folder is made
+    _create(root)
+    try:
+        with _locked(root):
+            return _add(open_dataset(root), new, skipped, executor, advance)
+    except BaseException:
+        if existed:
+            for child in root.iterdir():
+                if child.is_dir():
+                    shutil.rmtree(child)
+                else:
+                    child.unlink()
+        else:
+            shutil.rmtree(root, ignore_errors=True)
+        raise
+
+
+def _add(ds: Dataset, new: Sequence[Source], skipped: Sequence[str],
+         executor: Executor | None, advance: Callable[[int], None] | None
+         ) -> ExportSummary:
+    if not new:
+        return ExportSummary(ds.root, (), tuple(skipped), None)
+    part = f"{len(ds.parts) + 1:06d}"
+    while (ds.root / "parts" / part).exists():
+        part = f"{int(part) + 1:06d}"
+    incoming = ds.root / f".incoming-{part}"
+    try:
+        write_parts(incoming, chunks(new), executor, advance, sync=True)
+        for folder in (incoming, *incoming.iterdir()):
+            _fsync_dir(folder)
+        (ds.root / "parts").mkdir(exist_ok=True)
+        os.replace(incoming, ds.root / "parts" / part)
+        _fsync_dir(ds.root / "parts")
+    except BaseException:
+        shutil.rmtree(incoming, ignore_errors=True)
+        raise
     return ExportSummary(ds.root, tuple(s.path for s in new), tuple(skipped), part)
 
 

@@ -151,6 +151,21 @@ def test_a_bad_file_or_a_second_export_writes_nothing(files: list[Path],
     assert snapshot(root) == before
 
 
+def test_a_first_export_that_fails_leaves_no_dataset(files: list[Path], tmp_path: Path
+                                                     ) -> None:
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + os.urandom(200))
+    new = tmp_path / "new"
+    one_error_line(dalog_cli("export", files[0], bad, "--dataset", new), "bad.mcap")
+    assert not new.exists()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    one_error_line(dalog_cli("export", files[0], bad, "--dataset", empty), "bad.mcap")
+    assert empty.is_dir() and not any(empty.iterdir())
+    one_error_line(dalog_cli("export", tmp_path / "nope.mcap", "--dataset", new), "nope.mcap")
+    assert not new.exists()
+
+
 def test_an_interrupted_export_leaves_the_dataset_as_it_was(tmp_path: Path) -> None:
     many = simulated(tmp_path / "rec", 120, turns=40)
     root = tmp_path / "ds"
