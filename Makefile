@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test lint typecheck schemas recordings analysis bench clean venv
+.PHONY: demo test lint typecheck schemas recordings analysis bench soak clean venv view-png
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -40,8 +40,19 @@ recordings: $(STAMP)
 analysis: $(STAMP)
 	$(PY) analysis/run_all.py
 
+# docs/view.png: the dashboard of a recording by the headless viewer, after the data has
+# loaded (needs Debian's mesa-vulkan-drivers: apt-get install -y mesa-vulkan-drivers).
+view-png: $(STAMP)
+	CI=1 WGPU_BACKEND=vulkan $(DALOG) view recordings/tightening-stepwise.mcap \
+		--screenshot docs/view.png --window-size 1600x1000 --force
+
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# 1,002 live sessions killed at seeded random points (not in CI): trials per fault, turns
+# lost, finished files failing verify, tracebacks, hangs
+soak: $(STAMP)
+	$(PY) tests/faults.py --trials $${TRIALS:-1002}
 
 clean:
 	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache

@@ -6,7 +6,9 @@ Reproduces, from the recordings in FOLDER (default ``recordings/``): Table I
 (``curves.md``, ``curves_ka.csv``), and, by simulation (not from FOLDER): the tightening
 ablation (``personas.md``; ``--seeds``, ``--turns``) and the replication of the paper
 under the default and the fitted parameters (``replication.md``, ``replication.parquet``;
-``--replicate-seeds``, ``--fit-seeds``, ``--quick``).
+``--replicate-seeds``, ``--fit-seeds``, ``--quick``); and the figures as PDF and PNG
+(``figures.py``: ``fig3``, ``fig8``-``fig10``, ``table2``, ``learning`` from the simulated
+personas, ``replication`` from ``replication.parquet``).
 
 Run: ``.venv/bin/python analysis/run_all.py [FOLDER] [--out-dir DIR] [--seeds N]
 [--turns T] [--replicate-seeds N] [--fit-seeds M] [--quick] [--no-personas]
@@ -21,6 +23,7 @@ from pathlib import Path
 
 import curves
 import fig3
+import figures
 import personas
 import replication
 import table1
@@ -61,6 +64,10 @@ def main() -> None:
     for name, text in results.items():
         (out / name).write_text(text)
         print(out / name)
+    learning = 0 if args.no_personas else min(args.seeds, figures.LEARNING_SEEDS)
+    for path in figures.build(args.folder, out, learning_seeds=learning,
+                              turns=args.turns):
+        print(path)
     print(f"done in {time.perf_counter() - t0:.1f} s")
 
 

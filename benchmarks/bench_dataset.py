@@ -37,7 +37,7 @@ DALOG = [sys.executable, "-m", "dalog"]
 
 
 def _simulate(args: tuple[Path, int, int]) -> None:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
     from dalog.simulate import simulate
 
     folder, i, turns = args
@@ -92,7 +92,7 @@ def main() -> None:
     ap.add_argument("--files", type=int, default=1000)
     ap.add_argument("--sessions", type=int, default=10_000)
     ap.add_argument("--turns", type=int, default=200)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--cache", type=Path, default=None)
     ap.add_argument("--quick", action="store_true", help="100 files, 1,000 sessions, 1 run")
     args = ap.parse_args()

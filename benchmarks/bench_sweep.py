@@ -99,7 +99,7 @@ def sweep_memory(path: Path, sets: int, out: Path) -> dict[str, float]:
 
 
 def memory(quick: bool) -> list[str]:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     rows = []
     with tempfile.TemporaryDirectory() as d:

@@ -44,7 +44,7 @@ import polars as pl
 from dalog import events as ev
 from dalog import export as ex
 from dalog.errors import DatasetError, FileFormatError, ParameterError
-from dalog.mcap_io import RawMessage, Recording
+from dalog.mcap import RawMessage, Recording
 from dalog.parallel import Executor
 from dalog.tasks import run
 
@@ -127,7 +127,9 @@ def add_recording(build: ex.TableBuilder, source: Source, tables: Sequence[str])
     sha = hashlib.sha256(data).hexdigest()
     if source.sha256 is not None and sha != source.sha256:
         raise DatasetError(f"{source.path}: changed while being read")
-    rec = Recording(source.path, data)
+    stream = io.BytesIO(data)
+    stream.name = source.path  # the name in the reader's messages
+    rec = Recording(stream)
     need = set(tables) | {"sessions", "session_start"}
     skip = {topic for kind, topic in _TOPIC_OF.items() if kind not in need
             and not (kind == "q_snapshot" and "q_values" in need)}

@@ -4,14 +4,18 @@
 
 1. simulates a ``tightening`` teacher (after the paper's participant S1) with the
    ``stepwise`` learner, seed 7, and prints ``dalog info`` of the recording;
-2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it;
+2. writes its rerun view (.rrd, blueprint inside) and prints the command that opens it,
+   and draws its Fig. 9-style figure (P(nod), P(shake) for ka) as PNG and PDF;
 3. replays the recording with a changed parameter and prints ``dalog diff``;
 4. exports ``recordings/`` as a session dataset (``OUTDIR/recordings.dataset``, built
    afresh) and prints the utterance table (Table I) from it, and the outcome table
    (Table II) of the recordings themselves;
 5. replicates the paper under the default parameters (every participant persona, 100
    seeds, the batch closed loop: a few seconds) and prints the score; the whole report
-   goes to ``OUTDIR/replication.md``.
+   goes to ``OUTDIR/replication.md``;
+6. records a short live session through the Python API (one chunk per input and its
+   derived events, flushed as it happens), closes it, and prints how many messages
+   mcap's own indexed reader (what Foxglove and rerun use) sees in it.
 
 Each step is printed as the ``dalog`` command it is, so the demo is also a tour.
 """
@@ -43,6 +47,23 @@ def run(*args: str) -> None:
             raise
 
 
+def live_session(path: Path) -> None:
+    """Five turns recorded live, closed, then counted by mcap's indexed reader."""
+    from dalog import Session
+    from dalog.mcap import indexed_message_count
+
+    console.print("\n[bold cyan]>>> with dalog.Session(...) as s: 5 live turns[/bold cyan]")
+    with Session(path, participant="demo", learner="stepwise", seed=7,
+                 overwrite=True) as session:
+        for turn in range(5):
+            session.perceive(("apple", "banana")[turn % 2])
+            session.hear(("ringo da yo", "banana desu ka")[turn % 2])
+            session.reward(1 if turn % 3 else -1)
+    run("info", str(path))
+    console.print(f"{path}: closed; mcap's indexed reader (make_reader) sees "
+                  f"{indexed_message_count(path)} messages")
+
+
 def main(argv: list[str] | None = None) -> None:
     args = sys.argv[1:] if argv is None else argv
     out = Path(args[0] if args else "demo-out")
@@ -50,12 +71,14 @@ def main(argv: list[str] | None = None) -> None:
     rec = out / "tightening-stepwise.mcap"
     replayed = out / "tightening-stepwise-threshold0.9.mcap"
     rrd = out / "tightening-stepwise.rrd"
+    fig9 = out / "tightening-stepwise-fig9"
     recordings = sorted(os.path.relpath(p) for p in (ROOT / "recordings").glob("*.mcap"))
 
     run("simulate", "--teacher", "tightening", "--learner", "stepwise", "--seed", "7",
         "-o", str(rec), "--force")
     run("info", str(rec))
     run("view", str(rec), "--save", str(rrd), "--force")
+    run("figure", "curves", str(rec), "-o", str(fig9), "--format", "png,pdf", "--force")
     run("replay", str(rec), "-o", str(replayed), "--set", "split_threshold=0.9", "--force")
     run("diff", str(rec), str(replayed))
     if recordings:
@@ -67,6 +90,7 @@ def main(argv: list[str] | None = None) -> None:
         run("table", "outcomes", *recordings)
     run("replicate", "--seeds", "100", "--jobs", "1", "--summary", "-o",
         str(out / "replication.md"), "--force")
+    live_session(out / "live-session.mcap")
     rerun = Path(sys.executable).with_name("rerun")
     console.print(f"\n[bold]Open the timeline:[/bold] {shlex.quote(str(rerun))} "
                   f"{shlex.quote(str(rrd))}")

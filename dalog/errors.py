@@ -51,7 +51,20 @@ class ClusterError(DalogError):
     """A Dask cluster cannot be reached or failed (``--cluster``)."""
 
 
+class StorageError(DalogError):
+    """A file cannot be written: a missing folder, a full disk, a file too large, an I/O
+    error (names the file and the cause)."""
+
+
 class VerificationError(DalogError):
     """A recording's derived events differ from a re-reduction."""
 
     exit_code = 1
+
+
+class OutputError(DalogError):
+    """A file cannot be written: no such folder, no space left, file too large, I/O error."""
+
+
+class LockedError(OutputExistsError):
+    """A recording is being written by another process (it holds the file's lock)."""

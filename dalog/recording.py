@@ -7,7 +7,7 @@ from pathlib import Path
 import msgspec
 
 from dalog.info import RecordingInfo, summarize
-from dalog.mcap_io import open_recording
+from dalog.mcap import open_recording
 
 
 def summarize_file(path: str | Path) -> RecordingInfo:

@@ -16,7 +16,7 @@ import pytest
 
 from dalog import dataset as ds
 from dalog.cluster import DaskExecutor, connect
-from dalog.mcap_io import write_recording
+from dalog.mcap import write_recording
 from dalog.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]

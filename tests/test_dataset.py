@@ -20,7 +20,7 @@ import dalog
 from dalog import dataset as ds
 from dalog import export as ex
 from dalog.errors import DatasetError
-from dalog.mcap_io import session_start, write_recording
+from dalog.mcap import session_start, write_recording
 from dalog.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]

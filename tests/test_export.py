@@ -16,7 +16,7 @@ from dalog import events as ev
 from dalog import export as ex
 from dalog.dataset import export_folder
 from dalog.errors import OutputExistsError
-from dalog.mcap_io import read_events, read_messages
+from dalog.mcap import read_events, read_messages
 
 from sessions import record_session
 
@@ -159,7 +159,7 @@ def test_export_refuses_to_overwrite_and_writes_nothing_on_a_bad_file(
 
 
 def test_export_on_two_cores_writes_the_same_bytes(tmp_path: Path) -> None:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
     from dalog.simulate import simulate
 
     files = []

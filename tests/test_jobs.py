@@ -12,7 +12,7 @@ from pathlib import Path
 import pexpect
 import pytest
 
-from dalog.mcap_io import write_recording
+from dalog.mcap import write_recording
 from dalog.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]

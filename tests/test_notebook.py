@@ -27,7 +27,7 @@ def test_the_analysis_notebook_runs_and_draws_table_two_and_fig_nine() -> None:
     assert text[0].strip() == sys.executable  # the kernel is this very interpreter
     assert "10 files in" in text[1] and "sim-S1-1" in shown[1]
     assert "yo.memorize" in shown[2] and "ka.none" in shown[2]  # Table II, switching
-    assert images[4] and images[5]  # the heat map and the Fig. 9-style figure
-    assert text[5].strip() == ("['motion: nod', 'motion: shake', 'motion: none'] "
-                               "['before split (ka)', 'Yes-utterances (ka_yes)', "
-                               "'No-utterances (ka_no)']")
+    assert images[4] and images[5]  # dalog.figures: the Table II heat map and Fig. 9
+    assert text[5].strip() == ("['before split', 'Yes-utterances', 'No-utterances', "
+                               "'state split']")
+    assert "ka_no" in shown[6] and "ka_yes" in shown[6]  # the curves behind it

@@ -22,6 +22,7 @@ TURNS = [("apple", "ringo da yo", 1, None), ("banana", "banana desu ka", 1, -1),
 
 def record(path: Path, *, undos: bool) -> Path:
     clock = itertools.count(1_700_000_000_000_000_000, 500_000_000)
+    path.parent.mkdir(parents=True, exist_ok=True)
     with dalog.Session(path, participant="U1", learner="stepwise", seed=5,
                        clock=lambda: next(clock)) as s:
         for obj, text, kept, wrong in TURNS:

@@ -39,6 +39,15 @@ def register(app: typer.Typer) -> None:
     app.command(name="table")(table)
 
 
+def read_tables(files: Sequence[Path]) -> dict[str, pl.DataFrame]:
+    """Every table of ``files`` in memory, concatenated (:func:`dalog.load`, collected;
+    ``file`` = the file name, or the path as given when two files share a name): for a
+    few recordings, e.g. a figure's."""
+    import dalog
+
+    return {name: lf.collect() for name, lf in dalog.load(list(files)).items()}
+
+
 def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path]) -> None:
     if fmt is Format.parquet and out is None:
         raise ParameterError("--format parquet needs an output file (-o OUT)")
@@ -152,7 +161,7 @@ def table(
              "or stages (of the No-ratio).", show_default=False)],
     files: Annotated[list[str] | None, typer.Argument(
         help="Recordings (.mcap); or give --from DATASET.", metavar="FILE", show_default=False,
-        shell_complete=complete_files)] = None,
+        autocompletion=complete_files)] = None,
     source: Annotated[Path | None, typer.Option(
         "--from", help="A dataset (dalog export --dataset) instead of recordings.",
         show_default=False)] = None,
