@@ -43,6 +43,7 @@ import polars as pl
 
 from dalog import events as ev
 from dalog import export as ex
+from dalog import fsio
 from dalog.errors import DatasetError, FileFormatError, ParameterError
 from dalog.mcap import RawMessage, Recording
 from dalog.parallel import Executor
@@ -301,10 +302,8 @@ def _check_folder(root: Path) -> bool:
 
 def _create(root: Path) -> None:
     root.mkdir(parents=True, exist_ok=True)
-    tmp = root / f".{MARKER}.tmp"
-    _write_synced(tmp, msgspec.json.encode({"format": FORMAT, "version": VERSION}))
-    os.replace(tmp, root / MARKER)
-    _fsync_dir(root)
+    with fsio.atomic_output(root / MARKER) as marker:
+        marker.write(msgspec.json.encode({"format": FORMAT, "version": VERSION}))
 
 
 @contextmanager

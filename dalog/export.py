@@ -25,7 +25,6 @@ Decisions (written down here and in ``docs/DATA.md``, relied on by ``dalog.analy
 
 from __future__ import annotations
 
-import os
 from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -376,17 +375,15 @@ def write_tables(tabs: Mapping[str, pl.DataFrame | pl.LazyFrame], out_dir: str |
     """Write each table to ``out_dir/<name>.<fmt>``; refuses to overwrite unless asked.
 
     Every target is checked before anything is written, so a refusal writes nothing; each
-    file is written under a temporary name and renamed when complete.
+    file appears only when complete (:mod:`dalog.fsio`).
     """
+    from dalog import fsio
+
     paths = targets(tabs, out_dir, fmt, overwrite=overwrite)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     for name, df in tabs.items():
-        tmp = paths[name].with_name(f".{paths[name].name}.tmp")
-        try:
+        with fsio.atomic_path(paths[name], overwrite=overwrite) as tmp:
             write_frame(df, tmp, fmt)
-            os.replace(tmp, paths[name])
-        finally:
-            tmp.unlink(missing_ok=True)
     return list(paths.values())
 
 

@@ -8,7 +8,6 @@ then renamed).
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Iterator, Sequence
 from enum import StrEnum
@@ -115,44 +114,42 @@ def _rich_tables(what: What, df: pl.DataFrame, ctx: Context | None = None,
     return out
 
 
-def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None) -> None:
-    """Write a table part by part (csv, parquet), or whole (markdown), to ``out`` (written
-    under a temporary name and renamed when complete) or stdout."""
+def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None,
+           overwrite: bool) -> None:
+    """Write a table part by part (csv, parquet), or whole (markdown), to stdout or to
+    ``out`` (:mod:`dalog.fsio`: it appears only when complete)."""
     import polars as pl
 
+    from dalog import fsio
     from dalog.analysis import to_markdown
 
     if fmt is Format.markdown:
         text = to_markdown(pl.concat(list(parts), how="diagonal_relaxed"))
         parts = iter(())
-    tmp = None if out is None else out.with_name(f".{out.name}.tmp")
-    try:
-        if fmt is Format.parquet:
-            import pyarrow.parquet as pq
+        if out is None:
+            sys.stdout.write(text)
+            return
+    if out is None:
+        for i, part in enumerate(parts):
+            sys.stdout.write(part.write_csv(include_header=i == 0))
+        return
+    if fmt is Format.parquet:
+        import pyarrow.parquet as pq
 
-            assert tmp is not None
+        with fsio.atomic_path(out, overwrite=overwrite) as tmp:
             writer = None
             for part in parts:
-                table = part.to_arrow()
-                writer = writer or pq.ParquetWriter(tmp, table.schema)
-                writer.write_table(table)
+                arrow = part.to_arrow()
+                writer = writer or pq.ParquetWriter(tmp, arrow.schema)
+                writer.write_table(arrow)
             if writer is not None:
                 writer.close()
-        else:
-            stream = sys.stdout if tmp is None else tmp.open("w")
-            try:
-                if fmt is Format.markdown:
-                    stream.write(text)
-                for i, part in enumerate(parts):
-                    stream.write(part.write_csv(include_header=i == 0))
-            finally:
-                if tmp is not None:
-                    stream.close()
-        if tmp is not None and out is not None:
-            os.replace(tmp, out)
-    finally:
-        if tmp is not None:
-            tmp.unlink(missing_ok=True)
+        return
+    with fsio.atomic_output(out, overwrite=overwrite) as stream:
+        if fmt is Format.markdown:
+            stream.write(text.encode())
+        for i, part in enumerate(parts):
+            part.write_csv(stream, include_header=i == 0)
 
 
 def table(
@@ -208,4 +205,4 @@ def table(
             for renderable in _rich_tables(what, df, ctx, at_turn):
                 console.print(renderable)
             return
-        _write(parts, fmt, out)
+        _write(parts, fmt, out, force)
