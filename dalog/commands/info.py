@@ -2,24 +2,36 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 from rich.console import Console
 
-from dalog.commands._common import FilesArg
+from dalog.commands._common import JobsOpt, ManyFilesArg, QuietOpt
 
 console = Console()
+#: Where the task function lives (imported once for all workers).
+TASK_MODULE = "dalog.recording"
 
 
 def register(app: typer.Typer) -> None:
     app.command()(info)
 
 
-def info(files: FilesArg) -> None:
+def info(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
     """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
 
     Example: [bold]dalog info recordings/tightening-stepwise.mcap[/bold]
+
+    Many files are read on every core ([bold]--jobs[/bold]); the output is the same.
     """
+    from dalog.progress import describe_files, progress
     from dalog.recording import summarize_file
     from dalog.render import print_info
+    from dalog.tasks import executor_for, run
 
-    print_info([summarize_file(f) for f in files], console)
+    paths = [Path(f) for f in files]
+    with executor_for(len(paths), jobs, preload=[TASK_MODULE]) as ex, progress(
+            len(paths), f"reading {describe_files(paths)}", quiet=quiet) as advance:
+        infos = list(run(summarize_file, paths, ex, advance=advance))
+    print_info(infos, console)
