@@ -11,10 +11,12 @@ of ``recordings/`` and nothing else but what an earlier example of the same sour
 How an example is fed: ``dalog record`` at the terminal gets a few scripted key presses
 (:data:`TERMINAL_KEYS`), ``dalog record --jsonl`` a few protocol turns
 (:data:`JSONL_TURNS`); in a pipeline (``robot-bridge | dalog record --jsonl ... |
-robot-actuators``) only the ``dalog`` part runs, with that input. ``make`` lines are the
-Makefile's targets, which CI runs on their own (``make test``) or which have their own
-tests (``tests/test_analysis_scripts.py``). An example passes when it exits 0 with no
-``dalog: error`` and no traceback on stderr.
+robot-actuators``) only the ``dalog`` part runs, with that input. Only ``dalog`` lines
+of ``sh`` blocks run: ``make`` lines are the Makefile's targets, which CI runs on their own
+(``make test``) or which have their own tests (``tests/test_analysis_scripts.py``); what
+runs elsewhere (a real Dask cluster's scheduler and workers) is shown in ``text`` blocks.
+An example passes when it exits 0 with no ``dalog: error`` and no traceback on stderr.
+Python blocks are executed in such a folder too (``robot`` given as a stand-in).
 """
 
 from __future__ import annotations
@@ -124,14 +126,32 @@ def _feed(command: str) -> tuple[str, str]:
     return command, ""
 
 
-def _run(command: str, cwd: Path) -> None:
+def _failure(command: str, cwd: Path) -> str:
+    """Why ``command`` failed in ``cwd`` ('' when it ran cleanly)."""
     command, stdin = _feed(command)
     proc = subprocess.run(["bash", "-c", command], cwd=cwd, input=stdin, text=True,
                           capture_output=True, env=ENV, timeout=300)
-    problem = ("Traceback" in proc.stderr or "dalog: error" in proc.stderr
-               or proc.returncode != 0)
-    assert not problem, (f"example failed (exit {proc.returncode}): {command}\n"
-                         f"{proc.stderr[-2000:]}")
+    if "Traceback" in proc.stderr or "dalog: error" in proc.stderr or proc.returncode:
+        return f"{command}: exit {proc.returncode}\n{proc.stderr[-2000:]}"
+    return ""
+
+
+def _run(command: str, cwd: Path) -> None:
+    failure = _failure(command, cwd)
+    assert not failure, f"example failed: {failure}"
+
+
+def _run_all(commands: list[str], cwd: Path) -> None:
+    """Run every command; one that needs what a later one writes (the table example
+    reading the dataset the export example makes) runs again after it: passes repeat
+    while they make progress, and whatever still fails is the test's failure."""
+    pending = list(commands)
+    while pending:
+        failures = {command: _failure(command, cwd) for command in pending}
+        still = [command for command in pending if failures[command]]
+        assert len(still) < len(pending), "examples failed:\n" + "\n".join(
+            failures[command] for command in still)
+        pending = still
 
 
 def test_every_command_shows_at_least_one_runnable_example() -> None:
@@ -140,19 +160,19 @@ def test_every_command_shows_at_least_one_runnable_example() -> None:
 
 
 def test_every_help_example_runs_as_written(tmp_path: Path) -> None:
-    folder = _sandbox(tmp_path / "help")
-    for _verb, example in help_examples():
-        _run(example, folder)
+    _run_all([example for _verb, example in help_examples()], _sandbox(tmp_path / "help"))
 
 
 def test_every_readme_command_runs_as_written(tmp_path: Path) -> None:
     folder = _sandbox(tmp_path / "readme")
     lines = readme_shell_lines()
     assert len(lines) >= 20  # the parser found the tour, not nothing
+    ran = 0
     for line in lines:
-        if line.startswith("make "):
-            continue
-        _run(line, folder)
+        if line.startswith("dalog ") or "| dalog " in line:
+            _run(line, folder)
+            ran += 1
+    assert ran >= 20
 
 
 def _is_input(line: str) -> bool:
@@ -176,15 +196,18 @@ def test_readme_line_protocol_transcript_is_what_dalog_prints(tmp_path: Path) ->
     assert got == expected
 
 
-def test_readme_python_api_block_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    (block,) = [b for b in readme_blocks("python") if "dalog.Session" in b]
-    monkeypatch.chdir(tmp_path)
+def test_every_readme_python_block_runs(tmp_path: Path,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    blocks = readme_blocks("python")
+    assert any("dalog.Session" in b for b in blocks) and any("dalog.load" in b for b in blocks)
+    monkeypatch.chdir(_sandbox(tmp_path / "python"))
     acted: list[tuple[str, str]] = []
     robot = SimpleNamespace(act=lambda motion, speech: acted.append((motion, speech)))
-    exec(compile(block, "README.md", "exec"), {"robot": robot})  # noqa: S102
-    assert len(acted) == 1
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), {"robot": robot})
+    assert len(acted) == 1  # the API block's one decision reached the robot
     from dalog.mcap import read_events
     from dalog.replay import verify_file
 
-    assert any(type(e).__name__ == "Undo" for e in read_events(tmp_path / "S13.mcap"))
-    assert verify_file(tmp_path / "S13.mcap").ok
+    assert any(type(e).__name__ == "Undo" for e in read_events("S13.mcap"))
+    assert verify_file("S13.mcap").ok
