@@ -1,0 +1,64 @@
+"""The package's layout holds: adapters alone import their library, modules stay small.
+
+Protects the architecture the README's "Layout" section states: rerun only in
+``dalog/view/``, matplotlib only in ``dalog/figures/``, mcap only in ``dalog/mcap/``,
+dask only in ``dalog/cluster.py``, foxglove-sdk only in ``dalog/foxglove.py``; no module
+of the package past 550 lines (the brief's "past ~500 lines a module is two modules",
+with a margin).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "dalog"
+
+#: library -> where it may be imported (paths relative to the package)
+ADAPTERS = {
+    "rerun": ("view/",),
+    "matplotlib": ("figures/",),
+    "mcap": ("mcap/",),
+    "dask": ("cluster.py",),
+    "distributed": ("cluster.py",),
+    "foxglove": ("foxglove.py",),
+}
+MAX_LINES = 550
+
+
+def _modules() -> list[Path]:
+    return sorted(PACKAGE.rglob("*.py"))
+
+
+def _imported(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+@pytest.mark.parametrize("library", sorted(ADAPTERS))
+def test_only_its_adapter_imports_a_library(library: str) -> None:
+    allowed = ADAPTERS[library]
+    offenders = [str(p.relative_to(PACKAGE)) for p in _modules()
+                 if library in _imported(p)
+                 and not str(p.relative_to(PACKAGE)).startswith(allowed)]
+    assert not offenders, f"{library} imported outside {allowed}: {offenders}"
+
+
+def test_the_checker_sees_imports() -> None:
+    # the test above would pass vacuously if _imported found nothing
+    assert "rerun" in _imported(PACKAGE / "view" / "recording.py")
+    assert "mcap" in _imported(PACKAGE / "mcap" / "indexed.py")
+
+
+def test_no_module_is_past_the_size_limit() -> None:
+    sizes = {str(p.relative_to(PACKAGE)): len(p.read_text(encoding="utf-8").splitlines())
+             for p in _modules()}
+    assert not {name: n for name, n in sizes.items() if n > MAX_LINES}
