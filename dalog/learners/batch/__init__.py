@@ -152,12 +152,11 @@ def run(program: Program, params: ParamSets, *, seed: int | Sequence[int] | None
         if len(per_set) != params.size:
             raise ParameterError(f"{len(per_set)} seeds for {params.size} parameter sets")
     k = kernel(program.learner)
-    dr = draws(program, (shared,)) if per_set is None else None
     parts = []
     for start, stop in blocks(params.size, block):
         part = params.slice(start, stop) if (start, stop) != (0, params.size) else params
-        block_draws = dr if dr is not None else draws(program, per_set[start:stop])  # type: ignore[index]
-        parts.append(k.run(program, part, block_draws, threshold, history, decisions))
+        seeds = (shared,) if per_set is None else per_set[start:stop]
+        parts.append(k.run(program, part, seeds, threshold, history, decisions))
     if not parts:
         raise ParameterError("no parameter sets to run")
     return concat(parts)

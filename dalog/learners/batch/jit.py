@@ -1,10 +1,10 @@
 """Compiled loops of the batch kernels: numba, the few scalar helpers they share.
 
-A kernel's loops run over the parameter sets of a block (the last, contiguous axis of
-every state array) with the turn's rows fixed, so that LLVM vectorises them; the
-exponentials of eq. (2) are numpy's (SIMD) ``exp`` between two loops. Loops are compiled
-on first use and cached next to this package (numba's ``cache=True``; a read-only
-install caches in the user's cache folder).
+A kernel's loops run over the parameter sets of a lane (:mod:`.lanes`: the last,
+contiguous axis of every state array) with the turn's rows fixed, so that LLVM vectorises
+them; the exponentials of eq. (2) are :func:`.vexp.vexp`, inlined. Loops are compiled on
+first use and cached next to this package (numba's ``cache=True``; a read-only install
+caches in the user's cache folder).
 
 ``error_model="numpy"``: a division by zero gives inf/nan as in numpy instead of raising
 (no check in the loop, so the loop vectorises); the learners' parameters exclude it.
@@ -13,9 +13,11 @@ install caches in the user's cache folder).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TypeVar, cast
+from typing import Any, TypeVar, cast
 
 import numba
+from numba import types
+from numba.extending import overload
 
 F = TypeVar("F", bound=Callable[..., object])
 
@@ -25,9 +27,27 @@ def compiled(fn: F) -> F:
     return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True)(fn))
 
 
-def compiled_with_numpy(fn: F) -> F:
-    """``fn`` compiled by numba, holding the GIL: it calls numpy (``numba.objmode``)."""
-    return cast(F, numba.njit(cache=True, error_model="numpy")(fn))
+def inlined(fn: F) -> F:
+    """``fn`` compiled by numba and inlined into its callers (small helpers of a loop)."""
+    return cast(F, numba.njit(cache=True, error_model="numpy", nogil=True,
+                              inline="always")(fn))
+
+
+def at(x: Any, j: int) -> float:
+    """``x[j]`` of an array of one value per set, or ``x`` itself if it is one number
+    shared by every set (compiled: the choice is made by type, outside the loop)."""
+    return float(x if isinstance(x, float) else x[j])
+
+
+@overload(at, inline="always")
+def _at(x: Any, j: Any) -> Any:
+    def shared(x: Any, j: Any) -> Any:
+        return x
+
+    def per_set(x: Any, j: Any) -> Any:
+        return x[j]
+
+    return shared if isinstance(x, types.Float) else per_set
 
 
 @compiled

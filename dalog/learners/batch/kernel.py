@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
 
 from dalog.learners.batch.params import ParamSets
 from dalog.learners.batch.program import Program, ReadChoices
 from dalog.learners.batch.result import BatchResult
 
-F64 = npt.NDArray[np.float64]
-
-#: ``run(program, params, draws, threshold, history, decisions)``: draws of shape
-#: ``(D, len(draw_blocks), 1 or P)``.
-Runner = Callable[[Program, ParamSets, F64, float, bool, bool], BatchResult]
+#: ``run(program, params, seeds, threshold, history, decisions)``: ``seeds`` one seed
+#: shared by every set, or one per set (see :func:`.program.segments`).
+Runner = Callable[[Program, ParamSets, Sequence[int], float, bool, bool], BatchResult]
 
 
 @dataclass(frozen=True)

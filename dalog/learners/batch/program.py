@@ -9,9 +9,9 @@ draws of every decision, vectorised over seeds.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import cast
+from typing import Final, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -208,19 +208,58 @@ def compile_events(events: Iterable[Event], read: Callable[[str], ReadChoices]) 
         ops=tuple(comp.ops))
 
 
-def draws(program: Program, seeds: Sequence[int], blocks: Sequence[str]) -> F64:
-    """The draws of every decision and of ``blocks``, shape ``(D, blocks, len(seeds))``."""
-    turns = program.turn.astype(np.uint64)
+def draws(program: Program, seeds: Sequence[int], blocks: Sequence[str], lo: int = 0,
+          hi: int | None = None) -> F64:
+    """The draws of decisions ``lo`` to ``hi`` (default: all) and of ``blocks``, shape
+    ``(decisions, blocks, len(seeds))``."""
+    turn = program.turn[lo:hi]
     if program.rng == V1:  # no vectorised form: one hash per distinct (turn, seed)
-        out = np.empty((program.decisions, len(blocks), len(seeds)))
+        out = np.empty((turn.shape[0], len(blocks), len(seeds)))
         cache: dict[int, F64] = {}
-        for d, t in enumerate(program.turn.tolist()):
+        for d, t in enumerate(turn.tolist()):
             row = cache.get(t)
             if row is None:
                 row = cache[t] = uniforms_array(np.asarray(seeds, dtype=np.uint64),
                                                 np.uint64(t), blocks, V1)
             out[d] = row
         return out
-    got = uniforms_array(np.asarray(seeds, dtype=np.uint64)[None, :], turns[:, None],
-                         blocks, program.rng)  # (blocks, D, seeds)
-    return np.ascontiguousarray(got.transpose(1, 0, 2))
+    got = uniforms_array(np.asarray(seeds, dtype=np.uint64)[None, :],
+                         turn.astype(np.uint64)[:, None], blocks, program.rng)
+    return np.ascontiguousarray(got.transpose(1, 0, 2))  # (decisions, blocks, seeds)
+
+
+def padded(seeds: Sequence[int], width: int) -> Sequence[int]:
+    """One shared seed as it is; one seed per set padded with the first to ``width``."""
+    if len(seeds) <= 1:
+        return seeds
+    return [*seeds, *[seeds[0]] * (width - len(seeds))]
+
+
+#: Bytes of draws a segment holds at most (one seed per set: decisions x blocks x sets).
+DRAW_BUDGET: Final = 8 << 20
+#: Most decisions in a segment (one seed shared by every set).
+SEGMENT: Final = 1 << 16
+
+
+def segments(program: Program, seeds: Sequence[int], blocks: Sequence[str],
+             budget: int = DRAW_BUDGET) -> Iterator[tuple[I64, int, F64]]:
+    """The program's turn groups (:meth:`Program.turn_group_table`) in consecutive
+    segments, each with the draws of its decisions: (groups, first decision, draws of
+    shape ``(decisions, blocks, len(seeds))``). A segment holds at most ``budget`` bytes
+    of draws (and :data:`SEGMENT` decisions), so the draws' memory does not grow with the
+    session; a group is never cut."""
+    groups = program.turn_group_table()
+    if groups.shape[0] == 0:
+        yield groups, 0, np.empty((0, len(blocks), len(seeds)))
+        return
+    per = max(1, budget // (8 * max(1, len(blocks)) * len(seeds)))
+    span = min(SEGMENT, per)
+    g = 0
+    while g < groups.shape[0]:
+        lo = int(groups[g, 0])
+        h = g + 1
+        while h < groups.shape[0] and groups[h, 1] - lo <= span:
+            h += 1
+        hi = int(groups[h - 1, 1])
+        yield groups[g:h], lo, draws(program, seeds, blocks, lo, hi)
+        g = h

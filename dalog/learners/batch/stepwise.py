@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Final
 
 import numpy as np
@@ -11,9 +12,15 @@ from dalog.events import Correction, Decision, Utterance
 from dalog.learners.base import forced_action
 from dalog.learners.batch.criterion import criterion_table
 from dalog.learners.batch.kernel import Kernel
-from dalog.learners.batch.numeric import filled
+from dalog.learners.batch.lanes import (
+    LANES,
+    from_lanes,
+    lane_count,
+    per_set,
+    to_lanes,
+)
 from dalog.learners.batch.params import ParamSets
-from dalog.learners.batch.program import Program
+from dalog.learners.batch.program import Program, padded, segments
 from dalog.learners.batch.result import BatchHistory, BatchResult, to_p_first
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, recorded_belief, state_keys
 from dalog.learners.switching import SPEECH
@@ -38,9 +45,9 @@ def read_choices(forced: Decision, event: Utterance | Correction) -> tuple[int, 
             forced_action(event, "speech", SPEECH, forced.speech))
 
 
-def run(prog: Program, ps: ParamSets, dr: F64, threshold: float, history: bool,
-        decisions: bool) -> BatchResult:
-    """Every parameter set of ``ps`` through ``prog`` (one block: the arrays hold them all)."""
+def run(prog: Program, ps: ParamSets, seeds: Sequence[int], threshold: float,
+        history: bool, decisions: bool) -> BatchResult:
+    """Every parameter set of ``ps`` through ``prog`` (one block), in lanes (:mod:`.lanes`)."""
     from dalog.learners.batch import stepwise_loops as loops
 
     world = prog.world
@@ -48,82 +55,92 @@ def run(prog: Program, ps: ParamSets, dr: F64, threshold: float, history: bool,
     n, nw = len(particles), len(world.words)
     keys, pairs = state_keys(world), pair_keys(world)
     size = ps.size
-    alpha, tau, q0 = ps.floats("alpha"), ps.floats("tau"), ps.floats("q_init")
-    thr = ps.floats("split_threshold")
-    flags = np.stack([ps.option_is("split_init", "zero"), ps.option_is("consistency", "greedy"),
-                      ps.option_is("memory_update", "both")]).astype(np.uint8)
-    mo_q, mo_p = filled((n, 2), len(MOTION), q0, tau)
-    sp_q, sp_p = filled((n, 2), len(SPEECH), q0, tau)
-    mem_q, mem_p = filled((len(pairs),), len(CONSISTENCY), q0, tau)
-    fmo_q, fmo_p = np.empty((n, len(MOTION), size)), np.empty((n, len(MOTION), size))
-    fsp_q, fsp_p = np.empty((n, len(SPEECH), size)), np.empty((n, len(SPEECH), size))
-    split = np.zeros((2, n, size), dtype=np.uint8)
-    split_turn = np.full((2, n, size), -1, dtype=np.int64)
-    split_prob = np.full((2, n, size), np.nan)
-    rd = np.zeros(size, dtype=np.uint8)
-    policy = np.full(size, -1, dtype=np.int64)
-    ndiv = np.zeros(size, dtype=np.int64)
-    first = np.full(size, -1, dtype=np.int64)
+    c, lanes = lane_count(size), LANES
+    width = c * lanes
+    n_mo, n_sp, n_mem = len(MOTION), len(SPEECH), len(CONSISTENCY)
+    lane = np.zeros((c, loops.NL, lanes))
+    for f, k in ((loops.L_ALPHA, "alpha"), (loops.L_TAU, "tau"), (loops.L_THR, "split_threshold")):
+        lane[:, f] = to_lanes(ps.floats(k))
+    for f, k, v in ((loops.L_ZERO, "split_init", "zero"), (loops.L_GREEDY, "consistency",
+                     "greedy"), (loops.L_BOTH, "memory_update", "both")):
+        lane[:, f] = to_lanes(ps.option_is(k, v).astype(np.float64))
+    lint = np.zeros((c, loops.NI, lanes), dtype=np.int64)
+    lint[:, loops.I_POLICY] = lint[:, loops.I_FIRST] = -1
+    q0 = to_lanes(ps.floats("q_init"))[:, None, None, :]
+    part = np.zeros((c, n, loops.NP, lanes))
+    part[:, :, loops.P_MQ:loops.P_MQ + 2 * n_mo] = q0
+    part[:, :, loops.P_MP:loops.P_MP + 2 * n_mo] = 1.0 / n_mo  # softmax of equal values
+    part[:, :, loops.P_SQ:loops.P_SQ + 2 * n_sp] = q0
+    part[:, :, loops.P_SP:loops.P_SP + 2 * n_sp] = 1.0 / n_sp
+    part[:, :, loops.P_PROB:loops.P_PROB + 2] = np.nan
+    pint = np.full((c, n, loops.NT, lanes), -1, dtype=np.int64)
+    mem = np.zeros((c, len(pairs), loops.NM, lanes))
+    mem[:, :, loops.M_Q:loops.M_Q + n_mem] = q0
+    mem[:, :, loops.M_P:loops.M_P + n_mem] = 1.0 / n_mem
     n_dec, n_rew = prog.decisions, prog.rewards
-    bits = np.zeros((n_dec if decisions else 0, size), dtype=np.uint8)
+    bits = np.zeros((n_dec if decisions else 0, width), dtype=np.uint8)
     crit = np.stack([criterion_table("stepwise", blk, particles, keys, acts, True)
                      for blk, acts in (("motion", MOTION), ("speech", SPEECH))])
-    cond = np.zeros((2, n, size), dtype=np.uint8)
-    since = np.full((2, n, size), -1, dtype=np.int64)
-    det = np.zeros((2, size), dtype=np.uint8)
-    dprob = np.zeros((2, size))
-    x = np.empty((7, size))
-    hdp = np.empty((n_dec if history else 0, 7, size))
-    hds = np.empty((n_dec if history else 0, 3, size), dtype=np.int64)
-    out_mo = np.empty((2, 3 * n, len(MOTION), size))
-    out_sp = np.empty((2, 3 * n, len(SPEECH), size))
-    vis = np.empty((2, 3 * n, size), dtype=np.uint8)
-    rows, acts = (len(keys), len(pairs)), (len(MOTION), len(SPEECH), len(CONSISTENCY))
+    dh = n_dec if history else 0
+    hdp = np.empty((dh, 7, c, lanes))
+    hds = np.empty((dh, 3, c, lanes), dtype=np.int64)
+    out_mo = np.empty((c, 2, 3 * n, n_mo, lanes))
+    out_sp = np.empty((c, 2, 3 * n, n_sp, lanes))
+    vis = np.empty((c, 2, 3 * n, lanes), dtype=np.uint8)
     h = n_rew if history else 0
-    h_mem = np.empty((h, 2, rows[1], acts[2], size))
-    h_mo = np.empty((h, 2, rows[0], acts[0], size))
-    h_sp = np.empty((h, 2, rows[0], acts[1], size))
-    h_vis = np.empty((h, 2, rows[0], size), dtype=np.uint8)
-    loops.program(prog.turn_group_table(), prog.reward_value, prog.reward_turn,
-                  prog.decision_table(), dr, alpha, tau, thr, flags, nw, mo_q, mo_p, sp_q,
-                  sp_p, mem_q, mem_p, fmo_q, fmo_p, fsp_q, fsp_p, split, split_turn,
-                  split_prob, rd, policy, ndiv, first, bits, hdp, hds, crit, cond, since,
-                  threshold, det, dprob, x, out_mo, out_sp, vis, h_mem, h_mo, h_sp, h_vis)
+    h_mem = np.empty((h, 2, len(pairs), n_mem, width))
+    h_mo = np.empty((h, 2, 3 * n, n_mo, width))
+    h_sp = np.empty((h, 2, 3 * n, n_sp, width))
+    h_vis = np.empty((h, 2, 3 * n, width), dtype=np.uint8)
+    dec = prog.decision_table()
+    for groups, dbase, dr in segments(prog, padded(seeds, width), DRAW_BLOCKS):
+        loops.program(groups, prog.reward_value, prog.reward_turn, dec, dr, dbase, nw, n,
+                      lane.reshape(-1), lint.reshape(-1), part.reshape(-1), pint.reshape(-1),
+                      mem.reshape(-1), bits, crit, threshold, hdp, hds, h_mem, h_mo, h_sp,
+                      h_vis, out_mo, out_sp, vis)
+    cond = part[:, :, loops.P_COND:loops.P_COND + 2].transpose(0, 2, 1, 3)
+    since = pint[:, :, loops.T_SINCE:loops.T_SINCE + 2].transpose(0, 2, 1, 3)
+    split_turn = pint[:, :, loops.T_SPLIT:loops.T_SPLIT + 2].transpose(0, 2, 1, 3)
+    split_prob = part[:, :, loops.P_PROB:loops.P_PROB + 2].transpose(0, 2, 1, 3)
     hist = None
     if history:
-        h_dec = to_p_first(hdp)
-        h_ds = to_p_first(hds)
+        h_dec = per_set(hdp, size)
+        h_ds = per_set(hds, size)
         hist = BatchHistory(
             decision_probabilities={"memory": h_dec[:, :, 0:2], "motion": h_dec[:, :, 2:5],
                                     "speech": h_dec[:, :, 5:7]},
-            decision_state={b: np.ascontiguousarray(h_ds[:, :, c])
-                            for c, b in enumerate(("memory", "motion", "speech"))},
-            q_after={b: to_p_first(v[:, 0]) for b, v in
+            decision_state={b: np.ascontiguousarray(h_ds[:, :, k])
+                            for k, b in enumerate(("memory", "motion", "speech"))},
+            q_after={b: to_p_first(v[:, 0, ..., :size]) for b, v in
                      (("memory", h_mem), ("motion", h_mo), ("speech", h_sp))},
-            p_after={b: to_p_first(v[:, 1]) for b, v in
+            p_after={b: to_p_first(v[:, 1, ..., :size]) for b, v in
                      (("memory", h_mem), ("motion", h_mo), ("speech", h_sp))},
             visible_after={"memory": np.ones((size, n_rew, len(pairs)), dtype=np.bool_),
-                           "motion": to_p_first(h_vis[:, 0]).astype(np.bool_),
-                           "speech": to_p_first(h_vis[:, 1]).astype(np.bool_)})
+                           "motion": to_p_first(h_vis[:, 0, :, :size]).astype(np.bool_),
+                           "speech": to_p_first(h_vis[:, 1, :, :size]).astype(np.bool_)})
+    counts = from_lanes(lint, size)
+    mem_q = mem[:, :, loops.M_Q:loops.M_Q + n_mem]
+    mem_p = mem[:, :, loops.M_P:loops.M_P + n_mem]
     return BatchResult(
         learner="stepwise", size=size, particles=particles,
         states={"memory": pairs, "motion": keys, "speech": keys},
         actions={"memory": CONSISTENCY, "motion": MOTION, "speech": SPEECH},
-        q={"memory": to_p_first(mem_q), "motion": to_p_first(out_mo[0]),
-           "speech": to_p_first(out_sp[0])},
-        p={"memory": to_p_first(mem_p), "motion": to_p_first(out_mo[1]),
-           "speech": to_p_first(out_sp[1])},
+        q={"memory": from_lanes(mem_q, size), "motion": from_lanes(out_mo[:, 0], size),
+           "speech": from_lanes(out_sp[:, 0], size)},
+        p={"memory": from_lanes(mem_p, size), "motion": from_lanes(out_mo[:, 1], size),
+           "speech": from_lanes(out_sp[:, 1], size)},
         visible={"memory": np.ones((size, len(pairs)), dtype=np.bool_),
-                 "motion": to_p_first(vis[0]).astype(np.bool_),
-                 "speech": to_p_first(vis[1]).astype(np.bool_)},
+                 "motion": from_lanes(vis[:, 0], size).astype(np.bool_),
+                 "speech": from_lanes(vis[:, 1], size).astype(np.bool_)},
         decision_turn=prog.turn, decision_attempt=prog.attempt,
-        divergence_blocks=DIVERGENCE_BLOCKS, divergence_total=ndiv, divergence_first=first,
-        divergence_bits=np.ascontiguousarray(bits.T),
+        divergence_blocks=DIVERGENCE_BLOCKS, divergence_total=counts[:, loops.I_NDIV],
+        divergence_first=counts[:, loops.I_FIRST],
+        divergence_bits=np.ascontiguousarray(bits[:, :size].T),
         recall_probability=np.zeros((size, 0)), verified=np.zeros((size, 0), dtype=np.bool_),
-        split_blocks=SPLIT_BLOCKS, split_turn=to_p_first(split_turn),
-        split_probability=to_p_first(split_prob), policy_turn=policy,
+        split_blocks=SPLIT_BLOCKS, split_turn=from_lanes(split_turn, size),
+        split_probability=from_lanes(split_prob, size), policy_turn=counts[:, loops.I_POLICY],
         reward_turn=prog.reward_turn, criterion_blocks=CRITERION_BLOCKS,
-        criterion_turn=to_p_first(np.where(cond != 0, since, -1)),
+        criterion_turn=from_lanes(np.where(cond != 0.0, since, -1), size),
         criterion_defined=crit[:, :, 0] != 0, threshold=threshold, history=hist)
 
 
