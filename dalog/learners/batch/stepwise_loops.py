@@ -13,14 +13,14 @@ State, in lanes of :data:`~.lanes.LANES` sets (:mod:`.lanes`), each array flat:
   set)``: criterion and split turns.
 * ``mem`` ``(lane, pair, M_*, set)``: the memory rows (q and p).
 
-:func:`step` is one pass over a lane's sets per turn: the last decision's divergences,
-scaffolding detection, the policy change, eq. (1) on motion, speech and memory, their
-softmax (:func:`soft2`, :func:`soft3`), the unsplit sibling row and turns to criterion;
-every value is loaded once and stored once, at offsets that are constants from the
-particle's (the pair's, the lane's) block, so that LLVM proves the rows independent and
-vectorises the loop without run-time overlap checks. Values are loaded before any choice
-(``old = x[k]; x[k] = new if c else old``: numba would make ``new if c else x[k]`` a
-conditional load, which stops vectorisation).
+A turn is a few passes over a lane's sets: :func:`decide` (divergences, scaffolding
+detection, the policy change), then :func:`learn` (eq. (1) and (2) on motion, speech and
+memory, the unsplit sibling row, turns to criterion), each loop small enough that its
+values stay in registers; rows that a loop writes are addressed at offsets that are
+constants from the particle's (the pair's, the lane's) block, so that LLVM proves them
+independent and vectorises the loop without run-time overlap checks. Values are loaded
+before any choice (``old = x[k]; x[k] = new if c else old``: numba would make ``new if c
+else x[k]`` a conditional load, which stops vectorisation).
 
 Numbers follow the scalar learner's order of operations (``q + alpha * (r - q)``;
 ``exp((q - max) / tau)`` summed left to right), except that a row is normalised by one
@@ -82,11 +82,15 @@ def soft2(q0: float, q1: float, tau: float) -> tuple[float, float]:
 
 @inlined
 def soft3(q0: float, q1: float, q2: float, tau: float) -> tuple[float, float, float]:
-    """Eq. (2) of three actions, summed left to right."""
+    """Eq. (2) of three actions, summed left to right: two ``exp`` (the maximum's is
+    exactly 1; with ties any maximum, whose ``exp`` is 1 as well)."""
     m = max(max(q0, q1), q2)
-    e0 = vexp((q0 - m) / tau)
-    e1 = vexp((q1 - m) / tau)
-    e2 = vexp((q2 - m) / tau)
+    top0, top1 = q0 == m, (q1 == m) & (q0 != m)
+    x, y = (q1, q2) if top0 else ((q0, q2) if top1 else (q0, q1))
+    ex, ey = vexp((x - m) / tau), vexp((y - m) / tau)
+    e0 = 1.0 if top0 else ex
+    e1 = ex if top0 else (1.0 if top1 else ey)
+    e2 = ey if top0 | top1 else 1.0
     s = e0 + e1
     rs = 1.0 / (s + e2)
     return e0 * rs, e1 * rs, e2 * rs
@@ -109,20 +113,20 @@ def block(x: A, k: int, size: int) -> A:
 
 
 @compiled
-def decide(b: int, mo: int, sp: int, turn_no: int, d_mem: Draw, d_mo: Draw, d_sp: Draw,
-           lane: F64, lint: I64, part: F64, mem: F64) -> None:
-    """A decision without its reward (a correction follows) on one lane: divergences
-    (``part``, ``mem``: the blocks of the decision's particle and pair)."""
+def decide(b: int, mo: int, sp: int, r: float, t: int, turn_no: int, d_mem: Draw,
+           d_mo: Draw, d_sp: Draw, lane: F64, lint: I64, part: F64, mem: F64) -> int:
+    """A decision on one lane (``part``, ``mem``: the blocks of its particle and pair):
+    divergences; then, when it is rewarded (``r`` of turn ``t``; 0 if not), scaffolding
+    detection under the probabilities it was made with and the policy change. Returns how
+    many sets detected (split) on it (their splits: :func:`splits`)."""
+    neg = r < 0.0
+    mp = part[(P_MP + 3 * b) * _L:(P_MP + 3 * b + 3) * _L]  # the rows of its belief (only
+    sq = part[(P_SP + 2 * b) * _L:(P_SP + 2 * b + 2) * _L]  # read here)
+    detected = 0
     for j in range(_L):
         c0, c1 = mem[(M_P + 0) * _L + j], mem[(M_P + 1) * _L + j]
-        px0, px1, px2 = part[(P_MP + 0) * _L + j], part[(P_MP + 1) * _L + j], part[
-            (P_MP + 2) * _L + j]
-        py0, py1, py2 = part[(P_MP + 3) * _L + j], part[(P_MP + 4) * _L + j], part[
-            (P_MP + 5) * _L + j]
-        pu0, pu1 = part[(P_SP + 0) * _L + j], part[(P_SP + 1) * _L + j]
-        pv0, pv1 = part[(P_SP + 2) * _L + j], part[(P_SP + 3) * _L + j]
-        p0, p1, p2 = (py0, py1, py2) if b else (px0, px1, px2)
-        s0, s1 = (pv0, pv1) if b else (pu0, pu1)
+        p0, p1, p2 = mp[j], mp[_L + j], mp[2 * _L + j]
+        s0, s1 = sq[j], sq[_L + j]
         greedy = lane[L_GREEDY * _L + j] != 0.0
         dv = diverges2(c0, c1, at(d_mem, j), b, greedy)
         dv |= diverges3(p0, p1, p2, at(d_mo, j), mo) << 1
@@ -132,38 +136,40 @@ def decide(b: int, mo: int, sp: int, turn_no: int, d_mem: Draw, d_mo: Draw, d_sp
         f = lint[I_FIRST * _L + j]
         lint[I_FIRST * _L + j] = turn_no if hit & (f < 0) else f
         lane[L_DIV * _L + j] = dv
+        pm, ps = pick3(p0, p1, p2, mo), pick2(s0, s1, sp)
+        thr = lane[L_THR * _L + j]
+        dm = neg & (part[P_SPLIT * _L + j] == 0.0) & (pm > thr)
+        ds = neg & (part[(P_SPLIT + 1) * _L + j] == 0.0) & (ps > thr)
+        lane[L_DET * _L + j] = dm | (ds << 1)
+        lane[L_PM * _L + j], lane[L_PS * _L + j] = pm, ps
+        detected += dm | ds
+        was = lane[L_RD * _L + j] != 0.0
+        now = was | dm | ds
+        pt = lint[I_POLICY * _L + j]
+        lint[I_POLICY * _L + j] = t if now & (not was) else pt
+        lane[L_RD * _L + j] = now
+    return detected
 
 
 @compiled
-def step(b: int, mo: int, sp: int, r: float, t: int, turn_no: int, d_mem: Draw,
-         d_mo: Draw, d_sp: Draw, lane: F64, lint: I64, part: F64, pint: I64, mem: F64,
-         crit: I64, th: float) -> int:
-    """The last decision of a turn and its reward ``r`` (turn ``t``) on one lane
-    (``part``, ``pint``, ``mem``: the blocks of the decision's particle and pair);
-    returns how many sets detected (split) on it (their splits: :func:`splits`).
-
-    ``crit[block]``: (defined, required, parent's, ``_yes``'s, ``_no``'s correct action)
-    of the particle; turns to criterion are updated for the state after this turn's
-    splits."""
-    neg = r < 0.0
+def learn(b: int, mo: int, sp: int, r: float, t: int, lane: F64, part: F64, pint: I64,
+          mem: F64, crit: I64, th: float) -> None:
+    """Reward ``r`` (turn ``t``) on one lane, after :func:`decide`: eq. (1) and (2) on
+    motion and speech (written to the decision's belief row, and to the other one while
+    the particle is unsplit) and their turns to criterion, then the memorization policy
+    on the memory. ``crit[block]``: (defined, required, parent's, ``_yes``'s, ``_no``'s
+    correct action) of the particle; turns to criterion are updated for the state after
+    this turn's splits: split, the children (the new row and the other belief's row);
+    splitting now, the fresh children; else the parent."""
     tg = 0 if (-r if mo == _SHAKE else r) > 0.0 else 1
     m_def, m_req, m_cp, m_cy, m_cn = (crit[0, 0] != 0, crit[0, 1] != 0, crit[0, 2],
                                       crit[0, 3], crit[0, 4])
     s_def, s_req, s_cp, s_cy, s_cn = (crit[1, 0] != 0, crit[1, 1] != 0, crit[1, 2],
                                       crit[1, 3], crit[1, 4])
-    detected = 0
-    for j in range(_L):
+    for j in range(_L):  # motion
         a_, t_ = lane[L_ALPHA * _L + j], lane[L_TAU * _L + j]
-        thr = lane[L_THR * _L + j]
-        zero = lane[L_ZERO * _L + j] != 0.0
-        greedy = lane[L_GREEDY * _L + j] != 0.0
-        both = lane[L_BOTH * _L + j] != 0.0
-        was = lane[L_RD * _L + j] != 0.0
         um = part[P_SPLIT * _L + j] == 0.0
-        us = part[(P_SPLIT + 1) * _L + j] == 0.0
-        cm = part[P_COND * _L + j] != 0.0
-        cs = part[(P_COND + 1) * _L + j] != 0.0
-        # both belief rows of motion and speech, q and p
+        dm = (int(lane[L_DET * _L + j]) & 1) != 0
         x0, x1, x2 = part[(P_MQ + 0) * _L + j], part[(P_MQ + 1) * _L + j], part[
             (P_MQ + 2) * _L + j]
         y0, y1, y2 = part[(P_MQ + 3) * _L + j], part[(P_MQ + 4) * _L + j], part[
@@ -172,41 +178,8 @@ def step(b: int, mo: int, sp: int, r: float, t: int, turn_no: int, d_mem: Draw,
             (P_MP + 2) * _L + j]
         py0, py1, py2 = part[(P_MP + 3) * _L + j], part[(P_MP + 4) * _L + j], part[
             (P_MP + 5) * _L + j]
-        u0, u1 = part[(P_SQ + 0) * _L + j], part[(P_SQ + 1) * _L + j]
-        v0, v1 = part[(P_SQ + 2) * _L + j], part[(P_SQ + 3) * _L + j]
-        pu0, pu1 = part[(P_SP + 0) * _L + j], part[(P_SP + 1) * _L + j]
-        pv0, pv1 = part[(P_SP + 2) * _L + j], part[(P_SP + 3) * _L + j]
-        k0, k1 = mem[(M_Q + 0) * _L + j], mem[(M_Q + 1) * _L + j]
-        c0, c1 = mem[(M_P + 0) * _L + j], mem[(M_P + 1) * _L + j]
-        # the decision's rows (its belief) and the other belief's (o*)
-        p0, p1, p2 = (py0, py1, py2) if b else (px0, px1, px2)
-        o0, o1, o2 = (px0, px1, px2) if b else (py0, py1, py2)
-        s0, s1 = (pv0, pv1) if b else (pu0, pu1)
-        w0, w1 = (pu0, pu1) if b else (pv0, pv1)
         q0, q1, q2 = (y0, y1, y2) if b else (x0, x1, x2)
-        h0, h1 = (v0, v1) if b else (u0, u1)
-        # divergences under the probabilities the decision was made with
-        dv = diverges2(c0, c1, at(d_mem, j), b, greedy)
-        dv |= diverges3(p0, p1, p2, at(d_mo, j), mo) << 1
-        dv |= diverges2(s0, s1, at(d_sp, j), sp, 0) << 2
-        hit = dv != 0
-        lint[I_NDIV * _L + j] += hit
-        f = lint[I_FIRST * _L + j]
-        lint[I_FIRST * _L + j] = turn_no if hit & (f < 0) else f
-        lane[L_DIV * _L + j] = dv
-        # scaffolding detection (decision-time probability of the chosen action)
-        pm, ps = pick3(p0, p1, p2, mo), pick2(s0, s1, sp)
-        dm = neg & um & (pm > thr)
-        ds = neg & us & (ps > thr)
-        lane[L_DET * _L + j] = dm | (ds << 1)
-        lane[L_PM * _L + j], lane[L_PS * _L + j] = pm, ps
-        detected += dm | ds
-        now = was | dm | ds
-        pt = lint[I_POLICY * _L + j]
-        lint[I_POLICY * _L + j] = t if now & (not was) else pt
-        lane[L_RD * _L + j] = now
-        # motion learns r; written to the decision's belief row, and to the other one
-        # while the particle is unsplit
+        o0, o1, o2 = (px0, px1, px2) if b else (py0, py1, py2)
         q = pick3(q0, q1, q2, mo)
         q = q + a_ * (r - q)
         q0, q1, q2 = (q if mo == 0 else q0), (q if mo == 1 else q1), (q if mo == 2 else q2)
@@ -224,7 +197,27 @@ def step(b: int, mo: int, sp: int, r: float, t: int, turn_no: int, d_mem: Draw,
         part[(P_MP + 3) * _L + j] = n0 if r1 else py0
         part[(P_MP + 4) * _L + j] = n1 if r1 else py1
         part[(P_MP + 5) * _L + j] = n2 if r1 else py2
-        # speech learns r
+        yb, nb = pick3(n0, n1, n2, m_cy), pick3(n0, n1, n2, m_cn)
+        yo, no = pick3(o0, o1, o2, m_cy), pick3(o0, o1, o2, m_cn)
+        kids = ((yb if b == 0 else yo) > th) & ((nb if b == 1 else no) > th)
+        zero = lane[L_ZERO * _L + j] != 0.0
+        fresh = (th < _U3) if zero else (yb > th) & (nb > th)
+        parent = (not m_req) & (pick3(n0, n1, n2, m_cp) > th)
+        new = m_def & (kids if not um else (fresh if dm else parent))
+        was = part[P_COND * _L + j] != 0.0
+        since = pint[T_SINCE * _L + j]
+        pint[T_SINCE * _L + j] = t if new & (not was) else since
+        part[P_COND * _L + j] = new
+    for j in range(_L):  # speech
+        a_, t_ = lane[L_ALPHA * _L + j], lane[L_TAU * _L + j]
+        us = part[(P_SPLIT + 1) * _L + j] == 0.0
+        ds = (int(lane[L_DET * _L + j]) & 2) != 0
+        u0, u1 = part[(P_SQ + 0) * _L + j], part[(P_SQ + 1) * _L + j]
+        v0, v1 = part[(P_SQ + 2) * _L + j], part[(P_SQ + 3) * _L + j]
+        pu0, pu1 = part[(P_SP + 0) * _L + j], part[(P_SP + 1) * _L + j]
+        pv0, pv1 = part[(P_SP + 2) * _L + j], part[(P_SP + 3) * _L + j]
+        h0, h1 = (v0, v1) if b else (u0, u1)
+        w0, w1 = (pu0, pu1) if b else (pv0, pv1)
         g = pick2(h0, h1, sp)
         g = g + a_ * (r - g)
         h0, h1 = (g if sp == 0 else h0), (g if sp == 1 else h1)
@@ -238,40 +231,32 @@ def step(b: int, mo: int, sp: int, r: float, t: int, turn_no: int, d_mem: Draw,
         part[(P_SP + 1) * _L + j] = m1 if e0 else pu1
         part[(P_SP + 2) * _L + j] = m0 if e1 else pv0
         part[(P_SP + 3) * _L + j] = m1 if e1 else pv1
-        # memorization policy (the new policy applies from the detecting turn on):
-        # always_consistent: consistent learns +1; reward_driven: the target learns +1
-        # (and the other -1 under memory_update = both)
+        yb, nb = pick2(m0, m1, s_cy), pick2(m0, m1, s_cn)
+        yo, no = pick2(w0, w1, s_cy), pick2(w0, w1, s_cn)
+        kids = ((yb if b == 0 else yo) > th) & ((nb if b == 1 else no) > th)
+        zero = lane[L_ZERO * _L + j] != 0.0
+        fresh = (th < _U2) if zero else (yb > th) & (nb > th)
+        parent = (not s_req) & (pick2(m0, m1, s_cp) > th)
+        new = s_def & (kids if not us else (fresh if ds else parent))
+        was = part[(P_COND + 1) * _L + j] != 0.0
+        since = pint[(T_SINCE + 1) * _L + j]
+        pint[(T_SINCE + 1) * _L + j] = t if new & (not was) else since
+        part[(P_COND + 1) * _L + j] = new
+    # memorization policy (the new policy applies from the detecting turn on):
+    # always_consistent: consistent learns +1; reward_driven: the target learns +1 (and
+    # the other -1 under memory_update = both)
+    for j in range(_L):
+        a_, t_ = lane[L_ALPHA * _L + j], lane[L_TAU * _L + j]
+        driven = lane[L_RD * _L + j] != 0.0
+        both = lane[L_BOTH * _L + j] != 0.0
+        k0, k1 = mem[(M_Q + 0) * _L + j], mem[(M_Q + 1) * _L + j]
         qt, qo = (k0 if tg == 0 else k1), (k1 if tg == 0 else k0)
         up_t = qt + a_ * (1.0 - qt)
         down_o = qo + a_ * (-1.0 - qo) if both else qo
-        k0n = (up_t if tg == 0 else down_o) if now else k0 + a_ * (1.0 - k0)
-        k1n = (up_t if tg == 1 else down_o) if now else k1
+        k0n = (up_t if tg == 0 else down_o) if driven else k0 + a_ * (1.0 - k0)
+        k1n = (up_t if tg == 1 else down_o) if driven else k1
         mem[(M_Q + 0) * _L + j], mem[(M_Q + 1) * _L + j] = k0n, k1n
         mem[(M_P + 0) * _L + j], mem[(M_P + 1) * _L + j] = soft2(k0n, k1n, t_)
-        # turns to criterion, for the state after this turn's splits: split, the
-        # children (the decision's new row and the other belief's row); splitting now,
-        # the fresh children; else the parent
-        if m_def:
-            yb, nb = pick3(n0, n1, n2, m_cy), pick3(n0, n1, n2, m_cn)
-            yo, no = pick3(o0, o1, o2, m_cy), pick3(o0, o1, o2, m_cn)
-            kids = ((yb if b == 0 else yo) > th) & ((nb if b == 1 else no) > th)
-            fresh = (th < _U3) if zero else (yb > th) & (nb > th)
-            parent = (not m_req) & (pick3(n0, n1, n2, m_cp) > th)
-            new = kids if not um else (fresh if dm else parent)
-            was_t = pint[T_SINCE * _L + j]
-            pint[T_SINCE * _L + j] = t if new & (not cm) else was_t
-            part[P_COND * _L + j] = new
-        if s_def:
-            yb, nb = pick2(m0, m1, s_cy), pick2(m0, m1, s_cn)
-            yo, no = pick2(w0, w1, s_cy), pick2(w0, w1, s_cn)
-            kids = ((yb if b == 0 else yo) > th) & ((nb if b == 1 else no) > th)
-            fresh = (th < _U2) if zero else (yb > th) & (nb > th)
-            parent = (not s_req) & (pick2(m0, m1, s_cp) > th)
-            new = kids if not us else (fresh if ds else parent)
-            was_t = pint[(T_SINCE + 1) * _L + j]
-            pint[(T_SINCE + 1) * _L + j] = t if new & (not cs) else was_t
-            part[(P_COND + 1) * _L + j] = new
-    return detected
 
 
 @compiled
@@ -368,22 +353,16 @@ def program(groups: I64, r_val: F64, r_turn: I64, dec: I64, dr: F64, dbase: int,
                 dd = d - dbase
                 if hdp.shape[0]:
                     record(d, c, i, b, pair, n, pv, mv, hdp, hds)
-                if d < d1 - 1 or k < 0:
-                    if shared:
-                        decide(b, mo, sp, turn_no, dr[dd, 0, 0], dr[dd, 1, 0], dr[dd, 2, 0],
-                               lv, li, pv, mv)
-                    else:
-                        decide(b, mo, sp, turn_no, dr[dd, 0, lo:lo + _L],
-                               dr[dd, 1, lo:lo + _L], dr[dd, 2, lo:lo + _L], lv, li, pv, mv)
+                rewarded = d == d1 - 1 and k >= 0
+                r, t = (r_val[k], r_turn[k]) if rewarded else (0.0, 0)
+                if shared:
+                    hit = decide(b, mo, sp, r, t, turn_no, dr[dd, 0, 0], dr[dd, 1, 0],
+                                 dr[dd, 2, 0], lv, li, pv, mv)
                 else:
-                    r, t = r_val[k], r_turn[k]
-                    if shared:
-                        hit = step(b, mo, sp, r, t, turn_no, dr[dd, 0, 0], dr[dd, 1, 0],
-                                   dr[dd, 2, 0], lv, li, pv, tv, mv, crit[:, i], th)
-                    else:
-                        hit = step(b, mo, sp, r, t, turn_no, dr[dd, 0, lo:lo + _L],
-                                   dr[dd, 1, lo:lo + _L], dr[dd, 2, lo:lo + _L], lv, li, pv,
-                                   tv, mv, crit[:, i], th)
+                    hit = decide(b, mo, sp, r, t, turn_no, dr[dd, 0, lo:lo + _L],
+                                 dr[dd, 1, lo:lo + _L], dr[dd, 2, lo:lo + _L], lv, li, pv, mv)
+                if rewarded:
+                    learn(b, mo, sp, r, t, lv, pv, tv, mv, crit[:, i], th)
                     if hit:
                         splits(b, t, lv, pv, tv)
                 if bits.shape[0]:

@@ -8,10 +8,12 @@ last decision's divergence bits and recall check, scratch of the memory softmax;
 ``pint`` ``(lane, particle, T_*, set)`` criterion turns; ``mem`` ``(lane, object,
 2 words, set)`` the memory rows (q of every word, then p).
 
-:func:`step` is one pass over a lane's sets per turn (the last decision's divergences
-and recall check, eq. (1) and (2) on process and speech, turns to criterion, eq. (1) on
-the memory's heard word); the memory row's softmax, as wide as the world has words, is
-:func:`memory_softmax`, a few passes over the lane. Numbers follow the scalar learner's
+A turn is three passes over a lane's sets: :func:`decide` (divergences, recall check),
+:func:`learn` (eq. (1) and (2) on process and speech, turns to criterion) and, for the
+paper's world of three words, :func:`memory3` (eq. (1) and (2) on the memory row); in a
+world of another size :func:`memory` and :func:`memory_softmax`, a few passes over the
+lane. (A helper that takes arrays cannot be inlined into such a loop: numba counts
+references to its arrays in every iteration, which stops vectorisation.) Numbers follow the scalar learner's
 order of operations, normalised by one reciprocal of the row's sum and with
 :func:`.vexp.vexp` (see :mod:`.stepwise_loops`).
 """
@@ -25,7 +27,7 @@ import numpy.typing as npt
 
 from dalog.learners.batch.jit import at, compiled, diverges2
 from dalog.learners.batch.lanes import LANES
-from dalog.learners.batch.stepwise_loops import block, pick2, soft2
+from dalog.learners.batch.stepwise_loops import block, pick2, pick3, soft2, soft3
 from dalog.learners.batch.vexp import vexp
 
 F64 = npt.NDArray[np.float64]
@@ -76,24 +78,16 @@ def decide(proc: int, mc: int, sp: int, w: int, nw: int, turn_no: int, d_pr: Dra
 
 
 @compiled
-def step(proc: int, mc: int, sp: int, w: int, r: float, t: int, lane: F64, part: F64,
-         pint: I64, mem: F64, crit: I64, th: float) -> None:
+def learn(proc: int, sp: int, r: float, t: int, lane: F64, part: F64, pint: I64, crit: I64,
+          th: float) -> None:
     """Reward ``r`` (turn ``t``) of the decision just checked, on one lane: process and
-    speech of the particle learn ``r`` (and their turns to criterion follow), the memory's
-    heard word ``w`` learns ``r`` (``-r`` after a shake) where the set learns (``L_LEARN``);
-    its softmax is :func:`memory_softmax`.
-
-    ``crit[block]``: (defined, -, correct action) of the particle."""
-    rm = -r if mc == _SHAKE else r
-    all_learn = proc == _MEMORIZE
-    p_def, p_ok = crit[0, 0] != 0, crit[0, 2]
-    s_def, s_ok = crit[1, 0] != 0, crit[1, 2]
-    word = mem[w * _L:(w + 1) * _L]  # a view (see decide)
+    speech of the particle learn ``r``; their turns to criterion follow (``crit[block]``:
+    defined, -, correct action of the particle)."""
+    p_def, p_ok, s_def, s_ok = crit[0, 0] != 0, crit[0, 2], crit[1, 0] != 0, crit[1, 2]
     for j in range(_L):
         a_, t_ = lane[L_ALPHA * _L + j], lane[L_TAU * _L + j]
         q0, q1 = part[(P_PQ + 0) * _L + j], part[(P_PQ + 1) * _L + j]
         v0, v1 = part[(P_SQ + 0) * _L + j], part[(P_SQ + 1) * _L + j]
-        cp, cs = part[P_COND * _L + j] != 0.0, part[(P_COND + 1) * _L + j] != 0.0
         q = pick2(q0, q1, proc)
         q = q + a_ * (r - q)
         q0, q1 = (q if proc == 0 else q0), (q if proc == 1 else q1)
@@ -106,20 +100,53 @@ def step(proc: int, mc: int, sp: int, w: int, r: float, t: int, lane: F64, part:
         part[(P_SQ + 0) * _L + j], part[(P_SQ + 1) * _L + j] = v0, v1
         m0, m1 = soft2(v0, v1, t_)
         part[(P_SP + 0) * _L + j], part[(P_SP + 1) * _L + j] = m0, m1
-        if p_def:
-            new = pick2(n0, n1, p_ok) > th
-            was = pint[T_SINCE * _L + j]
-            pint[T_SINCE * _L + j] = t if new & (not cp) else was
-            part[P_COND * _L + j] = new
-        if s_def:
-            new = pick2(m0, m1, s_ok) > th
-            was = pint[(T_SINCE + 1) * _L + j]
-            pint[(T_SINCE + 1) * _L + j] = t if new & (not cs) else was
-            part[(P_COND + 1) * _L + j] = new
+        new = p_def & (pick2(n0, n1, p_ok) > th)
+        was = part[P_COND * _L + j] != 0.0
+        since = pint[T_SINCE * _L + j]
+        pint[T_SINCE * _L + j] = t if new & (not was) else since
+        part[P_COND * _L + j] = new
+        new = s_def & (pick2(m0, m1, s_ok) > th)
+        was = part[(P_COND + 1) * _L + j] != 0.0
+        since = pint[(T_SINCE + 1) * _L + j]
+        pint[(T_SINCE + 1) * _L + j] = t if new & (not was) else since
+        part[(P_COND + 1) * _L + j] = new
+
+
+@compiled
+def memory(proc: int, mc: int, w: int, r: float, lane: F64, mem: F64) -> None:
+    """The memory's heard word ``w`` learns ``r`` (``-r`` after a shake) where the set
+    learns (``L_LEARN``: after memorize, or always); its softmax is
+    :func:`memory_softmax`."""
+    rm = -r if mc == _SHAKE else r
+    all_learn = proc == _MEMORIZE
+    word = mem[w * _L:(w + 1) * _L]  # a view (see decide)
+    for j in range(_L):
+        a_ = lane[L_ALPHA * _L + j]
         lr = all_learn | (lane[L_ALWAYS * _L + j] != 0.0)
         x = word[j]
         word[j] = x + a_ * (rm - x) if lr else x
         lane[L_LEARN * _L + j] = lr
+
+
+@compiled
+def memory3(proc: int, mc: int, w: int, r: float, lane: F64, mem: F64) -> None:
+    """:func:`memory` and :func:`memory_softmax` in one pass, for a world of three words
+    (two ``exp``, :func:`.stepwise_loops.soft3`)."""
+    rm = -r if mc == _SHAKE else r
+    all_learn = proc == _MEMORIZE
+    for j in range(_L):
+        a_, t_ = lane[L_ALPHA * _L + j], lane[L_TAU * _L + j]
+        lr = all_learn | (lane[L_ALWAYS * _L + j] != 0.0)
+        q0, q1, q2 = mem[j], mem[_L + j], mem[2 * _L + j]
+        p0, p1, p2 = mem[3 * _L + j], mem[4 * _L + j], mem[5 * _L + j]
+        q = pick3(q0, q1, q2, w)
+        q = q + a_ * (rm - q)
+        n0, n1, n2 = (q if w == 0 else q0), (q if w == 1 else q1), (q if w == 2 else q2)
+        e0, e1, e2 = soft3(n0, n1, n2, t_)
+        mem[j], mem[_L + j], mem[2 * _L + j] = (n0 if lr else q0), (n1 if lr else q1), (
+            n2 if lr else q2)
+        mem[3 * _L + j], mem[4 * _L + j], mem[5 * _L + j] = (e0 if lr else p0), (
+            e1 if lr else p1), (e2 if lr else p2)
 
 
 @compiled
@@ -190,9 +217,14 @@ def program(groups: I64, r_val: F64, r_turn: I64, dec: I64, dr: F64, dbase: int,
                         rp_all[d, lo + j] = lv[L_RP * _L + j]
                         ver_all[d, lo + j] = int(lv[L_VER * _L + j])
                 if d == d1 - 1 and k >= 0:
-                    step(proc, mc, sp, w, r_val[k], r_turn[k], lv, pv, tv, mv, crit[:, i], th)
-                    if proc == _MEMORIZE or any_always:
-                        memory_softmax(nw, lv, mv, ex)
+                    r = r_val[k]
+                    learn(proc, sp, r, r_turn[k], lv, pv, tv, crit[:, i], th)
+                    if nw == 3:
+                        memory3(proc, mc, w, r, lv, mv)
+                    else:
+                        memory(proc, mc, w, r, lv, mv)
+                        if proc == _MEMORIZE or any_always:
+                            memory_softmax(nw, lv, mv, ex)
                     if h_pr.shape[0]:
                         history(k, c, n, n_obj, nw, part, mem, h_pr, h_sp, h_mem)
 
