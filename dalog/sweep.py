@@ -24,7 +24,8 @@ the output does not exist (``--force``) and is none of the inputs (same file, al
 through a link: refused even with ``--force``).
 
 Work and memory. The work is split into tasks of one file and one block of at most
-:data:`dalog.learners.batch.BLOCK` parameter sets; ``--jobs N`` runs them on N processes
+:func:`task_block` parameter sets (at most :data:`TASK_ROWS` rows, the memory budget
+of a task); ``--jobs N`` runs them on N processes
 (default: the available cores), ``--cluster ADDRESS`` on a Dask cluster
 (:func:`dalog.parallel.make_executor`). Results come back in task order and each task's
 rows are one row group of the output, so the file is the same byte for byte whatever
@@ -87,9 +88,10 @@ import numpy.typing as npt
 import pyarrow as pa
 
 from dalog.errors import OutputExistsError, ParameterError
-from dalog.events import ParamValue
+from dalog.events import ParamValue, World
 from dalog.learners import get as get_learner
 from dalog.learners.batch import BLOCK, LEARNERS, ParamSets, Program, blocks, compile_recording, run
+from dalog.learners.batch.lanes import LANES
 from dalog.learners.params import params_of
 from dalog.sweep_output import (
     Layout,
@@ -104,6 +106,11 @@ from dalog.sweep_output import (
 
 #: Most parameter sets of one file's grid (a larger grid is refused before any work).
 MAX_SETS: Final = 10_000_000
+#: Most rows of one task's table (the memory budget of a task): a task's rows are made
+#: and handed over as one table, whose making takes about 1.5 kB a tidy row at its peak,
+#: so a task stays near 100 MB whatever the number of parameter sets; the block of sets
+#: of a file is sized from it (:func:`task_block`).
+TASK_ROWS: Final = 65_536
 DEFAULT_CRITERION: Final = 0.9
 
 
@@ -282,6 +289,25 @@ def _linspace_at(a: float, b: float, n: int, k: npt.NDArray[np.int64]) -> npt.ND
 # --------------------------------------------------------------------------- tasks
 
 
+def rows_per_set(learner: str, world: World, layout: Layout) -> int:
+    """Rows one parameter set of a file of ``learner`` in ``world`` writes: wide 1; tidy
+    one per (block, state, action) of the batch result (stepwise: memory (object, word)
+    x 2, motion 3 states a particle x 3, speech 3 x 2; switching: process and speech a
+    particle x 2, memory object x word)."""
+    if layout == "wide":
+        return 1
+    o, w, n = len(world.objects), len(world.words), len(world.particles)
+    if learner == "stepwise":
+        return 2 * o * w + 3 * n * 3 + 3 * n * 2
+    return 2 * n + 2 * n + o * w
+
+
+def task_block(learner: str, world: World, layout: Layout, block: int = BLOCK) -> int:
+    """Parameter sets of one task of such a file: at most ``block``, and at most
+    :data:`TASK_ROWS` rows (but at least a lane of sets, :data:`~.lanes.LANES`)."""
+    return max(1, min(block, max(LANES, TASK_ROWS // rows_per_set(learner, world, layout))))
+
+
 @dataclass(frozen=True)
 class SweepTask:
     """One file and one block of its grid's combinations (picklable)."""
@@ -386,8 +412,9 @@ def sweep_files(files: Sequence[str | Path], grid_items: Sequence[str], out: str
     ranges = {a.name: a.range for a in axes if a.range is not None}
 
     def tasks() -> Iterator[SweepTask]:
-        for p, grid in zip(paths, grids, strict=True):
-            for start, stop in blocks(combos, block):
+        for p, s, grid in zip(paths, starts, grids, strict=True):
+            size = task_block(s.learner, s.world, layout, block)
+            for start, stop in blocks(combos, size):
                 yield SweepTask(str(p), str(p), grid, ranges, start, stop, criterion, layout,
                                 cols)
 

@@ -1,0 +1,88 @@
+"""``dalog sweep --cluster local``: the output of ``--jobs 1`` byte for byte, also when a
+worker process is SIGKILLed mid-run (its tasks run again elsewhere; tasks are pure)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("distributed", reason="dask.distributed is not installed (the "
+                    "optional extra dalog[cluster], also in dalog[dev]): --cluster untested")
+pytest.importorskip("dalog.cluster", reason="dalog.cluster is not on this branch yet")
+
+import psutil  # noqa: E402
+
+from dalog.mcap_io import write_recording  # noqa: E402
+from dalog.simulate import simulate  # noqa: E402
+
+DALOG = [sys.executable, "-m", "dalog"]
+ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
+# 2 files x 10,000 sets: 18 tasks (of at most 1,149 stepwise sets, 3,640 switching):
+# more than a 2-worker cluster holds in flight.
+GRID = ["--grid", "alpha=0.05:0.3:100", "--grid", "tau=0.08:0.32:100"]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    d = tmp_path_factory.mktemp("swc")
+    out = []
+    for i, (persona, learner) in enumerate((("patient", "stepwise"), ("staged", "switching"))):
+        path = d / f"s{i}.mcap"
+        write_recording(path, simulate(persona, learner, seed=i + 1, turns=60))
+        out.append(path)
+    return out
+
+
+def sweep(files: list[Path], out: Path, *opts: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([*DALOG, "sweep", *map(str, files), *GRID, "-o", str(out),
+                             "--quiet", *opts], env=ENV, stderr=subprocess.PIPE, text=True)
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def serial(files: list[Path], tmp_path_factory: pytest.TempPathFactory) -> str:
+    out = tmp_path_factory.mktemp("serial") / "r.parquet"
+    proc = sweep(files, out, "--jobs", "1")
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    return digest(out)
+
+
+def test_sweep_on_a_local_cluster_writes_the_bytes_of_jobs_1(
+        files: list[Path], serial: str, tmp_path: Path) -> None:
+    out = tmp_path / "r.parquet"
+    proc = sweep(files, out, "--cluster", "local")
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert digest(out) == serial
+
+
+def test_a_worker_killed_mid_sweep_changes_no_byte(files: list[Path], serial: str,
+                                                   tmp_path: Path) -> None:
+    out = tmp_path / "r.parquet"
+    proc = sweep(files, out, "--cluster", "local")
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 300
+    # Once the first row group is written, the next tasks run or wait on the workers.
+    while not any(p.stat().st_size > 4 for p in tmp_path.glob(".r.parquet.*.tmp")):
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    workers = [c for c in parent.children(recursive=True)
+               if "spawn_main" in " ".join(c.cmdline())]
+    assert workers, "no Dask worker process found"
+    os.kill(workers[0].pid, signal.SIGKILL)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert proc.poll() is not None and not out.with_suffix(".tmp").exists()
+    assert digest(out) == serial
