@@ -17,10 +17,10 @@ pytest.importorskip("distributed", reason="dask.distributed is not installed (th
                     "optional extra dalog[cluster], also in dalog[dev]): --cluster untested")
 pytest.importorskip("dalog.cluster", reason="dalog.cluster is not on this branch yet")
 
-import psutil  # noqa: E402
+import psutil
 
-from dalog.mcap_io import write_recording  # noqa: E402
-from dalog.simulate import simulate  # noqa: E402
+from dalog.mcap_io import write_recording
+from dalog.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
