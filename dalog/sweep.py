@@ -75,6 +75,7 @@ The output is Parquet (``pl.read_parquet``), or CSV when its name ends in ``.csv
 
 from __future__ import annotations
 
+import functools
 import gc
 import math
 from collections.abc import Iterator, Mapping, Sequence
@@ -181,7 +182,10 @@ def parse_grid(items: Sequence[str]) -> list[GridAxis]:
     return axes
 
 
+@functools.cache
 def _param_fields(learner: str) -> dict[str, Any]:
+    """The parameters of ``learner`` and their types (cached: msgspec resolves the
+    annotations on every call, some 25 ms a task)."""
     return {f.name: f.type for f in msgspec.structs.fields(get_learner(learner).params_type)}
 
 
