@@ -1,10 +1,10 @@
 """Benchmark of dalog view: one long session (.rrd vs reading it) and many sessions (one .rrd each).
 
 Part 1, one session: a simulated 10,000-turn stepwise session (``dalog.simulate``,
-persona ``tightening``, the real learner) is written once with ``dalog.mcap_io``; then,
+persona ``tightening``, the real learner) is written once with ``dalog.mcap``; then,
 in the same run:
 
-* read:  ``list(dalog.mcap_io.read_messages(path))`` (typed, validated events)
+* read:  ``list(dalog.mcap.read_messages(path))`` (typed, validated events)
 * build: ``dalog.view.save`` of those messages (fold, columns, ``send_columns``, the
   blueprint, the .rrd written and closed)
 
@@ -49,7 +49,7 @@ os.environ.setdefault("CI", "1")
 from _timing import best
 
 from dalog import view
-from dalog.mcap_io import read_messages, write_recording
+from dalog.mcap import read_messages, write_recording
 from dalog.simulate import simulate
 from dalog.view.files import RECYCLE
 
@@ -77,7 +77,7 @@ def one_session(turns: int, repeat: int) -> None:
           f"-> .rrd {rrd_mb:.1f} MB; best of {repeat}.\n")
     print("| step | seconds | x read |")
     print("| --- | ---: | ---: |")
-    print(f"| read MCAP (mcap_io.read_messages) | {read_s:.3f} | 1.00 |")
+    print(f"| read MCAP (dalog.mcap.read_messages) | {read_s:.3f} | 1.00 |")
     print(f"| build .rrd (view.save) | {build_s:.3f} | {ratio:.2f} |")
     print(f"\ntarget: build <= 3 x read: {'met' if ratio <= 3 else 'NOT met'}\n")
 

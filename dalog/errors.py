@@ -43,6 +43,14 @@ class OutputExistsError(DalogError):
     """Refusing to overwrite an existing file (or the input itself)."""
 
 
+class DatasetError(DalogError):
+    """A folder is not a dalog dataset, or a recording conflicts with what one holds."""
+
+
+class ClusterError(DalogError):
+    """A Dask cluster cannot be reached or failed (``--cluster``)."""
+
+
 class StorageError(DalogError):
     """A file cannot be written: a missing folder, a full disk, a file too large, an I/O
     error (names the file and the cause)."""
@@ -52,3 +60,11 @@ class VerificationError(DalogError):
     """A recording's derived events differ from a re-reduction."""
 
     exit_code = 1
+
+
+class OutputError(DalogError):
+    """A file cannot be written: no such folder, no space left, file too large, I/O error."""
+
+
+class LockedError(OutputExistsError):
+    """A recording is being written by another process (it holds the file's lock)."""

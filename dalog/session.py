@@ -54,7 +54,7 @@ from types import TracebackType
 from typing import IO, Any, Literal
 
 from dalog import events as ev
-from dalog import signals
+from dalog import fsio, signals
 from dalog.errors import DalogError, OutputExistsError, StorageError
 from dalog.lexicon import Lexicon, load_lexicon
 from dalog.session_core import EndReason, SessionCore, check_input, make_session_start
@@ -76,8 +76,10 @@ def _storage_error(path: Path, exc: OSError, doing: str) -> StorageError:
 
 
 def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
+    # locked for the session's life before it is emptied: a second writer is refused
+    # (naming the recording's pid), even with --force (dalog/fsio.py)
     try:
-        return open(path, "wb" if overwrite else "xb")
+        return fsio.open_live_file(path, overwrite=overwrite)
     except FileExistsError:
         raise OutputExistsError(
             f"{path}: file exists; refusing to overwrite it (--force to replace it)") from None
@@ -107,7 +109,7 @@ class Session:
         clock: Callable[[], int] = time.time_ns, listeners: Sequence[Listener] = (),
         foxglove: int | None = None, foxglove_host: str = "127.0.0.1",
     ) -> None:
-        from dalog.mcap_io import RecordingWriter
+        from dalog.mcap import RecordingWriter
 
         start = make_session_start(
             learner=learner, participant=participant, params=params, seed=seed,

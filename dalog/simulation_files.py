@@ -84,7 +84,7 @@ class _FileTask:
 
 
 def _write_one(task: _FileTask) -> Path:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     stream = simulate(task.persona, task.learner, params=task.params, seed=task.seed)
     write_recording(task.path, stream, mode="bulk", overwrite=task.overwrite)

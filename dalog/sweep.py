@@ -332,7 +332,7 @@ _PROGRAMS: dict[tuple[str, int, int], Program] = {}
 
 def _program(path: str) -> Program:
     """The file's compiled program (the last one is kept: a file's blocks follow each other)."""
-    from dalog.mcap_io import read_events
+    from dalog.mcap import read_events
 
     st = Path(path).stat()
     key = (path, st.st_mtime_ns, st.st_size)
@@ -380,7 +380,7 @@ def sweep_files(files: Sequence[str | Path], grid_items: Sequence[str], out: str
     """``dalog sweep``: validate everything, reduce every file with every combination,
     stream the rows into ``out`` (Parquet, or CSV for ``*.csv``). Nothing is written on
     an error."""
-    from dalog.mcap_io import session_start
+    from dalog.mcap import session_start
     from dalog.parallel import make_executor
     from dalog.progress import progress as bar
 

@@ -154,7 +154,7 @@ def run_trial(mode: str, fault: str, seed: int, folder: Path) -> Outcome:
 def _check_file(out: Outcome, path: Path, replies: list[dict[str, object]],
                 folder: Path) -> None:
     from dalog import events as ev
-    from dalog.mcap_io import open_recording, recover
+    from dalog.mcap import open_recording, recover
     from dalog.replay import replay_file, verify_file
 
     with warnings.catch_warnings():

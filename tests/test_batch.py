@@ -33,7 +33,7 @@ from dalog.learners.batch import (
     reduce_batch,
     run,
 )
-from dalog.mcap_io import read_events
+from dalog.mcap import read_events
 from dalog.reduce import derive, derive_with_report
 from dalog.simulate import events_of, simulate
 from dalog.world import default_world, label

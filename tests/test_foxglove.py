@@ -27,7 +27,7 @@ import pytest
 
 from dalog import Session, codec
 from dalog import events as ev
-from dalog.mcap_io import RecordingWriter, read_events
+from dalog.mcap import RecordingWriter, read_events
 
 ROOT = Path(__file__).resolve().parent.parent
 NODE_DIR = ROOT / "tests" / "node_schemas"

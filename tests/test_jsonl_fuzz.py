@@ -86,7 +86,7 @@ _HOSTILE = [b"\xff", b"\x00", b'{"type":"utterance","text":"\xff\xfe"}', b"[" * 
                 max_size=25))
 def test_any_bytes_get_replies_and_error_objects_and_the_file_verifies(
         tmp_path: Path, lines: list[bytes]) -> None:
-    from dalog.mcap_io import read_events
+    from dalog.mcap import read_events
     from dalog.replay import verify_file
 
     out = io.StringIO()

@@ -28,13 +28,13 @@ from faults import FAULTS, MODES, run_trial
 from dalog import Session
 from dalog import events as ev
 from dalog.errors import StorageError
-from dalog.mcap_io import open_recording, read_events, recover
+from dalog.mcap import open_recording, read_events, recover
 from dalog.reduce import derive_groups
 from dalog.replay import replay_file, verify_file
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
-pytestmark = pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::dalog.mcap.UnfinishedRecordingWarning")
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -143,29 +143,29 @@ def test_a_full_disk_and_a_missing_folder_are_one_line(tmp_path: Path) -> None:
 
 def test_an_io_error_mid_session_closes_it_as_interrupted_and_keeps_the_file(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from dalog import mcap_io
+    from dalog.mcap import writer as mcap_writer
 
     f = tmp_path / "eio.mcap"
     c = itertools.count(1, 1)
     s = Session(f, participant="E", seed=5, clock=lambda: next(c))
     s.perceive("apple")
     s.hear("ringo da yo")
-    real = mcap_io.RecordingWriter.write
+    real = mcap_writer.RecordingWriter.write
     calls = itertools.count()
 
-    def failing(self: mcap_io.RecordingWriter, event: ev.Event, t: int) -> None:
+    def failing(self: mcap_writer.RecordingWriter, event: ev.Event, t: int) -> None:
         if next(calls) == 1:  # the second event of the reward's group
             raise OSError(errno.EIO, "Input/output error")
         real(self, event, t)
 
-    monkeypatch.setattr(mcap_io.RecordingWriter, "write", failing)
+    monkeypatch.setattr(mcap_writer.RecordingWriter, "write", failing)
     with pytest.raises(StorageError, match=r"eio.mcap: cannot write it: Input/output error"):
         s.reward(1)
     assert s.closed and s.failure is not None
     with pytest.raises(StorageError):
         s.perceive("banana")  # the session is over
     s.close("completed")  # releases the file only
-    monkeypatch.setattr(mcap_io.RecordingWriter, "write", real)
+    monkeypatch.setattr(mcap_writer.RecordingWriter, "write", real)
     v = verify_file(f)
     assert v.ok and not v.finished
     assert [type(e) for e in read_events(f)][-2:] == [ev.Decision, ev.Reward]
@@ -200,7 +200,7 @@ def test_a_kill_between_an_utterance_and_its_decision_leaves_a_file_every_reader
     events = list(read_events(f))
     last_utterance = max(i for i, e in enumerate(events) if isinstance(e, ev.Utterance))
     cut = tmp_path / "cut-prefix.mcap"
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     # the file as a SIGKILL right after the utterance leaves it, once recovered
     write_recording(cut, [(e, e.seq + 1) for e in events[:last_utterance + 1]], mode="bulk")
@@ -247,13 +247,13 @@ def test_a_failing_listener_is_dropped_and_the_session_goes_on(
 
 def test_ctrl_c_inside_a_reward_group_waits_for_the_group(tmp_path: Path) -> None:
     """A SIGINT raised while the reward's snapshots are written lands after them."""
-    from dalog import mcap_io
+    from dalog.mcap import writer as mcap_writer
 
     f = tmp_path / "g.mcap"
     c = itertools.count(1, 1)
-    real = mcap_io.RecordingWriter.write
+    real = mcap_writer.RecordingWriter.write
 
-    def write(self: mcap_io.RecordingWriter, event: ev.Event, t: int) -> None:
+    def write(self: mcap_writer.RecordingWriter, event: ev.Event, t: int) -> None:
         real(self, event, t)
         if isinstance(event, ev.Reward):
             signal.raise_signal(signal.SIGINT)
@@ -264,11 +264,11 @@ def test_ctrl_c_inside_a_reward_group_waits_for_the_group(tmp_path: Path) -> Non
                 f, participant="G", seed=2, clock=lambda: next(c)) as s:
             s.perceive("apple")
             s.hear("ringo da yo")
-            mcap_io.RecordingWriter.write = write  # type: ignore[method-assign]
+            mcap_writer.RecordingWriter.write = write  # type: ignore[method-assign]
             try:
                 s.reward(1)
             finally:
-                mcap_io.RecordingWriter.write = real  # type: ignore[method-assign]
+                mcap_writer.RecordingWriter.write = real  # type: ignore[method-assign]
     finally:
         signal.signal(signal.SIGINT, previous)
     events = list(read_events(f))

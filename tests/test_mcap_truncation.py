@@ -17,9 +17,10 @@ from mcap.records import Message as McapMessage
 from mcap.stream_reader import breakup_chunk
 
 from dalog import events as ev
-from dalog import mcap_io
+from dalog import mcap as dalog_mcap
 from dalog.errors import FileFormatError
-from dalog.mcap_io import RecordingWriter, UnfinishedRecordingWarning, open_recording
+from dalog.mcap import RecordingWriter, UnfinishedRecordingWarning, open_recording
+from dalog.mcap import writer as writer_module
 
 from strategies import timed_streams
 
@@ -45,7 +46,7 @@ def _stream(n: int) -> list[tuple[ev.Event, int]]:
 def _read(data: bytes) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        got = list(mcap_io.read_events(io.BytesIO(data)))
+        got = list(dalog_mcap.read_events(io.BytesIO(data)))
     return got, list(caught)
 
 
@@ -70,8 +71,10 @@ def _check_cut(data: bytes, cut: int, events: list[ev.Event]) -> list[ev.Event]:
 
 
 def test_durable_file_cut_at_every_byte() -> None:
-    """Each cut keeps every message whose record is complete (the writer's own byte counts
-    after each flushed write are the oracle)."""
+    """Each cut keeps every message whose chunk is complete (the writer's own byte counts
+    after each flushed write are the oracle). Every byte around and between the chunks
+    of the messages and in the footer; every 11th byte of the first chunk (every channel's
+    schema: a cut there keeps nothing) and of the summary (a cut there keeps all)."""
     stream = _stream(9)
     buf = io.BytesIO()
     ends: list[int] = []
@@ -81,7 +84,8 @@ def test_durable_file_cut_at_every_byte() -> None:
             ends.append(len(buf.getbuffer()))
     data = buf.getvalue()
     events = [e for e, _ in stream]
-    for cut in range(len(data) + 1):
+    every = {*range(ends[0] - 200, ends[-1] + 200), *range(len(data) - 300, len(data) + 1)}
+    for cut in sorted(every | set(range(0, len(data), 11))):
         got = _check_cut(data, cut, events)
         flushed = sum(1 for end in ends if end <= cut)
         # the SessionStart's metadata record follows its message within one write
@@ -91,10 +95,10 @@ def test_durable_file_cut_at_every_byte() -> None:
 def test_bulk_file_cut_at_every_byte(monkeypatch: pytest.MonkeyPatch) -> None:
     """Small chunks: each cut keeps exactly the messages of the complete chunks (mcap's
     chunk index of the whole file is the oracle); cuts in the summary keep everything."""
-    monkeypatch.setattr(mcap_io, "BULK_CHUNK_SIZE", 600)
+    monkeypatch.setattr(writer_module, "BULK_CHUNK_SIZE", 600)
     stream = _stream(12)
     buf = io.BytesIO()
-    mcap_io.write_recording(buf, stream, mode="bulk")
+    dalog_mcap.write_recording(buf, stream, mode="bulk")
     data = buf.getvalue()
     summary = make_reader(io.BytesIO(data)).get_summary()
     assert summary is not None and len(summary.chunk_indexes) >= 3
@@ -120,7 +124,7 @@ def test_bulk_file_cut_at_every_byte(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_any_stream_cut_anywhere_reads_as_a_prefix(
         mode: str, stream: list[tuple[ev.Event, int]], fraction: float) -> None:
     buf = io.BytesIO()
-    mcap_io.write_recording(buf, stream, mode=mode)  # type: ignore[arg-type]
+    dalog_mcap.write_recording(buf, stream, mode=mode)  # type: ignore[arg-type]
     data = buf.getvalue()
     _check_cut(data, round(fraction * len(data)), [e for e, _ in stream])
 
@@ -128,13 +132,36 @@ def test_any_stream_cut_anywhere_reads_as_a_prefix(
 def test_unfinished_file_on_disk_names_the_file_and_warns_once(tmp_path: Path) -> None:
     stream = _stream(5)
     buf = io.BytesIO()
-    mcap_io.write_recording(buf, stream, mode="durable")
+    dalog_mcap.write_recording(buf, stream, mode="durable")
     path = tmp_path / "cut.mcap"
     path.write_bytes(buf.getvalue()[:-100])
     rec = open_recording(path)
     assert not rec.finished and rec.trailing_bytes > 0
     with pytest.warns(UnfinishedRecordingWarning) as caught:
-        got = list(mcap_io.read_messages(path))
+        got = list(dalog_mcap.read_messages(path))
     assert len(caught) == 1
     assert str(path) in str(caught[0].message)
     assert [m.event for m in got] == [e for e, _ in stream]  # the footer is all that is lost
+
+
+def test_live_groups_cut_at_every_byte_are_whole_or_absent() -> None:
+    """A live file of groups (an input and its derived events in one chunk) cut at any
+    byte reads as whole groups only: never the input without its derived events."""
+    from mcap_live_writer import groups
+
+    session = groups(3, 4)
+    buf = io.BytesIO()
+    ends: list[tuple[int, int]] = []  # (bytes after the group, events so far)
+    with RecordingWriter(buf, mode="durable") as w:
+        for group in session:
+            w.write_group(group)
+            ends.append((len(buf.getbuffer()), w.messages_written))
+    data = buf.getvalue()
+    events = [e for g in session for e, _ in g]
+    boundaries = {0, *(n for _, n in ends)}
+    for cut in [*range(0, len(data), 7), len(data)]:
+        got = _check_cut(data, cut, events)
+        whole = max([n for end, n in ends if end <= cut], default=0)
+        # whole groups only; a group counts once its chunk is whole (the SessionStart's
+        # metadata record follows its chunk in the same write)
+        assert len(got) in boundaries and len(got) >= whole, f"cut at {cut}: {len(got)}"

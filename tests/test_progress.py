@@ -39,7 +39,7 @@ def test_bar_is_hidden_off_a_terminal_and_when_quiet(capfd: pytest.CaptureFixtur
 
 @pytest.fixture(scope="module")
 def many(tmp_path_factory: pytest.TempPathFactory) -> list[str]:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     folder = tmp_path_factory.mktemp("many")
     first = folder / "s00.mcap"

@@ -13,7 +13,7 @@ from dalog import analysis as an
 from dalog.commands import table
 from dalog.errors import DalogError, OutputExistsError, ParameterError
 from dalog.export import concat_tables, tables
-from dalog.mcap_io import write_recording
+from dalog.mcap import write_recording
 from dalog.simulate import simulate
 
 SESSIONS = [("tightening", "stepwise", 3, "zoe"), ("yes-only", "switching", 4, "amy"),
@@ -89,7 +89,9 @@ def test_parquet_needs_out_and_refuses_to_overwrite(what: str, recordings: tuple
     code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target))
     assert code == 0, exc
     written = pl.read_parquet(target)
-    assert written.height == table.compute(table.What(what), tabs).height
+    fn = {"curves": an.curves, "tightening": an.tightening, "stages": an.stages}[what]
+    assert written.height == fn(tabs).height > 0
+    assert written.schema == fn(tabs).schema
     before = target.read_bytes()
     code, _, exc = run(what, *map(str, files), "--format", "parquet", "-o", str(target))
     assert isinstance(exc, OutputExistsError) and "--force" in str(exc)

@@ -20,7 +20,7 @@ from dalog import Session
 from dalog import events as ev
 from dalog.errors import ProtocolError
 from dalog.learners import get
-from dalog.mcap_io import read_events
+from dalog.mcap import read_events
 from dalog.protocol import kept_rewards, without_undone
 from dalog.reduce import derive, fold
 from dalog.replay import replay_file, verify_file
@@ -200,7 +200,7 @@ def test_a_renumbering_replay_points_undone_seq_at_the_new_seq(tmp_path: Path) -
     assert replayed == recorded
 
 
-@pytest.mark.filterwarnings("ignore::dalog.mcap_io.UnfinishedRecordingWarning")
+@pytest.mark.filterwarnings("ignore::dalog.mcap.UnfinishedRecordingWarning")
 @pytest.mark.parametrize("steps, message", [
     (["undo"], "nothing to undo"),
     (["perceive", "hear", "undo"], "nothing to undo"),

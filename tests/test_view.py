@@ -333,7 +333,7 @@ def test_several_sessions_never_share_one_rrd(tmp_path: Path,
 
 
 def test_save_each_writes_one_recording_per_session(tmp_path: Path) -> None:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     srcs = []
     for name, text in (("a", "ringo da ka"), ("b", "banana desu ka")):
@@ -360,7 +360,7 @@ def test_save_each_writes_one_recording_per_session(tmp_path: Path) -> None:
 
 
 def test_compare_overlays_the_second_session_under_compare(tmp_path: Path) -> None:
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     orig = tmp_path / "orig.mcap"
     write_recording(orig, split_session())
@@ -454,7 +454,7 @@ def test_server_binds_loopback_by_default() -> None:
 @pytest.fixture()
 def cli(tmp_path: Path) -> tuple[typer.Typer, Path]:
     from dalog.commands import view as view_cmd
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
 
     app = typer.Typer()
     view_cmd.register(app)
@@ -585,7 +585,7 @@ def test_server_stops_when_its_parent_is_killed() -> None:
 def test_streaming_many_files_sends_one_recording_each(tmp_path: Path) -> None:
     import time
 
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
     from dalog.view.screenshot import _free_port
     from dalog.view.serve import RerunProcess
 
@@ -615,7 +615,7 @@ def test_view_serve_binds_loopback_and_stops_on_ctrl_c(tmp_path: Path) -> None:
 
     import psutil
 
-    from dalog.mcap_io import write_recording
+    from dalog.mcap import write_recording
     from dalog.view.screenshot import _free_port
 
     mcap = tmp_path / "hand.mcap"

@@ -49,22 +49,42 @@ def _session_cols(extra: Mapping[str, pl.DataType] | None = None) -> dict[str, p
     return {"file": STR, "participant": STR, "learner": STR, **(extra or {})}
 
 
+def collect(lf: pl.LazyFrame) -> pl.DataFrame:
+    """``lf`` computed by polars' streaming engine: memory bounded by the query (its
+    joins' and groups' state, its result), not by the rows it reads."""
+    return lf.collect(engine="streaming")
+
+
 def sessions(tables: Tables) -> pl.DataFrame:
-    """Every session the tables know (``file``, ``participant``, ``learner``), by file."""
+    """Every session the tables know (``file``, ``participant``, ``learner``), by file:
+    the ``sessions`` index when there is one, else every file any event table names."""
     if "_sessions" in tables:
         return tables["_sessions"].lazy().collect()
+    if "sessions" in tables:
+        return collect(_frame(tables, "sessions", _session_cols()).sort("file"))
     kinds = ("session_start", "perception", "utterance", "reward", "session_end")
     parts = [_frame(tables, k, _session_cols()) for k in kinds if k in tables]
     if not parts:
         return pl.DataFrame(schema=_session_cols())
-    return (pl.concat(parts).unique(subset="file", keep="first", maintain_order=True)
-            .sort("file").collect())
+    return collect(pl.concat(parts).unique(subset="file", keep="first", maintain_order=True)
+                   .sort("file"))
+
+
+def answered(tables: Tables) -> pl.LazyFrame:
+    """Answered turns per session (``file``, ``turns``): its rewards not undone (the
+    protocol allows one per turn), as the sessions index counted them, else counted."""
+    index = tables.get("sessions")
+    if index is not None and "turns" in index.lazy().collect_schema().names():
+        return index.lazy().select(pl.col("file").cast(STR), pl.col("turns").cast(INT))
+    return (_frame(tables, "reward", {"file": STR, "turn": INT}).group_by("file")
+            .agg(pl.len().cast(INT).alias("turns")))
 
 
 def of_learner(tables: Tables, learner: str) -> dict[str, pl.LazyFrame]:
-    """The sessions of one learner only (every table filtered on ``learner``)."""
-    return {k: v.lazy().filter(pl.col("learner") == learner)
-            for k, v in tables.items() if not k.startswith("_")}
+    """The sessions of one learner only (every table filtered on ``learner``; of the
+    cached tables of :func:`with_turns` only the particles kept)."""
+    return {k: v.lazy() if k == "_particles" else v.lazy().filter(pl.col("learner") == learner)
+            for k, v in tables.items() if k == "_particles" or not k.startswith("_")}
 
 
 def particles_of(tables: Tables) -> list[str]:
@@ -74,13 +94,11 @@ def particles_of(tables: Tables) -> list[str]:
     out: list[str] = []
     start = tables.get("session_start")
     if start is not None and "world.particles" in start.lazy().collect_schema().names():
-        lists = start.lazy().select("world.particles").collect().to_series().to_list()
-        for ps in lists:
-            for p in ps or []:
-                if p not in out:
-                    out.append(p)
-    heard = _frame(tables, "utterance", {"particle": STR}).unique(maintain_order=True)
-    for p in heard.collect().to_series().drop_nulls().to_list():
+        world = (start.lazy().select(pl.col("world.particles").explode().alias("p"))
+                 .drop_nulls().unique(maintain_order=True))
+        out.extend(collect(world).to_series().to_list())
+    heard = _frame(tables, "utterance", {"particle": STR}).drop_nulls().unique()
+    for p in sorted(collect(heard).to_series().to_list()):
         if p not in out:
             out.append(p)
     return out or list(DEFAULT_PARTICLES)
@@ -105,7 +123,6 @@ def _splits(tables: Tables) -> pl.LazyFrame:
             .rename({"parent": "state"}))
 
 
-
 def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.DataFrame:
     """Sort by participant, file, then ``keys`` where ``"_s"`` stands for state order."""
     if df.is_empty():
@@ -115,7 +132,6 @@ def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.D
     return (df.with_columns(pl.col("state").replace_strict(order, return_dtype=INT)
                             .alias("_s"))
             .pipe(_session_order, *keys).drop("_s"))
-
 
 
 def _particle_order(df: pl.DataFrame, particles: Sequence[str], *rest: str) -> pl.DataFrame:
@@ -140,11 +156,25 @@ def kept(tables: Tables, kind: str, lf: pl.LazyFrame) -> pl.LazyFrame:
     undo = tables.get("undo")
     if kind not in REWARD_KINDS or undo is None:
         return lf
+    undo_turns = _undo_turns(tables, undo.lazy())
+    if undo_turns is None:
+        return lf
+    return (lf.join(undo_turns.lazy(), on=["file", "turn"], how="left", maintain_order="left")
+            .filter(pl.col("_undo").is_null()
+                    | (pl.col("_kept").is_not_null() & (pl.col("seq") >= pl.col("_kept"))))
+            .drop("_kept", "_undo"))
+
+
+def _undo_turns(tables: Tables, undo: pl.LazyFrame) -> pl.DataFrame | None:
+    """(file, turn, _kept = the seq of its kept Reward or null, _undo) of every turn with
+    an Undo, or None when there is none (a small frame: undos are rare)."""
+    if collect(undo.select(pl.len())).item() == 0:
+        return None
     cols = {"file": STR, "turn": INT, "seq": INT, "undone_seq": INT}
     reward = tables.get("reward")
-    undone = undo.lazy().select([pl.col(c).cast(cols[c]) for c in ("file", "undone_seq")])
+    undone = undo.select([pl.col(c).cast(cols[c]) for c in ("file", "undone_seq")])
     if reward is None:  # the undone rewards' turns are the undos' own
-        touched = undo.lazy().select(pl.col("file").cast(STR), pl.col("turn").cast(INT))
+        touched = undo.select(pl.col("file").cast(STR), pl.col("turn").cast(INT))
         kept_seq = touched.unique().with_columns(_kept=pl.lit(None, dtype=INT))
     else:
         rewards = reward.lazy().select([pl.col(c).cast(cols[c]) for c in ("file", "turn",
@@ -156,8 +186,4 @@ def kept(tables: Tables, kind: str, lf: pl.LazyFrame) -> pl.LazyFrame:
                                        right_on=["file", "undone_seq"], how="anti"),
                           on=["file", "turn"], how="left")
                     .group_by("file", "turn").agg(pl.col("seq").max().alias("_kept")))
-    return (lf.join(kept_seq.with_columns(_undo=pl.lit(True)), on=["file", "turn"],
-                    how="left", maintain_order="left")
-            .filter(pl.col("_undo").is_null()
-                    | (pl.col("_kept").is_not_null() & (pl.col("seq") >= pl.col("_kept"))))
-            .drop("_kept", "_undo"))
+    return collect(kept_seq.with_columns(_undo=pl.lit(True)))

@@ -29,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Final
 
+import msgspec
 import polars as pl
 
 from dalog import analysis as an
@@ -75,22 +76,22 @@ def session_info(tables: Tables) -> pl.DataFrame:
                 .with_columns(seed=pl.lit(None, dtype=pl.Int64()),
                               teacher=pl.lit(None, dtype=_STR),
                               params=pl.lit("", dtype=_STR)))
-    lf = start.lazy()
-    names = lf.collect_schema().names()
-    pcols = sorted(c for c in names if c.startswith("params."))
-    parts = [pl.when(pl.col(c).is_not_null())
-             .then(pl.lit(f"{c.removeprefix('params.')}=") + pl.col(c).cast(_STR))
-             for c in pcols]
-    info = lf.select(
-        "file",
-        (pl.col("seed") if "seed" in names else pl.lit(None, dtype=pl.Int64())).alias("seed"),
-        (pl.col("metadata.teacher").cast(_STR) if "metadata.teacher" in names
-         else pl.lit(None, dtype=_STR)).alias("teacher"),
-        (pl.concat_list(parts).list.drop_nulls().list.join(", ") if parts
-         else pl.lit("", dtype=_STR)).alias("params"),
-    ).unique(subset="file", keep="first").collect()
+    # The export's fixed schema: params and metadata are JSON strings (dalog.export).
+    info = (start.lazy().select("file", "seed", "params", "metadata")
+            .unique(subset="file", keep="first").collect()
+            .with_columns(
+                pl.col("metadata").str.json_path_match("$.teacher").alias("teacher"),
+                pl.col("params").map_elements(_params_text, return_dtype=_STR))
+            .select("file", "seed", "teacher", "params"))
     return (base.join(turns, on="file", how="left").join(info, on="file", how="left")
             .sort("participant", "file"))
+
+
+def _params_text(params: str) -> str:
+    """``{"alpha": 0.1, ...}`` (JSON) as ``alpha=0.1, ...`` (sorted, as in a caption)."""
+    values = msgspec.json.decode(params) if params else {}
+    return ", ".join(f"{k}={str(v).lower() if isinstance(v, bool) else v}"
+                     for k, v in sorted(values.items()))
 
 
 def one_session(tables: Tables, file: str | None = None) -> dict[str, object]:

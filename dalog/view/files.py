@@ -44,8 +44,8 @@ class SessionInput:
 
 
 def read_session(path: str | Path) -> SessionInput:
-    """A recording's messages (``dalog.mcap_io``); DalogError on a bad file."""
-    from dalog.mcap_io import open_recording
+    """A recording's messages (``dalog.mcap``); DalogError on a bad file."""
+    from dalog.mcap import open_recording
 
     p = Path(path)
     if not p.is_file():
@@ -222,7 +222,7 @@ def stream_into(url: str, paths: Sequence[Path], *, compare: Path | None = None,
     The blueprint (for application ``dalog``, shared by its recordings) is the merged
     layout of the sessions' starts. Returns the number of sessions sent.
     """
-    from dalog.mcap_io import session_start
+    from dalog.mcap import session_start
     from dalog.view.layout import merged, of_start
 
     lays = [of_start(session_start(p)) for p in paths]
