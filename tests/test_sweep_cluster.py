@@ -19,7 +19,7 @@ pytest.importorskip("dalog.cluster", reason="dalog.cluster is not on this branch
 
 import psutil
 
-from dalog.mcap_io import write_recording
+from dalog.mcap import write_recording
 from dalog.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]
