@@ -1,5 +1,6 @@
-"""``dalog sweep --cluster local``: the output of ``--jobs 1`` byte for byte, also when a
-worker process is SIGKILLed mid-run (its tasks run again elsewhere; tasks are pure)."""
+"""``--cluster local`` (a Dask LocalCluster): ``dalog sweep`` writes the bytes of ``--jobs 1``,
+also when a worker process is SIGKILLed mid-run (its tasks run again elsewhere; tasks
+are pure); ``dalog fit`` and ``dalog simulate --runs`` write what ``--jobs 1`` writes."""
 
 from __future__ import annotations
 
@@ -86,3 +87,31 @@ def test_a_worker_killed_mid_sweep_changes_no_byte(files: list[Path], serial: st
     assert proc.returncode == 0, err
     assert proc.poll() is not None and not out.with_suffix(".tmp").exists()
     assert digest(out) == serial
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*DALOG, *args], capture_output=True, text=True, env=ENV,
+                          timeout=600)
+
+
+def test_fit_on_a_local_cluster_reports_what_jobs_1_reports(tmp_path: Path) -> None:
+    args = ["fit", "-e", "2", "--grid", "split_threshold=0.7,0.9", "--seeds", "4", "--quiet"]
+    outs = []
+    for opts in (["--jobs", "1"], ["--cluster", "local"]):
+        out = tmp_path / f"f{len(outs)}.md"
+        proc = run(*args, *opts, "-o", str(out))
+        assert proc.returncode == 0, proc.stderr
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+
+
+def test_simulate_runs_on_a_local_cluster_write_what_jobs_1_writes(tmp_path: Path) -> None:
+    outs = []
+    for opts in (["--jobs", "1"], ["--cluster", "local"]):
+        d, t = tmp_path / f"d{len(outs)}", tmp_path / f"t{len(outs)}.csv"
+        proc = run("simulate", "--teacher", "S6", "--runs", "3", "-o", str(d), "--quiet", *opts)
+        assert proc.returncode == 0, proc.stderr
+        proc = run("simulate", "--teacher", "S6", "--runs", "500", "-o", str(t), *opts)
+        assert proc.returncode == 0, proc.stderr
+        outs.append(([digest(f) for f in sorted(d.glob("*.mcap"))], t.read_bytes()))
+    assert outs[0] == outs[1] and len(outs[0][0]) == 3
