@@ -13,7 +13,8 @@ A turn is three passes over a lane's sets: :func:`decide` (divergences, recall c
 paper's world of three words, :func:`memory3` (eq. (1) and (2) on the memory row); in a
 world of another size :func:`memory` and :func:`memory_softmax`, a few passes over the
 lane. (A helper that takes arrays cannot be inlined into such a loop: numba counts
-references to its arrays in every iteration, which stops vectorisation.) Numbers follow the scalar learner's
+references to its arrays in every iteration, which stops vectorisation.) Numbers follow
+the scalar learner's
 order of operations, normalised by one reciprocal of the row's sum and with
 :func:`.vexp.vexp` (see :mod:`.stepwise_loops`).
 """
