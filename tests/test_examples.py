@@ -181,7 +181,7 @@ def test_readme_python_api_block_runs(tmp_path: Path, monkeypatch: pytest.Monkey
     monkeypatch.chdir(tmp_path)
     acted: list[tuple[str, str]] = []
     robot = SimpleNamespace(act=lambda motion, speech: acted.append((motion, speech)))
-    exec(compile(block, "README.md", "exec"), {"robot": robot})  # noqa: S102
+    exec(compile(block, "README.md", "exec"), {"robot": robot})
     assert len(acted) == 1
     from dalog.mcap import read_events
     from dalog.replay import verify_file
