@@ -10,7 +10,7 @@ parameter sets (alpha, tau, and split_threshold or recall_threshold); the kernel
 ``--repeat``. Rate = rewarded turns x parameter sets per second. Target at P = 10,000:
 >= 3x the baseline.
 
-Memory: peak RSS (ru_maxrss) of one ``sweep_files`` call (tidy rows, ``--jobs 1``) in a
+Memory: peak RSS (the child's own VmHWM) of one ``sweep_files`` call (tidy rows, ``--jobs 1``) in a
 fresh process, for a 100-turn recording at P = 10^4, 10^5, 10^6, and for a 100,000-turn
 recording at P = 16,384 (target: under 1 GB; flat in P).
 """
@@ -77,12 +77,16 @@ def throughput(turns: int, sizes: tuple[int, ...], repeat: int) -> list[str]:
 
 
 _CHILD = """
-import json, resource, sys, time
+import json, sys, time
 from dalog.sweep import sweep_files
 path, grid, out = sys.argv[1], sys.argv[2:-1], sys.argv[-1]
 t0 = time.perf_counter()
 s = sweep_files([path], grid, out, progress=False, jobs=1, overwrite=True)
-print(json.dumps({"rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+# VmHWM: the high-water mark of this process's own address space (ru_maxrss would
+# inherit the parent's: Linux carries it over exec, and the parent made the recording)
+hwm = next(int(line.split()[1]) for line in open("/proc/self/status")
+           if line.startswith("VmHWM:"))
+print(json.dumps({"rss": hwm * 1024,
                   "rows": s.rows, "seconds": time.perf_counter() - t0}))
 """
 
