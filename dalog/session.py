@@ -30,16 +30,18 @@ A refused input raises :class:`dalog.errors.ProtocolError` (or a parse/world err
 records nothing: the session goes on as if it had not been sent. Every input is checked
 against its schema (string lengths, names) before the learner sees it.
 
-Faults (decided here): an input and the events derived from it are written as one unit
-inside :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits them (the
-writer is opened under :func:`dalog.signals.deferrable_interrupts`, so that no writer-local
-SIGINT handler takes the default one's place); the context manager runs under
-:func:`dalog.signals.terminate_like_interrupt` (SIGTERM closes the session as
+Faults (decided here): an input and the events derived from it are one group
+(:meth:`dalog.mcap.RecordingWriter.write_group`: one chunk, one write, one flush, one sync
+with ``fsync``; a torn group is dropped by every reader), computed by the learner and
+written inside one :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits
+them (the writer is opened under :func:`dalog.signals.deferrable_interrupts`, so that no
+writer-local SIGINT handler takes the default one's place); the context manager runs
+under :func:`dalog.signals.terminate_like_interrupt` (SIGTERM closes the session as
 ``interrupted``, like Ctrl-C). No process-wide handler outlives a unit or a ``with``.
 A failed write (disk full, file too large, I/O error) raises one
-:class:`~dalog.errors.StorageError`; the session is then over: nothing more is written
-(a half-written record is never followed by another), the file keeps every complete
-message and reads as an unfinished recording, and ``close`` only releases it.
+:class:`~dalog.errors.StorageError`; the file is cut back to its last whole group and the
+session is over: nothing more is written, the file keeps every complete group and reads
+as an unfinished recording, and ``close`` only releases it.
 """
 
 from __future__ import annotations
@@ -90,11 +92,12 @@ def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
 class Session:
     """A recorded live session (``with dalog.Session(...) as s: s.perceive(...)``).
 
-    Every event is written to a durable MCAP file the moment it happens (flushed per
-    message), an input and its derived events as one unit, so a crash loses at most the
-    unit being written. ``listeners`` are called with each event and its log time after it
-    is written (e.g. a live view); a listener that fails is reported once on stderr and
-    dropped, never ending the session. ``foxglove``: a port (0: any free one) on which a
+    Every event is written to a durable MCAP file the moment it happens: an input and
+    its derived events as one group (one chunk, flushed at once; synced once with
+    ``fsync``), so a crash loses at most the group being written, never part of one.
+    ``listeners`` are called with each event and its log time after it is written (e.g.
+    a live view); a listener that fails is reported once on stderr and dropped, never
+    ending the session. ``foxglove``: a port (0: any free one) on which a
     Foxglove WebSocket server publishes every event as it is recorded, bound to
     ``foxglove_host`` (default 127.0.0.1); needs the ``dalog[foxglove]`` extra.
     ``seed`` None draws a fresh seed (recorded in the file and in :attr:`seed`).
@@ -151,22 +154,21 @@ class Session:
 
     # -- plumbing ----------------------------------------------------------------
     def _emit(self, events: Sequence[ev.Event]) -> None:
-        """Write ``events`` (an input and what it derived) as one unit, then tell the
+        """Write ``events`` (an input and what it derived) as one group: one chunk, one
+        write, one flush (one sync with ``fsync``), all or nothing; then tell the
         listeners. A failed write ends the session (see the module doc)."""
         now = self._clock()
-        writer = self._writer
         with signals.deferred():
             try:
-                for e in events:
-                    writer.write(e, now)
-            except OSError as exc:
+                self._writer.write_group([(e, now) for e in events])
+            except OSError as exc:  # the group was cut back: the file ends at the last one
                 self._broken = _storage_error(self.path, exc, "write")
                 self._release()
                 raise self._broken from None
             except BaseException:
                 self._broken = StorageError(
                     f"{self.path}: a write failed; the session is over (every complete "
-                    "message stays readable)")
+                    "group stays readable)")
                 self._release()
                 raise
             for e in events:

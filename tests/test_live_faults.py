@@ -21,6 +21,7 @@ import subprocess
 import sys
 import warnings
 from pathlib import Path
+from typing import Any
 
 import pytest
 from faults import FAULTS, MODES, run_trial
@@ -141,34 +142,63 @@ def test_a_full_disk_and_a_missing_folder_are_one_line(tmp_path: Path) -> None:
         "exist")
 
 
-def test_an_io_error_mid_session_closes_it_as_interrupted_and_keeps_the_file(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from dalog.mcap import writer as mcap_writer
-
+def test_an_io_error_mid_group_cuts_the_group_and_closes_the_session(
+        tmp_path: Path) -> None:
+    """The disk fails 300 bytes into the reward's group (EIO; those bytes already on disk,
+    more than the reward's own message): no part of the group stays. The file is cut back
+    to the decision's group, the session is over (one line) and the file verifies as
+    unfinished. (Written a message at a time, the reward would stay without its
+    snapshots.)"""
     f = tmp_path / "eio.mcap"
     c = itertools.count(1, 1)
     s = Session(f, participant="E", seed=5, clock=lambda: next(c))
     s.perceive("apple")
     s.hear("ringo da yo")
-    real = mcap_writer.RecordingWriter.write
-    calls = itertools.count()
+    sink = s._writer._sink
+    real = sink._out
+    budget = [300]
 
-    def failing(self: mcap_writer.RecordingWriter, event: ev.Event, t: int) -> None:
-        if next(calls) == 1:  # the second event of the reward's group
+    def failing(data: bytes) -> None:
+        if len(data) > budget[0]:
+            real(data[: budget[0]])  # what fits reaches the file
             raise OSError(errno.EIO, "Input/output error")
-        real(self, event, t)
+        budget[0] -= len(data)
+        real(data)
 
-    monkeypatch.setattr(mcap_writer.RecordingWriter, "write", failing)
+    sink._out = failing
     with pytest.raises(StorageError, match=r"eio.mcap: cannot write it: Input/output error"):
         s.reward(1)
     assert s.closed and s.failure is not None
     with pytest.raises(StorageError):
         s.perceive("banana")  # the session is over
     s.close("completed")  # releases the file only
-    monkeypatch.setattr(mcap_writer.RecordingWriter, "write", real)
     v = verify_file(f)
     assert v.ok and not v.finished
-    assert [type(e) for e in read_events(f)][-2:] == [ev.Decision, ev.Reward]
+    assert [type(e) for e in read_events(f)][-3:] == [ev.Perception, ev.Utterance,
+                                                      ev.Decision]
+    assert open_recording(f).trailing_bytes == 0  # cut back: no torn group left
+
+
+def test_one_group_is_one_write_and_one_sync(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """With fsync, an input and its derived events (a reward and its three snapshots) cost
+    one write and one sync, not one per message (issue 13.4)."""
+    f = tmp_path / "g.mcap"
+    c = itertools.count(1, 1)
+    syncs: list[int] = []
+    real_sync = os.fdatasync
+    monkeypatch.setattr(os, "fdatasync", lambda fd: (syncs.append(fd), real_sync(fd))[1])
+    with Session(f, participant="G", seed=4, clock=lambda: next(c), fsync=True) as s:
+        s.perceive("apple")
+        s.hear("ringo da yo")
+        writes: list[int] = []
+        sink = s._writer._sink
+        real = sink._out
+        sink._out = lambda data: (writes.append(len(data)), real(data))[1]
+        before = len(syncs)
+        derived = s.reward(1)
+        assert len(derived) == 3 and len(writes) == 1 and len(syncs) - before == 1
+    assert verify_file(f).ok
 
 
 def test_sigterm_closes_an_api_session_like_ctrl_c(tmp_path: Path) -> None:
@@ -246,17 +276,17 @@ def test_a_failing_listener_is_dropped_and_the_session_goes_on(
 
 
 def test_ctrl_c_inside_a_reward_group_waits_for_the_group(tmp_path: Path) -> None:
-    """A SIGINT raised while the reward's snapshots are written lands after them."""
+    """A SIGINT raised while the reward's group is being written lands after it."""
     from dalog.mcap import writer as mcap_writer
 
     f = tmp_path / "g.mcap"
     c = itertools.count(1, 1)
-    real = mcap_writer.RecordingWriter.write
+    real = mcap_writer.RecordingWriter._live_group
 
-    def write(self: mcap_writer.RecordingWriter, event: ev.Event, t: int) -> None:
-        real(self, event, t)
-        if isinstance(event, ev.Reward):
-            signal.raise_signal(signal.SIGINT)
+    def live_group(self: mcap_writer.RecordingWriter, prepared: list[Any]) -> None:
+        if any(isinstance(p[0], ev.Reward) for p in prepared):
+            signal.raise_signal(signal.SIGINT)  # arrives before a byte of it is written
+        real(self, prepared)
 
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
@@ -264,15 +294,16 @@ def test_ctrl_c_inside_a_reward_group_waits_for_the_group(tmp_path: Path) -> Non
                 f, participant="G", seed=2, clock=lambda: next(c)) as s:
             s.perceive("apple")
             s.hear("ringo da yo")
-            mcap_writer.RecordingWriter.write = write  # type: ignore[method-assign]
+            mcap_writer.RecordingWriter._live_group = live_group  # type: ignore[method-assign]
             try:
                 s.reward(1)
             finally:
-                mcap_writer.RecordingWriter.write = real  # type: ignore[method-assign]
+                mcap_writer.RecordingWriter._live_group = real  # type: ignore[method-assign]
     finally:
         signal.signal(signal.SIGINT, previous)
     events = list(read_events(f))
-    assert [type(e) for e in events][-4:] == [ev.QSnapshot] * 3 + [ev.SessionEnd]
+    assert [type(e) for e in events][-5:] == [ev.Reward] + [ev.QSnapshot] * 3 + [
+        ev.SessionEnd]
     assert verify_file(f).ok
 
 

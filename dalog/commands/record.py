@@ -36,7 +36,9 @@ def record(
         help="A lexicon file (default: dalog's).")] = None,
     jsonl: Annotated[bool, typer.Option(
         "--jsonl", help="Drive the session by the line protocol on stdin/stdout.")] = False,
-    fsync: Annotated[bool, typer.Option(help="fsync after every message, too.")] = False,
+    fsync: Annotated[bool, typer.Option(
+        help="Also sync every group (an input and its derived events) to disk before "
+        "answering.")] = False,
     serve: Annotated[bool, typer.Option(
         "--serve", help="Stream the session live to a rerun viewer (gRPC).")] = False,
     serve_port: Annotated[int | None, typer.Option(
