@@ -12,11 +12,12 @@
   is none of the command's ``inputs`` (same file: same device and inode, so hard links
   and symlinks count, not only the same path); it exists only if ``overwrite``
   (``--force``); it is not a recording being written (locked).
-* :func:`open_live` / :func:`open_live_file` (a live recording's file, locked before it
-  is emptied) and :func:`lock_recording`: an exclusive ``flock`` on the recording's own
-  file, held by a live writer for its whole life. A second writer is refused, with or without
-  ``--force``, naming the holder's pid (from ``/proc/locks``). The lock dies with its
-  process, so a crash leaves no stale lock.
+* :class:`LiveFile` (a live recording's file) and :func:`lock_recording`: an exclusive
+  ``flock`` on the recording's own file, held by a live writer for its whole life. A
+  second writer is refused, with or without ``--force``, naming the holder's pid (from
+  ``/proc/locks``); ``--force`` onto a closed recording replaces it atomically once the
+  new one's first group is written (the old file is never emptied in place). The lock
+  dies with its process, so a crash leaves no stale lock.
 
 Every failure is one line (:class:`~dalog.errors.OutputError`,
 :class:`~dalog.errors.OutputExistsError`, :class:`~dalog.errors.LockedError`): a missing
@@ -72,12 +73,12 @@ def check_output(path: PathLike, *, overwrite: bool = False,
         if _same_file(out, Path(source)) or out.absolute() == Path(source).absolute():
             raise OutputExistsError(f"{out}: is the input {source}; refusing to write over it")
     if out.exists() or out.is_symlink():
-        if not overwrite:
-            raise OutputExistsError(f"{out}: file exists; refusing to overwrite it "
-                                    "(use --force)")
         holder = locked_by(out)
         if holder is not None:
             raise _locked(out, holder)
+        if not overwrite:
+            raise OutputExistsError(f"{out}: file exists; refusing to overwrite it "
+                                    "(use --force)")
 
 
 def _locked(path: Path, holder: int) -> LockedError:
@@ -130,32 +131,111 @@ def lock_recording(fd: int, path: PathLike) -> None:
         raise _locked(Path(path), holder_pid(path)) from None
 
 
-def open_live(path: PathLike, *, overwrite: bool = False) -> int:
-    """The file of a live recording, opened for writing (a descriptor) and locked for
-    the caller's life; emptied only once the lock is held, so a second writer (even with
-    ``overwrite``) is refused (LockedError) before it can truncate the first one's file.
-    An existing file without ``overwrite`` is an OutputExistsError; other failures to
-    open it are the OSError, for the caller to word (:func:`output_error`)."""
-    out = Path(path)
-    flags = os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC | (0 if overwrite else os.O_EXCL)
-    try:
-        fd = os.open(out, flags, 0o666)
-    except FileExistsError:
-        raise OutputExistsError(f"{out}: file exists; refusing to overwrite it "
-                                "(use --force)") from None
-    try:
-        lock_recording(fd, out)
-        if stat.S_ISREG(os.fstat(fd).st_mode):  # (a device such as /dev/full: as it is)
-            os.ftruncate(fd, 0)
-    except BaseException:
-        os.close(fd)
-        raise
-    return fd
+def _open_locked(path: Path, flags: int) -> int:
+    """``path`` opened with ``flags`` and exclusively locked, or LockedError naming the
+    holder. The lock is taken on the file the path names once it is held: if the path was
+    replaced meanwhile (a writer with ``--force`` renamed its file over it), the new file
+    is opened instead, so nobody ever records into a file that is no longer there."""
+    for _ in range(8):
+        fd = os.open(path, flags, 0o666)
+        try:
+            lock_recording(fd, path)
+            held = os.fstat(fd)
+            try:
+                now = os.stat(path)
+            except FileNotFoundError:
+                now = None
+            if now is not None and (now.st_dev, now.st_ino) == (held.st_dev, held.st_ino):
+                return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # replaced while we locked it: take the one that is there now
+    raise _locked(path, holder_pid(path))  # pragma: no cover - replaced 8 times over
 
 
-def open_live_file(path: PathLike, *, overwrite: bool = False) -> IO[bytes]:
-    """:func:`open_live` as an unbuffered binary file (closing it releases the lock)."""
-    return os.fdopen(open_live(path, overwrite=overwrite), "wb", buffering=0)
+class LiveFile:
+    """The file of a live recording, locked (:func:`lock_recording`) for its writer's
+    whole life; write to :attr:`fd`.
+
+    * A new path is created exclusively and locked.
+    * An existing path is refused (:class:`~dalog.errors.OutputExistsError`) unless
+      ``overwrite``; one being recorded by another process is refused either way
+      (:class:`~dalog.errors.LockedError`, naming its pid) and never touched.
+    * ``overwrite`` of an existing regular file replaces it atomically: the old file is
+      locked (so no other writer can start on it), the new recording goes to a temporary
+      file beside it (as :func:`atomic_output` makes them), and :meth:`commit`, called
+      by the writer once the recording's first group (its session start) is written,
+      syncs it and renames it over the old one. Until then the old file is untouched (a
+      hard link to it, a reader that has it open, keep it whole); a writer that fails or
+      is interrupted before its first group leaves the old file as it was and no
+      temporary file. Not a regular file (a device such as ``/dev/full``): written as it
+      is.
+
+    :meth:`close` releases everything (and removes a temporary file never committed).
+    Failures to create or open are the OSError, for the caller to word.
+    """
+
+    def __init__(self, path: PathLike, *, overwrite: bool = False) -> None:
+        self.path = Path(path)
+        self._tmp: Path | None = None
+        self._old = -1  # the file being replaced, locked until the commit
+        create = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC
+        try:
+            self.fd = _open_locked(self.path, create)
+            return
+        except FileExistsError:
+            pass
+        if not overwrite:
+            holder = locked_by(self.path)
+            if holder is not None:
+                raise _locked(self.path, holder) from None
+            raise OutputExistsError(f"{self.path}: file exists; refusing to overwrite it "
+                                    "(use --force)") from None
+        old = _open_locked(self.path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+        try:
+            mode = os.fstat(old).st_mode
+            if stat.S_ISDIR(mode):
+                raise OutputExistsError(f"{self.path}: is a directory")
+            if not stat.S_ISREG(mode):  # a device or a pipe: written as it is
+                self.fd = os.open(self.path, os.O_WRONLY | os.O_CLOEXEC)
+                os.close(old)
+                return
+            self._tmp, self.fd = _temporary(self.path)
+            lock_recording(self.fd, self._tmp)
+        except BaseException:
+            os.close(old)
+            self._discard()
+            raise
+        self._old = old
+
+    def commit(self) -> None:
+        """Put the new recording in place of the file it replaces (idempotent; nothing to
+        do for a new path)."""
+        if self._tmp is None:
+            return
+        os.fsync(self.fd)
+        os.replace(self._tmp, self.path)
+        self._tmp = None
+        _sync_folder(self.path.parent)
+        os.close(self._old)
+        self._old = -1
+
+    def _discard(self) -> None:
+        if self._tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._tmp)
+            self._tmp = None
+
+    def close(self) -> None:
+        """Release the file and its lock (idempotent); a replacement never committed is
+        removed and the old file stays."""
+        self._discard()
+        for fd in (self.fd, self._old):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self.fd = self._old = -1
 
 
 def _temporary(out: Path) -> tuple[Path, int]:

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -57,7 +58,7 @@ from typing import IO, Any, Literal
 
 from dalog import events as ev
 from dalog import fsio, signals
-from dalog.errors import DalogError, OutputExistsError, StorageError
+from dalog.errors import DalogError, StorageError
 from dalog.lexicon import Lexicon, load_lexicon
 from dalog.session_core import EndReason, SessionCore, check_input, make_session_start
 
@@ -77,14 +78,12 @@ def _storage_error(path: Path, exc: OSError, doing: str) -> StorageError:
     return StorageError(f"{path}: cannot {doing} it: {why}" + (f" ({name})" if name else ""))
 
 
-def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
-    # locked for the session's life before it is emptied: a second writer is refused
-    # (naming the recording's pid), even with --force (dalog/fsio.py)
+def _open_new(path: Path, overwrite: bool) -> fsio.LiveFile:
+    # locked for the session's life: a second writer is refused (naming the recording's
+    # pid), even with --force; --force onto a closed file replaces it atomically once the
+    # session start is written (dalog/fsio.py)
     try:
-        return fsio.open_live_file(path, overwrite=overwrite)
-    except FileExistsError:
-        raise OutputExistsError(
-            f"{path}: file exists; refusing to overwrite it (--force to replace it)") from None
+        return fsio.LiveFile(path, overwrite=overwrite)
     except OSError as exc:
         raise _storage_error(path, exc, "create") from None
 
@@ -126,13 +125,15 @@ class Session:
         self._broken: StorageError | None = None
         self._released = False
         self._stream: IO[bytes] | None = None
+        self._file: fsio.LiveFile | None = None
         self._signals = contextlib.ExitStack()
         self.foxglove: Any = None
         try:
             # (under deferrable_interrupts: no writer-local SIGINT handler replaces the
             # default one, so every deferred() unit below holds a Ctrl-C)
             with signals.deferrable_interrupts(), signals.deferred():
-                self._stream = _open_new(self.path, overwrite)
+                self._file = _open_new(self.path, overwrite)
+                self._stream = os.fdopen(self._file.fd, "wb", buffering=0, closefd=False)
                 try:
                     self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync)
                 except OSError as exc:
@@ -143,6 +144,11 @@ class Session:
                 self.foxglove = FoxgloveServer(start, port=foxglove, host=foxglove_host)
                 self._listeners.insert(0, self.foxglove.on_event)
             self._emit([start])
+            with signals.deferred():
+                try:  # a path replaced with --force takes the session now (fsio.LiveFile)
+                    self._file.commit()
+                except OSError as exc:
+                    raise _storage_error(self.path, exc, "replace") from None
         except BaseException:
             self._release()
             raise
@@ -205,6 +211,8 @@ class Session:
         if self._stream is not None:
             with contextlib.suppress(OSError, ValueError):
                 self._stream.close()
+        if self._file is not None:
+            self._file.close()  # the lock (and a replacement never committed)
         writer = getattr(self, "_writer", None)
         if writer is not None and not writer.closed:
             # Its stream is closed, so nothing more reaches the file; closing the writer

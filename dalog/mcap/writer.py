@@ -15,10 +15,11 @@ Two modes:
   group). A signal never cuts a group (it is written inside :func:`dalog.signals.deferred`);
   SIGKILL can leave only a torn last chunk, which readers drop (its CRC or its length
   tells) and report. The summary is written on close. A path is locked for the writer's
-  life (:func:`dalog.fsio.lock_recording`): a second writer is refused, even with
-  ``overwrite``. A failed write (no space left, file too large) is undone (the file is cut
-  back to its last whole group) and raised: as one line (``OutputError``) for a path, as
-  the OSError for a caller's stream.
+  life (:class:`dalog.fsio.LiveFile`): a second writer is refused, even with
+  ``overwrite``; ``overwrite`` of a closed file replaces it atomically once the first
+  group is written (the old file is never emptied in place). A failed write (no space
+  left, file too large) is undone (the file is cut back to its last whole group) and
+  raised: as one line (``OutputError``) for a path, as the OSError for a caller's stream.
 * ``bulk`` (replays, simulations, recoveries): chunks of :data:`BULK_CHUNK_SIZE`,
   compressed on a worker thread. A path is written through :class:`dalog.fsio.AtomicFile`:
   it appears only when :meth:`~RecordingWriter.close` completes; an exception or a signal
@@ -129,13 +130,15 @@ class RecordingWriter:
         self.messages_written = 0
         self._atomic: fsio.AtomicFile | None = None
         self._fd = -1  # the live file (durable mode, path target)
+        self._live: fsio.LiveFile | None = None
         stream: IO[bytes]
         if isinstance(target, str | os.PathLike):
             path = Path(target)
             if mode == "durable":
                 fsio.check_output(path, overwrite=True)  # a folder, not a directory
                 try:
-                    self._fd = fsio.open_live(path, overwrite=overwrite)
+                    self._live = fsio.LiveFile(path, overwrite=overwrite)
+                    self._fd = self._live.fd
                 except OSError as exc:
                     raise fsio.output_error(path, exc) from None
                 stream = cast(IO[bytes], io.FileIO(self._fd, "wb", closefd=False))
@@ -171,8 +174,8 @@ class RecordingWriter:
         self._closed = True
         if self._atomic is not None:
             self._atomic.abort()
-        if self._fd >= 0:
-            os.close(self._fd)
+        if self._live is not None:
+            self._live.close()
             self._fd = -1
 
     def _write_error(self, exc: OSError) -> Exception:
@@ -348,6 +351,17 @@ class RecordingWriter:
             raise self._write_error(exc) from None
         self._last_seq = prepared[-1][3]
         self.messages_written += len(prepared)
+        if self._live is not None and self.messages_written == len(prepared):
+            self._commit_live()  # the first group
+
+    def _commit_live(self) -> None:
+        """A path replaced with ``overwrite`` takes the new recording now that its first
+        group is written (fsio.LiveFile: until then the old file is untouched)."""
+        assert self._live is not None
+        try:
+            self._live.commit()
+        except OSError as exc:
+            raise self._write_error(exc) from None
 
     def _cut_back(self, pos: int) -> None:
         """Cut a live file back to ``pos`` (the end of its last whole group)."""
@@ -376,6 +390,8 @@ class RecordingWriter:
                 self._sink.finish()
                 if self._fd >= 0 or (self._fsync and self._atomic is None):
                     os.fsync(self._stream.fileno())
+                if self._live is not None:
+                    self._live.commit()
                 if self._atomic is not None:
                     self._atomic.commit()
             except OSError as exc:
