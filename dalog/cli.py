@@ -3,11 +3,20 @@
 Every verb only parses arguments and calls library functions. Every user error is a
 :class:`dalog.errors.DalogError` or a usage error of the parser: :func:`main` prints it
 as one line on stderr, ``dalog: error: ...``, and exits non-zero, without a traceback.
+
+Signals (decided here): every command runs under
+:func:`dalog.signals.terminate_like_interrupt`, so SIGTERM (``kill``, systemd, a container
+stop) unwinds a command exactly as Ctrl-C does: every writer's clean-up runs (a temporary
+output is removed, an old output being replaced with ``--force`` stays as it was, a live
+session is closed as ``interrupted``). The process then prints one line,
+``dalog: interrupted`` (SIGINT) or ``dalog: terminated`` (SIGTERM), and exits 130 or 143
+(128 + the signal's number, as a shell reports it).
 """
 
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 import warnings
 from typing import Annotated, Any
@@ -15,7 +24,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from dalog import __version__
+from dalog import __version__, signals
 from dalog.commands import VERBS
 from dalog.errors import DalogError
 
@@ -62,17 +71,36 @@ def _usage_line(exc: typer.TyperException) -> str:
     return f"{message}{where}"
 
 
+def _signal_exit(signum: int) -> None:
+    """The one line and the exit status of a command ended by SIGINT or SIGTERM."""
+    sys.stderr.write("dalog: terminated\n" if signum == signal.SIGTERM
+                     else "dalog: interrupted\n")
+    sys.exit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the app, turning every user error into one line and an exit code."""
+    """Entry point: run the app, turning every user error into one line and an exit code,
+    and SIGINT/SIGTERM into one line and 130/143 once every clean-up has run."""
     warnings.showwarning = _one_line_warning
+    signals.forget_raised()
+    try:
+        # (SIGINT through dalog's handler too, so that raised() names it)
+        with signals.deferrable_interrupts(), signals.terminate_like_interrupt():
+            _run(argv)
+    except KeyboardInterrupt:  # (one that landed outside the command itself)
+        _signal_exit(signals.raised() or signal.SIGINT)
+
+
+def _run(argv: list[str] | None) -> None:
     command = typer.main.get_command(app)
     try:
+        # (the parser turns a KeyboardInterrupt in a command into exit status 130)
         code = command.main(args=argv, prog_name="dalog", standalone_mode=False)
     except DalogError as exc:
         sys.stderr.write(f"dalog: error: {exc}\n")
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
-        sys.exit(exc.exit_code)
+        code = exc.exit_code
     except typer.Abort:
         sys.stderr.write("dalog: error: aborted\n")
         sys.exit(130)
@@ -82,4 +110,7 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(0)
         sys.stderr.write(f"dalog: error: {_usage_line(exc)}\n")
         sys.exit(exc.exit_code)
-    sys.exit(code if isinstance(code, int) else 0)
+    code = code if isinstance(code, int) else 0
+    if code == 128 + signal.SIGINT:  # a signal ended the command, after its clean-up
+        _signal_exit(signals.raised() or signal.SIGINT)
+    sys.exit(code)

@@ -32,7 +32,23 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised like Ctrl-C so that the same clean-up runs."""
 
 
+class _Raised:
+    signum: ClassVar[int | None] = None
+
+
+def raised() -> int | None:
+    """The signal that dalog's handlers last turned into an exception (None: none since
+    :func:`forget_raised`); the CLI's exit status tells SIGINT from SIGTERM by it."""
+    return _Raised.signum
+
+
+def forget_raised() -> None:
+    """Start :func:`raised` afresh."""
+    _Raised.signum = None
+
+
 def _raise_for(signum: int) -> None:
+    _Raised.signum = signum
     if signum == signal.SIGTERM:
         raise Terminated(f"terminated by signal {signum}")
     raise KeyboardInterrupt
@@ -137,5 +153,5 @@ def in_critical_section() -> bool:
     return _State.depth > 0
 
 
-__all__ = ["SIGNALS", "Terminated", "deferrable_interrupts", "deferred",
-           "in_critical_section", "terminate_like_interrupt"]
+__all__ = ["SIGNALS", "Terminated", "deferrable_interrupts", "deferred", "forget_raised",
+           "in_critical_section", "raised", "terminate_like_interrupt"]

@@ -171,7 +171,8 @@ def test_interactive_session_through_a_pseudo_terminal(tmp_path: Path) -> None:
     assert isinstance(end, ev.SessionEnd) and end.reason == "operator_quit" and end.turns == 2
 
 
-@pytest.mark.parametrize("sig, reason", [(signal.SIGINT, "interrupted")])
+@pytest.mark.parametrize("sig, reason", [(signal.SIGINT, "interrupted"),
+                                         (signal.SIGTERM, "interrupted")])
 def test_ctrl_c_in_the_terminal_ends_the_session_cleanly(
         tmp_path: Path, sig: signal.Signals, reason: str) -> None:
     f = tmp_path / "c.mcap"
@@ -184,9 +185,16 @@ def test_ctrl_c_in_the_terminal_ends_the_session_cleanly(
     child.expect(r"reward \[\+/-\]")
     child.send("+")
     child.expect("object shown")
-    child.sendintr()
+    if sig == signal.SIGINT:
+        child.sendintr()
+    else:
+        child.kill(sig)
     child.expect(pexpect.EOF)
+    output = child.before
     child.close()
+    assert child.exitstatus == 128 + sig, output  # (130 or 143)
+    assert "Traceback" not in output
+    assert ("dalog: terminated" if sig == signal.SIGTERM else "dalog: interrupted") in output
     rec = open_recording(f)
     events = [m.event for m in rec.messages()]
     assert rec.finished

@@ -62,18 +62,15 @@ def record(
     corrects before the reward, [bold]u[/bold] undoes the last reward before the next
     object, [bold]q[/bold] quits. With [bold]--jsonl[/bold] the robot's processes write one
     JSON object per line on stdin (perception, utterance, reward, correction, undo, end) and
-    read decisions on stdout. Ctrl-C and SIGTERM close the session as interrupted.
+    read decisions on stdout. Ctrl-C and SIGTERM close the session as interrupted (exit
+    status 130 and 143, after the session's end is written and reported).
     """
     from dalog import signals
 
-    try:
-        with signals.terminate_like_interrupt():
-            ok = _record(out, participant, learner, seed, set_, experiment, operator, world,
-                         lexicon, jsonl, fsync, serve, serve_port,
-                         foxglove_port if foxglove else None, bind, force)
-    except KeyboardInterrupt:  # before the session began or after it was closed
-        sys.stderr.write("dalog: interrupted\n")
-        raise typer.Exit(130) from None
+    with signals.terminate_like_interrupt():
+        ok = _record(out, participant, learner, seed, set_, experiment, operator, world,
+                     lexicon, jsonl, fsync, serve, serve_port,
+                     foxglove_port if foxglove else None, bind, force)
     if not ok:
         raise typer.Exit(1)
 
@@ -98,6 +95,7 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
                       fsync=fsync, foxglove=foxglove, foxglove_host=bind)
     reason: EndReason = "interrupted"
     failure: DalogError | None = None
+    signalled: KeyboardInterrupt | None = None  # re-raised once the session is closed
     live = None
     try:
         if session.foxglove is not None:
@@ -121,8 +119,8 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
             io.write(f"dalog record · {participant} · learner {learner} · seed "
                      f"{session.seed} · {out}\n")
             reason = TerminalDriver(session, io).run()
-    except KeyboardInterrupt:
-        reason = "interrupted"
+    except KeyboardInterrupt as exc:
+        reason, signalled = "interrupted", exc
     except BrokenPipeError:  # the robot's end of the pipe went away
         reason = "interrupted"
     except DalogError as exc:  # the recording failed (reported below, after closing)
@@ -151,4 +149,6 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
         if failure is not None:
             sys.stderr.write(f"dalog: error: {failure}\n")
         sys.stdout.write(f"{out}: {turns} turns recorded ({reason})\n")
+    if signalled is not None and failure is None:
+        raise signalled  # the CLI's exit status for the signal (dalog/cli.py)
     return failure is None

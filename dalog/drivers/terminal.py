@@ -213,7 +213,9 @@ class TerminalDriver:
         self._await_reward()
 
     def run(self) -> EndReason:
-        """Run turns; returns the end reason for :meth:`Session.close`."""
+        """Run turns; returns the end reason for :meth:`Session.close` (a
+        KeyboardInterrupt, Ctrl-C or SIGTERM, is the caller's: it closes the session as
+        ``interrupted`` and exits for the signal)."""
         try:
             while True:
                 if self.s.core.awaiting_reward:  # after an undo
@@ -223,6 +225,6 @@ class TerminalDriver:
             return "operator_quit"
         except EOFError:
             return "interrupted"
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the caller closes as interrupted
             self.io.write("\n")
-            return "interrupted"
+            raise
