@@ -28,6 +28,7 @@ import msgspec
 import polars as pl
 
 from dalog import events as ev
+from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
 
 Format = Literal["parquet", "csv", "ndjson"]
@@ -122,11 +123,13 @@ def write_tables(
     written = []
     for kind, df in tabs.items():
         path = targets[kind]
-        if fmt == "parquet":
-            df.write_parquet(path)
-        elif fmt == "csv":
-            _for_csv(df).write_csv(path)
-        else:
-            df.write_ndjson(path)
+        # each file whole or not at all (a signal, a full disk: the old one stays)
+        with fsio.atomic_output(path, overwrite=overwrite) as stream:
+            if fmt == "parquet":
+                df.write_parquet(stream)
+            elif fmt == "csv":
+                _for_csv(df).write_csv(stream)
+            else:
+                df.write_ndjson(stream)
         written.append(path)
     return written

@@ -8,6 +8,7 @@ See :mod:`dalog.sweep` for the columns. Pure functions of the batch results, exc
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from collections.abc import Iterable, Mapping
@@ -291,6 +292,10 @@ class RowWriter:
 
     def _abort(self) -> None:
         try:
+            # the format writer first (its footer may fail: the file is discarded anyway),
+            # so that it has nothing left to write when it is collected
+            with contextlib.suppress(Exception):
+                self._writer.close()
             self._file.close()
         finally:
             self.tmp.unlink(missing_ok=True)

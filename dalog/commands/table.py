@@ -195,12 +195,16 @@ def table(
         for renderable in _rich_tables(what, df, tabs, at_turn):
             console.print(renderable)
         return
-    if fmt is Format.parquet:
-        assert out is not None
-        df.write_parquet(out)
-        return
-    text = to_markdown(df) if fmt is Format.markdown else df.write_csv()
+    text = "" if fmt is Format.parquet else (
+        to_markdown(df) if fmt is Format.markdown else df.write_csv())
     if out is None:
         typer.echo(text, nl=False)
-    else:
-        out.write_text(text)
+        return
+    from dalog import fsio
+
+    # whole or not at all (a signal, a full disk: the old OUT stays), never onto an input
+    with fsio.atomic_output(out, overwrite=force, inputs=files) as stream:
+        if fmt is Format.parquet:
+            df.write_parquet(stream)
+        else:
+            stream.write(text.encode("utf-8"))
