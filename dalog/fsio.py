@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import IO
 
 from dalog.errors import LockedError, OutputError, OutputExistsError
+from dalog.signals import deferred
 
 PathLike = str | os.PathLike[str]
 
@@ -282,8 +283,10 @@ def atomic_output(path: PathLike, *, overwrite: bool = False,
     """A binary file that becomes ``path`` only when the block ends normally."""
     out = Path(path)
     check_output(out, overwrite=overwrite, inputs=inputs)
-    tmp, fd = _temporary(out)
+    tmp: Path | None = None
     try:
+        with deferred():  # (a signal lands once the finally below knows the file)
+            tmp, fd = _temporary(out)
         with os.fdopen(fd, "wb") as stream:
             yield stream
             stream.flush()
@@ -292,8 +295,9 @@ def atomic_output(path: PathLike, *, overwrite: bool = False,
     except OSError as exc:
         raise output_error(out, exc) from None
     finally:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
 @contextlib.contextmanager
@@ -303,9 +307,11 @@ def atomic_path(path: PathLike, *, overwrite: bool = False,
     library that writes by name; it becomes ``path`` when the block ends normally."""
     out = Path(path)
     check_output(out, overwrite=overwrite, inputs=inputs)
-    tmp, fd = _temporary(out)
-    os.close(fd)
+    tmp: Path | None = None
     try:
+        with deferred():  # (a signal lands once the finally below knows the file)
+            tmp, fd = _temporary(out)
+            os.close(fd)
         yield tmp
         with open(tmp, "rb+") as written:
             os.fsync(written.fileno())
@@ -313,13 +319,16 @@ def atomic_path(path: PathLike, *, overwrite: bool = False,
     except OSError as exc:
         raise output_error(out, exc) from None
     finally:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
 class AtomicFile:
     """:func:`atomic_output` as an object, for writers that outlive one block: write to
-    :attr:`stream`, then :meth:`commit` or :meth:`abort` (removes the temporary file)."""
+    :attr:`stream`, then :meth:`commit` or :meth:`abort` (removes the temporary file).
+    Create it inside :func:`dalog.signals.deferred` together with whatever will abort it,
+    so that no signal lands between the two."""
 
     def __init__(self, path: PathLike, *, overwrite: bool = False,
                  inputs: Sequence[PathLike] = ()) -> None:

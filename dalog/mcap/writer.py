@@ -131,24 +131,13 @@ class RecordingWriter:
         self._atomic: fsio.AtomicFile | None = None
         self._fd = -1  # the live file (durable mode, path target)
         self._live: fsio.LiveFile | None = None
-        stream: IO[bytes]
-        if isinstance(target, str | os.PathLike):
-            path = Path(target)
-            if mode == "durable":
-                fsio.check_output(path, overwrite=True)  # a folder, not a directory
-                try:
-                    self._live = fsio.LiveFile(path, overwrite=overwrite)
-                    self._fd = self._live.fd
-                except OSError as exc:
-                    raise fsio.output_error(path, exc) from None
-                stream = cast(IO[bytes], io.FileIO(self._fd, "wb", closefd=False))
-            else:
-                self._atomic = fsio.AtomicFile(path, overwrite=overwrite, inputs=inputs)
-                stream = self._atomic.stream
-        else:
-            stream = target
-        self._stream = stream
+        stream: IO[bytes] = target  # type: ignore[assignment]  # (a path: below)
         try:
+            # (a signal lands once the file is known to the except clause that gives it up)
+            with deferred():
+                if isinstance(target, str | os.PathLike):
+                    stream = self._open_path(Path(target), mode, overwrite, inputs)
+            self._stream = stream
             try:
                 self._fileno = stream.fileno() if fsync else -1
             except (OSError, AttributeError, io.UnsupportedOperation):
@@ -168,6 +157,19 @@ class RecordingWriter:
         except BaseException:
             self._release()
             raise
+
+    def _open_path(self, path: Path, mode: Mode, overwrite: bool,
+                   inputs: Sequence[str | os.PathLike[str]]) -> IO[bytes]:
+        if mode == "durable":
+            fsio.check_output(path, overwrite=True)  # a folder, not a directory
+            try:
+                self._live = fsio.LiveFile(path, overwrite=overwrite)
+                self._fd = self._live.fd
+            except OSError as exc:
+                raise fsio.output_error(path, exc) from None
+            return cast(IO[bytes], io.FileIO(self._fd, "wb", closefd=False))
+        self._atomic = fsio.AtomicFile(path, overwrite=overwrite, inputs=inputs)
+        return self._atomic.stream
 
     def _release(self) -> None:
         """Give up the target: the temporary file of a bulk path, the live file's lock."""
