@@ -27,9 +27,20 @@ def recover(
     Example: [bold]dalog recover crashed.mcap -o crashed-recovered.mcap[/bold]
 
     Prints what was not copied: the trailing bytes of an incomplete last group, and the
-    byte ranges of damaged records that were skipped.
+    byte ranges of damaged records that were skipped; and where the session stopped: a
+    turn the cut left open (begun or decided, not rewarded) is kept as it is (no reward is
+    invented, no decision the robot acted on is dropped), and a session without its end
+    is said to be one.
     """
+    from dalog.mcap import read_events
     from dalog.mcap import recover as recover_file
+    from dalog.open_turn import open_turn
 
     report = recover_file(src, out, overwrite=force)
-    console.print(report.line(), soft_wrap=True, markup=False, highlight=False)
+    last = open_turn(read_events(out))
+    line = report.line()
+    if last.open is not None:
+        line += f"; {last.open.line()}"
+    if not last.closed:
+        line += f"; the session has no end (cut after {last.judged} judged turns)"
+    console.print(line, soft_wrap=True, markup=False, highlight=False)
