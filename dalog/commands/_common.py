@@ -9,9 +9,27 @@ import typer
 
 FilesArg = Annotated[
     list[Path], typer.Argument(help="Recordings (.mcap).", show_default=False)]
+
+
+def complete_files(incomplete: str) -> list[str]:
+    """Shell completion of a file argument: the paths that start with ``incomplete``."""
+    import glob
+    import os
+
+    return [p + ("/" if os.path.isdir(p) else "")
+            for p in sorted(glob.glob(glob.escape(incomplete) + "*"))]
+
+
+#: Many recordings: plain strings to the parser (typer converts each ``Path`` through a
+#: validator of its own: 0.1-0.2 s per 1,000 arguments), completed as files.
+ManyFilesArg = Annotated[list[str], typer.Argument(
+    help="Recordings (.mcap).", metavar="FILE", show_default=False,
+    autocompletion=complete_files)]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite existing output.")]
 JobsOpt = Annotated[int | None, typer.Option(
-    "--jobs", "-j", help="Worker processes (default: the available cores).", min=1)]
+    "--jobs", "-j", help="Worker processes (default: the available cores; 1: none).",
+    min=1)]
 ClusterOpt = Annotated[str | None, typer.Option(
-    "--cluster", help="A dask.distributed scheduler address, or 'local' (dalog[cluster]).")]
+    "--cluster", help="A dask.distributed scheduler address (tcp://host:8786), or 'local' "
+    "for a LocalCluster here (dalog[cluster]).")]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")]
