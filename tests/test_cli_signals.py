@@ -94,7 +94,9 @@ def test_sigterm_to_recover_keeps_the_old_copy(tmp_path: Path, inputs: Path) -> 
 @pytest.mark.parametrize("delay", [0.5, 1.5])
 def test_sigterm_to_table_o_never_leaves_a_partial_table(
         tmp_path: Path, inputs: Path, delay: float) -> None:
-    """Whenever it lands, the old table stays whole (143) or the new one is complete (0)."""
+    """Whenever it lands, the old table stays whole (143) or the new one is complete (0).
+    (A SIGTERM that lands before Python has even loaded dalog's command line ends the
+    process by the default action, -15: nothing had been opened, the old table is whole.)"""
     out = tmp_path / "T.csv"
     out.write_text("old\n")
     proc = subprocess.Popen([*DALOG, "table", "outcomes", str(inputs / "big.mcap"), "-o",
@@ -106,6 +108,9 @@ def test_sigterm_to_table_o_never_leaves_a_partial_table(
     assert "Traceback" not in err.decode()
     if proc.returncode == 143:
         assert err.decode() == LINE[signal.SIGTERM] and out.read_text() == "old\n"
+    elif proc.returncode == -signal.SIGTERM:
+        assert err == b"" and out.read_text() == "old\n"
     else:
-        assert proc.returncode == 0 and out.read_text().startswith("participant")
+        assert proc.returncode == 0, err
+        assert "participant" in out.read_text().splitlines()[0]
     assert _temporaries(tmp_path, out) == []
