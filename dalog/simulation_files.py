@@ -26,6 +26,7 @@ import msgspec
 import numpy as np
 import polars as pl
 
+from dalog import fsio
 from dalog.errors import OutputExistsError, ParameterError
 from dalog.events import MAX_SAFE_INT
 from dalog.learners import params_from_mapping, parse_set
@@ -228,12 +229,10 @@ def _atomic(out: Path, write: Callable[[IO[bytes]], None]) -> None:
     """``write`` into an unpredictable temporary file in ``out``'s folder, renamed into
     place only when complete."""
     import os
-    import tempfile
 
     if not out.parent.is_dir():
         raise OutputExistsError(f"{out}: its folder {out.parent} does not exist")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
-    tmp = Path(tmp_name)
+    tmp, fd = fsio.temporary(out)
     try:
         with os.fdopen(fd, "wb") as stream:
             write(stream)

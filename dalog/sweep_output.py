@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -22,6 +21,7 @@ import numpy.typing as npt
 import polars as pl
 import pyarrow as pa
 
+from dalog import fsio
 from dalog.events import World
 from dalog.learners import get as get_learner
 from dalog.learners.batch import CRITERION_BLOCKS, LEARNERS, BatchResult, ParamSets, Program
@@ -252,7 +252,7 @@ def arrow_schema(cols: Mapping[str, pl.DataType]) -> pa.Schema:
 
 class RowWriter:
     """Streams tables of one schema into ``out`` (Parquet, or CSV for ``*.csv``): written
-    into a temporary file in the output's folder (``tempfile.mkstemp``: a name nobody can
+    into a temporary file in the output's folder (:func:`dalog.fsio.temporary`: a name nobody can
     predict, created exclusively, so never through a symlink), renamed over ``out`` by
     :meth:`commit`; on an error (or without a commit) the temporary file is removed and
     ``out`` is untouched."""
@@ -260,8 +260,7 @@ class RowWriter:
     def __init__(self, out: Path, schema: pa.Schema) -> None:
         self.out = out
         self.schema = schema
-        fd, name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-        self.tmp = Path(name)
+        self.tmp, fd = fsio.temporary(out, ".tmp")
         self._file = os.fdopen(fd, "wb")
         self.rows = 0
         try:

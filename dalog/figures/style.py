@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final, cast
@@ -27,6 +26,7 @@ matplotlib.use("Agg")
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
 
 SINGLE: Final = 3.4  # in: one column of a two-column paper
@@ -213,8 +213,9 @@ def save(fig: Figure, paths: Sequence[Path]) -> list[Path]:
         for path in paths:
             fmt = path.suffix.lstrip(".")
             path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+            tmp_path, fd = fsio.temporary(path)
             os.close(fd)
+            tmp = str(tmp_path)
             try:
                 fig.savefig(tmp, format=fmt, metadata=_METADATA[fmt](meta_text))
                 os.replace(tmp, path)

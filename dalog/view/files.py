@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import rerun as rr
 
 from dalog import events as ev
+from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
 from dalog.parallel import Executor, make_executor
 from dalog.progress import describe_files
@@ -88,8 +88,9 @@ def write_rrd(out: Path, session: SessionInput, *, compare: SessionInput | None 
     """One recording (blueprint inside) in ``out``, written atomically."""
     bp = blueprint([layout_of(session, compare)])
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".rrd", dir=out.parent)
+    tmp_path, fd = fsio.temporary(out, ".rrd")
     os.close(fd)
+    tmp = str(tmp_path)
     try:
         def to_file(name: str) -> rr.RecordingStream:
             rec = new_recording(name)

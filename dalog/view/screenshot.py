@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
 from dalog.view.files import read_session, write_rrd
 from dalog.view.serve import RerunProcess
@@ -54,9 +55,8 @@ def screenshot(recording: Path, out: Path, *, size: str = "1600x1000",
         finally:
             viewer.stop()
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_out = out.with_name(f".{out.name}.tmp")
-    tmp_out.write_bytes(png)
-    os.replace(tmp_out, out)
+    with fsio.atomic_output(out, overwrite=overwrite) as stream:
+        stream.write(png)
     return out
 
 
