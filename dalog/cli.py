@@ -75,7 +75,21 @@ def _signal_exit(signum: int) -> None:
     """The one line and the exit status of a command ended by SIGINT or SIGTERM."""
     sys.stderr.write("dalog: terminated\n" if signum == signal.SIGTERM
                      else "dalog: interrupted\n")
+    _forget_unhandled_interrupt()
     sys.exit(128 + signum)
+
+
+def _forget_unhandled_interrupt() -> None:
+    """Make sure the interpreter exits with our status, not by killing itself with SIGINT.
+
+    CPython marks a KeyboardInterrupt that leaves code run through ``PyRun_*`` (which C
+    extensions use) as unhandled, and at exit ends the process by SIGINT (status -2),
+    even though dalog caught the interrupt above it and asked for 130. Running one empty
+    statement through ``PyRun_SimpleString`` clears that mark (CPython resets it before
+    each such run); measured: 5 of 24 interrupted ``simulate`` runs ended -2 without it."""
+    import ctypes
+
+    ctypes.pythonapi.PyRun_SimpleString(b"pass")
 
 
 def main(argv: list[str] | None = None) -> None:
