@@ -33,20 +33,21 @@ import hashlib
 import io
 import os
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Final, NamedTuple
+from typing import IO, Final, NamedTuple
 
 import msgspec
 import polars as pl
+import pyarrow.parquet as pq
 
 from dalog import events as ev
 from dalog import export as ex
 from dalog import fsio
 from dalog.errors import DatasetError, FileFormatError, ParameterError
 from dalog.mcap import RawMessage, Recording
-from dalog.parallel import Executor
+from dalog.parallel import Executor, Processes, Serial
 from dalog.tasks import run
 
 MARKER: Final = "dalog-dataset.json"
@@ -76,6 +77,10 @@ class Chunk(NamedTuple):
 
     sources: tuple[Source, ...]
     tables: tuple[str, ...]
+    #: the folder the task writes its files into (None: it returns their bytes)
+    out: str | None = None
+    index: int = 0
+    sync: bool = False
 
 
 class ExportSummary(NamedTuple):
@@ -120,42 +125,82 @@ def _gc_paused() -> Iterator[None]:
 
 
 def add_recording(build: ex.TableBuilder, source: Source, tables: Sequence[str]) -> None:
-    """Add one recording to ``build`` (only the messages ``tables`` need are decoded)."""
+    """Add one recording to ``build`` (only the messages ``tables`` need are decoded), read
+    as a stream: hashed first, then read, then checked to be unchanged (size and mtime)."""
+    path = Path(source.path)
     try:
-        data = Path(source.path).read_bytes()
+        before = path.stat()
+        sha = sha256_of(path)
     except OSError as exc:
         raise FileFormatError(f"{source.path}: cannot read: {exc.strerror or exc}") from None
-    sha = hashlib.sha256(data).hexdigest()
     if source.sha256 is not None and sha != source.sha256:
         raise DatasetError(f"{source.path}: changed while being read")
-    stream = io.BytesIO(data)
-    stream.name = source.path  # the name in the reader's messages
-    rec = Recording(stream)
+    rec = Recording(source.path)
     need = set(tables) | {"sessions", "session_start"}
     skip = {topic for kind, topic in _TOPIC_OF.items() if kind not in need
             and not (kind == "q_snapshot" and "q_values" in need)}
     info = ex.FileInfo(source.path, sha, source.bytes, rec.finished)
-    starts = len(build.rows["session_start"])
+    starts = build.starts
     build.add(((m.event, m.log_time_ns) for m in rec.messages_skipping(skip)
                if not isinstance(m, RawMessage)), file=source.file, source=info)
-    if len(build.rows["session_start"]) == starts:
+    after = path.stat()
+    if (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns):
+        raise DatasetError(f"{source.path}: changed while being read")
+    if build.starts == starts:
         raise FileFormatError(f"{source.path}: no session start (not a dalog recording, or "
                               "cut before its first message)")
 
 
+class _Parts:
+    """One parquet file per table, written a row group per spill of the builder (to
+    ``folder/<table>/<name>`` or, without a folder, to memory)."""
+
+    def __init__(self, tables: Sequence[str], folder: str | None, name: str,
+                 sync: bool) -> None:
+        self.tables, self.folder, self.name, self.sync = tables, folder, name, sync
+        self.writers: dict[str, pq.ParquetWriter] = {}
+        self.sinks: dict[str, IO[bytes]] = {}
+
+    def write(self, frames: Mapping[str, pl.DataFrame]) -> None:
+        for table, df in frames.items():
+            if table not in self.tables:
+                continue
+            arrow = df.to_arrow()
+            if table not in self.writers:
+                sink: IO[bytes] = (io.BytesIO() if self.folder is None else
+                                   (Path(self.folder) / table / self.name).open("wb"))
+                self.sinks[table] = sink
+                self.writers[table] = pq.ParquetWriter(sink, arrow.schema,
+                                                       compression="zstd")
+            self.writers[table].write_table(arrow)
+
+    def close(self) -> dict[str, bytes]:
+        out = {}
+        for table, writer in self.writers.items():
+            writer.close()
+            sink = self.sinks[table]
+            if isinstance(sink, io.BytesIO):
+                out[table] = sink.getvalue()
+                continue
+            sink.flush()
+            if self.sync:
+                os.fsync(sink.fileno())
+            sink.close()
+        return out
+
+
 def read_chunk(chunk: Chunk) -> dict[str, bytes]:
-    """The parquet bytes of each of ``chunk.tables`` for its recordings (a worker task)."""
-    build = ex.TableBuilder()
+    """Read ``chunk``'s recordings into one parquet file per table of ``chunk.tables``,
+    a row group per :data:`dalog.export.SPILL_EVENTS` events (memory bounded whatever the
+    recordings' length): written into ``chunk.out`` (and then nothing is returned), or
+    returned as bytes (a worker task of a cluster)."""
+    parts = _Parts(chunk.tables, chunk.out, f"{chunk.index:06d}.parquet", chunk.sync)
+    build = ex.TableBuilder(parts.write)
     with _gc_paused():
         for s in chunk.sources:
             add_recording(build, s, chunk.tables)
-        frames = build.frames(chunk.tables)
-    out = {}
-    for name, df in frames.items():
-        buf = io.BytesIO()
-        df.write_parquet(buf)
-        out[name] = buf.getvalue()
-    return out
+        parts.write(build.frames(chunk.tables))
+    return parts.close()
 
 
 def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED, *,
@@ -179,11 +224,15 @@ def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED, *,
 def write_parts(folder: Path, work: Sequence[Chunk], executor: Executor | None = None,
                 advance: Callable[[int], None] | None = None, *, sync: bool = False) -> None:
     """Read ``work`` (on ``executor``) into ``folder/<table>/<chunk>.parquet`` (``sync``:
-    each file fsynced)."""
+    each file fsynced). Local workers write their files themselves; a cluster's return
+    them."""
     for name in work[0].tables if work else ():
         (folder / name).mkdir(parents=True, exist_ok=True)
+    here = str(folder) if executor is None or isinstance(executor, Processes | Serial) \
+        else None
+    tasks = [c._replace(out=here, index=i, sync=sync) for i, c in enumerate(work)]
     sizes = [len(c.sources) for c in work]
-    for i, parts in enumerate(run(read_chunk, work, executor, advance=advance, sizes=sizes)):
+    for i, parts in enumerate(run(read_chunk, tasks, executor, advance=advance, sizes=sizes)):
         for name, data in parts.items():
             path = folder / name / f"{i:06d}.parquet"
             if sync:

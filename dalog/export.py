@@ -26,7 +26,7 @@ Decisions (written down here and in ``docs/DATA.md``, relied on by ``dalog.analy
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
@@ -149,6 +149,8 @@ class _Lists:
 
 
 _KIND: Final = {t: ev.kind_of(t) for t in ev.EVENT_TYPES}
+#: Events held at most by a :class:`TableBuilder` with a sink before they are spilled.
+SPILL_EVENTS: Final = 16_384
 
 
 class TableBuilder:
@@ -156,7 +158,17 @@ class TableBuilder:
     to plain lists (scalar fields as row tuples, the maps of decisions and snapshots flat,
     see :class:`_Lists`), and each table's columns are made once, in :meth:`frames`."""
 
-    def __init__(self) -> None:
+    def __init__(self, sink: Callable[[dict[str, pl.DataFrame]], None] | None = None, *,
+                 every: int = SPILL_EVENTS) -> None:
+        #: ``sink``: given the event tables built so far (then forgotten) after every
+        #: ``every`` events, so that one long recording is held ``every`` events at a time
+        self.sink, self.every = sink, every
+        self.sessions: list[dict[str, Any]] = []
+        #: session starts added (they are spilled like the other rows)
+        self.starts = 0
+        self._reset()
+
+    def _reset(self) -> None:
         self.rows: dict[str, list[tuple[Any, ...]]] = {k: [] for k in EVENT_KINDS}
         self.blocks = _Lists("block", "state", "action", "draw")
         self.probabilities = _Lists("action", "p")
@@ -164,16 +176,23 @@ class TableBuilder:
         #: (file, participant, learner) of each recording, and where its rows end
         self.files: list[tuple[str, str, str]] = []
         self.ends: dict[str, list[int]] = {k: [] for k in EVENT_KINDS}
-        self.sessions: list[dict[str, Any]] = []
 
     def add(self, messages: Iterable[tuple[ev.Event, int]], *, file: str,
             source: FileInfo | None = None) -> None:
         """The events (with their log times) of one recording, keyed ``file``."""
-        rows = self.rows
-        before = {k: len(r) for k, r in rows.items()}
+        before = {k: len(r) for k, r in self.rows.items()}
+        tally = _Tally()
         start: ev.SessionStart | None = None
         start_time: int | None = None
+        rows = self.rows
+        left = self.every if self.sink is not None else -1
         for e, log_time in messages:
+            if left == 0:
+                tally.take(rows, before)
+                self._spill((file, start.participant if start else "",
+                             start.learner if start else ""))
+                rows, before, left = self.rows, dict.fromkeys(self.rows, 0), self.every
+            left -= 1
             cls = type(e)
             head = (e.seq, e.turn, log_time)
             if cls is ev.QSnapshot:
@@ -183,6 +202,7 @@ class TableBuilder:
             elif cls is ev.SessionStart:
                 if start is None:
                     start, start_time = e, log_time  # type: ignore[assignment]
+                self.starts += 1
                 rows["session_start"].append((*head, *_start_row(e)))  # type: ignore[arg-type]
             else:
                 # Scalar kinds: the struct's own fields in order (seq and turn, the last
@@ -190,16 +210,24 @@ class TableBuilder:
                 rows[_KIND[cls]].append(
                     (*head, *(list(v) if type(v) is tuple else v
                               for v in msgspec.structs.astuple(e)[:-2])))
-        mine = {k: r[before[k]:] for k, r in rows.items()}
-        undone = {r[3] for r in mine["undo"]}
-        end = mine["session_end"][-1] if mine["session_end"] else None
+        tally.take(rows, before)
         self.sessions.append(_session_row(
-            file, start, start_time, end, source, events=sum(map(len, mine.values())),
-            turns=sum(r[0] not in undone for r in mine["reward"])))
+            file, start, start_time, tally.end, source, events=tally.events,
+            turns=tally.turns()))
         self.files.append((file, start.participant if start else "",
                            start.learner if start else ""))
         for k, r in rows.items():
             self.ends[k].append(len(r))
+
+    def _spill(self, current: tuple[str, str, str]) -> None:
+        """Give the sink the event tables of the rows so far (the current recording's
+        keyed ``current``) and forget them."""
+        assert self.sink is not None
+        self.files.append(current)
+        for k, r in self.rows.items():
+            self.ends[k].append(len(r))
+        self.sink({k: self.frame(k) for k in EVENT_KINDS})
+        self._reset()
 
     def _snapshot(self, e: ev.QSnapshot, head: tuple[int, int, int]) -> None:
         state, action, q, p = self.states.values
@@ -257,6 +285,29 @@ class TableBuilder:
         if "q_values" in names:
             out["q_values"] = q_values(out["q_snapshot"].lazy()).collect()
         return {k: out[k] for k in TABLE_NAMES if k in names}
+
+
+class _Tally:
+    """What the sessions row of a recording needs of its rows, taken as they are spilled:
+    the events, the rewarded seqs, the undone ones and the last session end."""
+
+    def __init__(self) -> None:
+        self.events = 0
+        self.rewarded: list[int] = []
+        self.undone: set[int] = set()
+        self.end: tuple[Any, ...] | None = None
+
+    def take(self, rows: Mapping[str, list[tuple[Any, ...]]], before: Mapping[str, int]
+             ) -> None:
+        self.events += sum(len(r) - before[k] for k, r in rows.items())
+        self.rewarded.extend(r[0] for r in rows["reward"][before["reward"]:])
+        self.undone.update(r[3] for r in rows["undo"][before["undo"]:])
+        if len(rows["session_end"]) > before["session_end"]:
+            self.end = rows["session_end"][-1]
+
+    def turns(self) -> int:
+        """Answered turns: rewards not undone."""
+        return sum(s not in self.undone for s in self.rewarded)
 
 
 def tables(messages: Iterable[tuple[ev.Event, int]], *, file: str,

@@ -256,3 +256,22 @@ def test_tables_batch_by_batch_are_the_tables_of_all_sessions(
                 "stages": an.stages}[what](full)
     assert_frame_equal(got, want)
     assert got.height > 0
+
+
+def test_a_recording_is_read_a_bounded_number_of_events_at_a_time(
+        files: list[Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Protects bounded memory on one long recording (issue 11.2): the builder spills its
+    # rows every SPILL_EVENTS events into one parquet row group per spill, and the tables
+    # are the same as those built whole (rows, order, sessions row: turns, events, end).
+    whole = ds.read_frames(files[:3])
+    monkeypatch.setattr(ex, "SPILL_EVENTS", 7)
+    monkeypatch.setattr(ex.TableBuilder.__init__, "__kwdefaults__", {"every": 7})
+    data = ds.read(files[:3], tmp_path / "scratch")
+    for name, df in whole.items():
+        assert_frame_equal(data.scan(name).collect(), df, check_exact=True), name
+    import pyarrow.parquet as pq
+    (reward,) = data.files("reward")
+    assert pq.ParquetFile(reward).num_row_groups > 10
+    sessions = data.scan("sessions").collect()
+    assert sessions["turns"].to_list() == whole["sessions"]["turns"].to_list()
+    assert sessions["turns"].min() > 0 and sessions["events"].min() > 7
