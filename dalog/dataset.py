@@ -287,6 +287,25 @@ class Dataset:
             return pl.LazyFrame(schema=schema)
         return pl.scan_parquet(files, schema=schema)
 
+    def stream(self, table: str, rows: int = 2048) -> Iterator[pl.DataFrame]:
+        """One table a part at a time (at most ``rows`` stored rows each; at least one
+        part, perhaps empty; ``q_values`` derived part by part): memory bounded by a part
+        whatever the table's size."""
+        if table == "q_values":
+            for part in self.stream("q_snapshot", max(1, rows // 16)):
+                yield ex.q_values(part.lazy()).collect()
+            return
+        schema = ex.SCHEMAS[table]
+        empty = True
+        for f in self.files(table):
+            for batch in pq.ParquetFile(f).iter_batches(batch_size=rows):
+                df = pl.from_arrow(batch)
+                assert isinstance(df, pl.DataFrame)
+                empty = False
+                yield df.cast(dict(schema))  # type: ignore[arg-type]
+        if empty:
+            yield pl.DataFrame(schema=schema)
+
     def tables(self) -> dict[str, pl.LazyFrame]:
         """Every table (:data:`dalog.export.TABLE_NAMES`) as a lazy frame."""
         return {name: self.scan(name) for name in ex.TABLE_NAMES}
@@ -492,5 +511,6 @@ def export_folder(paths: Sequence[Path], out_dir: Path, fmt: str, *, overwrite: 
 
     ex.targets(ex.TABLE_NAMES, out_dir, fmt, overwrite=overwrite)  # refuse before reading
     with tempfile.TemporaryDirectory(prefix="dalog-export-") as tmp:
-        tabs = read(paths, Path(tmp), executor=executor, advance=advance).tables()
+        data = read(paths, Path(tmp), executor=executor, advance=advance)
+        tabs = {name: data.stream(name) for name in ex.TABLE_NAMES}
         return ex.write_tables(tabs, out_dir, ex.check_format(fmt), overwrite=overwrite)

@@ -150,7 +150,7 @@ class _Lists:
 
 _KIND: Final = {t: ev.kind_of(t) for t in ev.EVENT_TYPES}
 #: Events held at most by a :class:`TableBuilder` with a sink before they are spilled.
-SPILL_EVENTS: Final = 16_384
+SPILL_EVENTS: Final = 4096
 
 
 class TableBuilder:
@@ -393,8 +393,13 @@ def for_csv(schema: pl.Schema) -> list[pl.Expr]:
     return out
 
 
-def write_frame(df: pl.DataFrame | pl.LazyFrame, path: Path, fmt: Format) -> None:
-    """Write one table in ``fmt`` (a lazy one streams from its source to the file)."""
+def write_frame(df: pl.DataFrame | pl.LazyFrame | Iterable[pl.DataFrame], path: Path,
+                fmt: Format) -> None:
+    """Write one table in ``fmt``: a frame, a lazy one (streamed from its source to the
+    file) or its parts (:func:`write_parts`)."""
+    if not isinstance(df, pl.DataFrame | pl.LazyFrame):
+        write_parts(df, path, fmt)
+        return
     lf = df.lazy()
     if fmt == "parquet":
         lf.sink_parquet(path)
@@ -402,6 +407,27 @@ def write_frame(df: pl.DataFrame | pl.LazyFrame, path: Path, fmt: Format) -> Non
         lf.select(for_csv(lf.collect_schema())).sink_csv(path)
     else:
         lf.sink_ndjson(path)
+
+
+def write_parts(parts: Iterable[pl.DataFrame], path: Path, fmt: Format) -> None:
+    """Write a table part by part (one parquet row group each; csv with one header), in
+    memory bounded by a part whatever the table's size. Give at least one part (it may
+    have no rows): its schema is the file's."""
+    import pyarrow.parquet as pq
+
+    with path.open("wb") as stream:
+        writer: pq.ParquetWriter | None = None
+        for i, part in enumerate(parts):
+            if fmt == "parquet":
+                arrow = part.to_arrow()
+                writer = writer or pq.ParquetWriter(stream, arrow.schema, compression="zstd")
+                writer.write_table(arrow)
+            elif fmt == "csv":
+                part.select(for_csv(part.schema)).write_csv(stream, include_header=i == 0)
+            else:
+                part.write_ndjson(stream)
+        if writer is not None:
+            writer.close()
 
 
 def targets(names: Iterable[str], out_dir: str | Path, fmt: str, *, overwrite: bool = False
@@ -421,7 +447,8 @@ def targets(names: Iterable[str], out_dir: str | Path, fmt: str, *, overwrite: b
     return paths
 
 
-def write_tables(tabs: Mapping[str, pl.DataFrame | pl.LazyFrame], out_dir: str | Path,
+def write_tables(tabs: Mapping[str, pl.DataFrame | pl.LazyFrame | Iterable[pl.DataFrame]],
+                 out_dir: str | Path,
                  fmt: Format, *, overwrite: bool = False) -> list[Path]:
     """Write each table to ``out_dir/<name>.<fmt>``; refuses to overwrite unless asked.
 
