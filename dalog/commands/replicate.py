@@ -31,6 +31,10 @@ def replicate(
     summary: Annotated[bool, typer.Option(
         "--summary", help="Print only the score and the claims reproduced or not.")]
     = False,
+    source: Annotated[Path | None, typer.Option(
+        "--from", help="Score the sessions of this dataset (dalog export --dataset) "
+                       "against Table II instead of simulating.", show_default=False)]
+    = None,
     jobs: JobsOpt = None,
     cluster: ClusterOpt = None,
     quiet: QuietOpt = False,
@@ -44,6 +48,9 @@ def replicate(
     5-95 % interval, every claim of Sec. III-D as a check with its numbers, and the score
     (cells inside the interval, claims that hold), overall and per half of the
     participants (the split dalog fit uses). Same arguments, same report.
+
+    Recorded sessions instead (Table II only; docs/DATA.md):
+    [bold]dalog replicate --from sessions.dataset[/bold]
     """
     from dalog.learners import parse_set
     from dalog.replicate import replicate as run
@@ -52,9 +59,18 @@ def replicate(
     for target in (out, table):
         if target is not None:
             check_target(target, force)
-    rep = run(seeds=seeds, first_seed=first_seed, overrides=parse_set(set_ or []),
-              experiments=tuple(experiment or (1, 2)), jobs=jobs, cluster=cluster,
-              quiet=quiet)
+    if source is not None:
+        from dalog.errors import ParameterError
+        from dalog.replicate_from import replicate_from
+
+        if set_ or experiment not in (None, [1]):
+            raise ParameterError("--from scores a dataset's Experiment 1 sessions as "
+                                 "recorded: --set and --experiment 2 go without it")
+        rep = replicate_from(source)
+    else:
+        rep = run(seeds=seeds, first_seed=first_seed, overrides=parse_set(set_ or []),
+                  experiments=tuple(experiment or (1, 2)), jobs=jobs, cluster=cluster,
+                  quiet=quiet)
     text = rep.markdown()
     typer.echo(rep.summary() if summary else text)
     if out is not None:
