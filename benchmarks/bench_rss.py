@@ -13,7 +13,7 @@ Commands: ``info``, ``verify``, ``replay``, ``recover`` (the MCAP layer's: targe
 (their owners stream them; measured here as they are, up to ``--others-max`` turns).
 
 Run: ``.venv/bin/python benchmarks/bench_rss.py [--quick] [--turns 10000,100000,1000000]
-[--others-max N] [--keep DIR]`` (``--quick``: 10^3 and 10^4 turns).
+[--others-max N] [--keep DIR] [--only export,table]`` (``--quick``: 10^3 and 10^4 turns).
 """
 
 from __future__ import annotations
@@ -94,6 +94,8 @@ def main() -> None:
                         help="largest recording for export, sweep, table (default 10^5)")
     parser.add_argument("--quick", action="store_true", help="10^3 and 10^4 turns")
     parser.add_argument("--keep", default=None, help="folder for the recordings (reused)")
+    parser.add_argument("--only", default=None,
+                        help="comma-separated commands to run (default: all)")
     args = parser.parse_args()
     sizes = ([int(x) for x in args.turns.split(",")] if args.turns else
              [1_000, 10_000] if args.quick else [10_000, 100_000, 1_000_000])
@@ -112,9 +114,10 @@ def main() -> None:
                       file=sys.stderr)
             cmds = commands(path, folder)
             got: dict[str, tuple[float, float, int] | None] = {}
+            only = set(args.only.split(",")) if args.only else set(cmds)
             for name, cmd in cmds.items():
-                got[name] = (peak_rss_mb(cmd, root) if name in MINE or turns
-                             <= args.others_max else None)
+                got[name] = (peak_rss_mb(cmd, root) if name in only and (
+                    name in MINE or turns <= args.others_max) else None)
                 print(f"{turns} {name} {got[name]}", file=sys.stderr)
             rows.append((turns, path.stat().st_size / 1e6, got))
     names = list(commands(Path("x"), Path("y")))
@@ -136,10 +139,13 @@ def main() -> None:
             cells.append(f"{rss:.0f} ({took:.1f} s){mark}")
         print(f"| {turns:,} | {mb:.1f} | " + " | ".join(cells) + " |")
     largest = rows[-1][2]
-    worst = max((v[0] for k, v in largest.items() if k in MINE and v is not None), default=0)
-    verdict = "met" if worst < LIMIT_MB else "NOT met"
-    print(f"\ntarget (< {LIMIT_MB} MB for {', '.join(MINE)} at {rows[-1][0]:,} turns): "
-          f"{verdict} (worst {worst:.0f} MB)")
+    for group in (MINE, ("export", "table")):
+        worst = max((v[0] for k, v in largest.items() if k in group and v is not None),
+                    default=0)
+        if worst:
+            verdict = "met" if worst < LIMIT_MB else "NOT met"
+            print(f"\ntarget (< {LIMIT_MB} MB for {', '.join(group)} at {rows[-1][0]:,} "
+                  f"turns): {verdict} (worst {worst:.0f} MB)")
 
 
 if __name__ == "__main__":
