@@ -56,12 +56,14 @@ def export(
             len(paths), label, quiet=quiet) as advance:
         if dataset is not None:
             s = ds.append(dataset, paths, executor=ex, advance=advance)
-            kept = f"; {len(s.skipped):,} already there" if s.skipped else ""
-            console.print(f"{s.root}: {len(s.added):,} recordings added{kept}",
-                          soft_wrap=True)
-            return
-        assert out is not None
-        written = ds.export_folder(paths, out, fmt, overwrite=force, executor=ex,
-                                   advance=advance)
+        else:
+            assert out is not None
+            written = ds.export_folder(paths, out, fmt, overwrite=force, executor=ex,
+                                       advance=advance)
+    # printed once the (transient) bar is gone: it would erase a line printed under it
+    if dataset is not None:
+        kept = f"; {len(s.skipped):,} already there" if s.skipped else ""
+        console.print(f"{s.root}: {len(s.added):,} recordings added{kept}", soft_wrap=True)
+        return
     console.print(f"{out}: {len(written)} tables ({fmt}) of {describe_files(paths)}",
                   soft_wrap=True)
