@@ -79,7 +79,7 @@ class Chunk(NamedTuple):
     tables: tuple[str, ...]
     #: the folder the task writes its files into (None: it returns their bytes)
     out: str | None = None
-    index: int = 0
+    number: int = 0
     sync: bool = False
 
 
@@ -194,7 +194,7 @@ def read_chunk(chunk: Chunk) -> dict[str, bytes]:
     a row group per :data:`dalog.export.SPILL_EVENTS` events (memory bounded whatever the
     recordings' length): written into ``chunk.out`` (and then nothing is returned), or
     returned as bytes (a worker task of a cluster)."""
-    parts = _Parts(chunk.tables, chunk.out, f"{chunk.index:06d}.parquet", chunk.sync)
+    parts = _Parts(chunk.tables, chunk.out, f"{chunk.number:06d}.parquet", chunk.sync)
     build = ex.TableBuilder(parts.write)
     with _gc_paused():
         for s in chunk.sources:
@@ -230,7 +230,7 @@ def write_parts(folder: Path, work: Sequence[Chunk], executor: Executor | None =
         (folder / name).mkdir(parents=True, exist_ok=True)
     here = str(folder) if executor is None or isinstance(executor, Processes | Serial) \
         else None
-    tasks = [c._replace(out=here, index=i, sync=sync) for i, c in enumerate(work)]
+    tasks = [c._replace(out=here, number=i, sync=sync) for i, c in enumerate(work)]
     sizes = [len(c.sources) for c in work]
     for i, parts in enumerate(run(read_chunk, tasks, executor, advance=advance, sizes=sizes)):
         for name, data in parts.items():

@@ -1,7 +1,8 @@
 """``dalog replicate --from DATASET``: Table II scored on recorded sessions, not simulated.
 
-Decision (also in ``docs/DATA.md``, "Replication from a dataset"): the sessions of a dataset (``dalog
-export --dataset``: simulated by ``dalog simulate --runs``, or real ones) are scored
+Decision (also in ``docs/DATA.md``, "Replication from a dataset"): the sessions of a
+dataset (``dalog export --dataset``: simulated by ``dalog simulate --runs``, or real ones)
+are scored
 against the paper's Table II exactly as ``dalog replicate`` scores its own simulation.
 A session counts for the participant named by its ``teacher`` (the persona a simulation
 was made with, in the session's metadata) when that is an Experiment 1 participant and the
