@@ -40,6 +40,7 @@ from typing import IO, Final, NamedTuple
 
 import msgspec
 import polars as pl
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from dalog import events as ev
@@ -58,6 +59,8 @@ STORED: Final[tuple[str, ...]] = (*ex.EVENT_KINDS, "sessions")
 #: At most this many recordings, and about this many bytes of them, per chunk (task).
 CHUNK_FILES: Final = 32
 CHUNK_BYTES: Final = 8 << 20
+#: About this many bytes of arrow per parquet row group of a table.
+ROW_GROUP_BYTES: Final = 4 << 20
 
 _TOPIC_OF: Final = {ev.kind_of(t): topic for t, topic in ev.TOPICS.items()}
 
@@ -152,27 +155,38 @@ def add_recording(build: ex.TableBuilder, source: Source, tables: Sequence[str])
 
 
 class _Parts:
-    """One parquet file per table, written a row group per spill of the builder (to
-    ``folder/<table>/<name>`` or, without a folder, to memory)."""
+    """One parquet file per table (to ``folder/<table>/<name>`` or, without a folder, to
+    memory), written from the builder's spills: buffered as arrow until about
+    :data:`ROW_GROUP_BYTES`, then one row group (a writer keeps every row group's metadata
+    until closed: many small ones would grow with the recording's length)."""
 
     def __init__(self, tables: Sequence[str], folder: str | None, name: str,
                  sync: bool) -> None:
         self.tables, self.folder, self.name, self.sync = tables, folder, name, sync
         self.writers: dict[str, pq.ParquetWriter] = {}
         self.sinks: dict[str, IO[bytes]] = {}
+        self.buffered: dict[str, list[pa.Table]] = {t: [] for t in tables}
 
-    def write(self, frames: Mapping[str, pl.DataFrame]) -> None:
+    def write(self, frames: Mapping[str, pl.DataFrame], *, last: bool = False) -> None:
         for table, df in frames.items():
-            if table not in self.tables:
+            if table not in self.tables or (df.height == 0 and not last):
                 continue
-            arrow = df.to_arrow()
-            if table not in self.writers:
-                sink: IO[bytes] = (io.BytesIO() if self.folder is None else
-                                   (Path(self.folder) / table / self.name).open("wb"))
-                self.sinks[table] = sink
-                self.writers[table] = pq.ParquetWriter(sink, arrow.schema,
-                                                       compression="zstd")
-            self.writers[table].write_table(arrow)
+            self.buffered[table].append(df.to_arrow())
+            if last or sum(t.nbytes for t in self.buffered[table]) >= ROW_GROUP_BYTES:
+                self._flush(table)
+
+    def _flush(self, table: str) -> None:
+        parts = self.buffered[table]
+        arrow = pa.concat_tables(parts) if len(parts) > 1 else parts[0]
+        self.buffered[table] = []
+        if table not in self.writers:
+            sink: IO[bytes] = (io.BytesIO() if self.folder is None else
+                               (Path(self.folder) / table / self.name).open("wb"))
+            self.sinks[table] = sink
+            self.writers[table] = pq.ParquetWriter(sink, arrow.schema, compression="zstd")
+        elif arrow.num_rows == 0:
+            return
+        self.writers[table].write_table(arrow)
 
     def close(self) -> dict[str, bytes]:
         out = {}
@@ -199,7 +213,7 @@ def read_chunk(chunk: Chunk) -> dict[str, bytes]:
     with _gc_paused():
         for s in chunk.sources:
             add_recording(build, s, chunk.tables)
-        parts.write(build.frames(chunk.tables))
+        parts.write(build.frames(chunk.tables), last=True)
     return parts.close()
 
 

@@ -266,6 +266,7 @@ def test_a_recording_is_read_a_bounded_number_of_events_at_a_time(
     whole = ds.read_frames(files[:3])
     monkeypatch.setattr(ex, "SPILL_EVENTS", 7)
     monkeypatch.setattr(ex.TableBuilder.__init__, "__kwdefaults__", {"every": 7})
+    monkeypatch.setattr(ds, "ROW_GROUP_BYTES", 1)  # a row group per non-empty spill
     data = ds.read(files[:3], tmp_path / "scratch")
     for name, df in whole.items():
         assert_frame_equal(data.scan(name).collect(), df, check_exact=True), name
