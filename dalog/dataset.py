@@ -33,20 +33,22 @@ import hashlib
 import io
 import os
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Final, NamedTuple
+from typing import IO, Final, NamedTuple
 
 import msgspec
 import polars as pl
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from dalog import events as ev
 from dalog import export as ex
 from dalog import fsio
 from dalog.errors import DatasetError, FileFormatError, ParameterError
 from dalog.mcap import RawMessage, Recording
-from dalog.parallel import Executor
+from dalog.parallel import Executor, Processes, Serial
 from dalog.tasks import run
 
 MARKER: Final = "dalog-dataset.json"
@@ -57,6 +59,8 @@ STORED: Final[tuple[str, ...]] = (*ex.EVENT_KINDS, "sessions")
 #: At most this many recordings, and about this many bytes of them, per chunk (task).
 CHUNK_FILES: Final = 32
 CHUNK_BYTES: Final = 8 << 20
+#: About this many bytes of arrow per parquet row group of a table.
+ROW_GROUP_BYTES: Final = 4 << 20
 
 _TOPIC_OF: Final = {ev.kind_of(t): topic for t, topic in ev.TOPICS.items()}
 
@@ -76,6 +80,10 @@ class Chunk(NamedTuple):
 
     sources: tuple[Source, ...]
     tables: tuple[str, ...]
+    #: the folder the task writes its files into (None: it returns their bytes)
+    out: str | None = None
+    number: int = 0
+    sync: bool = False
 
 
 class ExportSummary(NamedTuple):
@@ -120,42 +128,93 @@ def _gc_paused() -> Iterator[None]:
 
 
 def add_recording(build: ex.TableBuilder, source: Source, tables: Sequence[str]) -> None:
-    """Add one recording to ``build`` (only the messages ``tables`` need are decoded)."""
+    """Add one recording to ``build`` (only the messages ``tables`` need are decoded), read
+    as a stream: hashed first, then read, then checked to be unchanged (size and mtime)."""
+    path = Path(source.path)
     try:
-        data = Path(source.path).read_bytes()
+        before = path.stat()
+        sha = sha256_of(path)
     except OSError as exc:
         raise FileFormatError(f"{source.path}: cannot read: {exc.strerror or exc}") from None
-    sha = hashlib.sha256(data).hexdigest()
     if source.sha256 is not None and sha != source.sha256:
         raise DatasetError(f"{source.path}: changed while being read")
-    stream = io.BytesIO(data)
-    stream.name = source.path  # the name in the reader's messages
-    rec = Recording(stream)
+    rec = Recording(source.path)
     need = set(tables) | {"sessions", "session_start"}
     skip = {topic for kind, topic in _TOPIC_OF.items() if kind not in need
             and not (kind == "q_snapshot" and "q_values" in need)}
     info = ex.FileInfo(source.path, sha, source.bytes, rec.finished)
-    starts = len(build.rows["session_start"])
+    starts = build.starts
     build.add(((m.event, m.log_time_ns) for m in rec.messages_skipping(skip)
                if not isinstance(m, RawMessage)), file=source.file, source=info)
-    if len(build.rows["session_start"]) == starts:
+    after = path.stat()
+    if (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns):
+        raise DatasetError(f"{source.path}: changed while being read")
+    if build.starts == starts:
         raise FileFormatError(f"{source.path}: no session start (not a dalog recording, or "
                               "cut before its first message)")
 
 
+class _Parts:
+    """One parquet file per table (to ``folder/<table>/<name>`` or, without a folder, to
+    memory), written from the builder's spills: buffered as arrow until about
+    :data:`ROW_GROUP_BYTES`, then one row group (a writer keeps every row group's metadata
+    until closed: many small ones would grow with the recording's length)."""
+
+    def __init__(self, tables: Sequence[str], folder: str | None, name: str,
+                 sync: bool) -> None:
+        self.tables, self.folder, self.name, self.sync = tables, folder, name, sync
+        self.writers: dict[str, pq.ParquetWriter] = {}
+        self.sinks: dict[str, IO[bytes]] = {}
+        self.buffered: dict[str, list[pa.Table]] = {t: [] for t in tables}
+
+    def write(self, frames: Mapping[str, pl.DataFrame], *, last: bool = False) -> None:
+        for table, df in frames.items():
+            if table not in self.tables or (df.height == 0 and not last):
+                continue
+            self.buffered[table].append(df.to_arrow())
+            if last or sum(t.nbytes for t in self.buffered[table]) >= ROW_GROUP_BYTES:
+                self._flush(table)
+
+    def _flush(self, table: str) -> None:
+        parts = self.buffered[table]
+        arrow = pa.concat_tables(parts) if len(parts) > 1 else parts[0]
+        self.buffered[table] = []
+        if table not in self.writers:
+            sink: IO[bytes] = (io.BytesIO() if self.folder is None else
+                               (Path(self.folder) / table / self.name).open("wb"))
+            self.sinks[table] = sink
+            self.writers[table] = pq.ParquetWriter(sink, arrow.schema, compression="zstd")
+        elif arrow.num_rows == 0:
+            return
+        self.writers[table].write_table(arrow)
+
+    def close(self) -> dict[str, bytes]:
+        out = {}
+        for table, writer in self.writers.items():
+            writer.close()
+            sink = self.sinks[table]
+            if isinstance(sink, io.BytesIO):
+                out[table] = sink.getvalue()
+                continue
+            sink.flush()
+            if self.sync:
+                os.fsync(sink.fileno())
+            sink.close()
+        return out
+
+
 def read_chunk(chunk: Chunk) -> dict[str, bytes]:
-    """The parquet bytes of each of ``chunk.tables`` for its recordings (a worker task)."""
-    build = ex.TableBuilder()
+    """Read ``chunk``'s recordings into one parquet file per table of ``chunk.tables``,
+    a row group per :data:`dalog.export.SPILL_EVENTS` events (memory bounded whatever the
+    recordings' length): written into ``chunk.out`` (and then nothing is returned), or
+    returned as bytes (a worker task of a cluster)."""
+    parts = _Parts(chunk.tables, chunk.out, f"{chunk.number:06d}.parquet", chunk.sync)
+    build = ex.TableBuilder(parts.write)
     with _gc_paused():
         for s in chunk.sources:
             add_recording(build, s, chunk.tables)
-        frames = build.frames(chunk.tables)
-    out = {}
-    for name, df in frames.items():
-        buf = io.BytesIO()
-        df.write_parquet(buf)
-        out[name] = buf.getvalue()
-    return out
+        parts.write(build.frames(chunk.tables), last=True)
+    return parts.close()
 
 
 def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED, *,
@@ -179,11 +238,15 @@ def chunks(sources: Sequence[Source], tables: Sequence[str] = STORED, *,
 def write_parts(folder: Path, work: Sequence[Chunk], executor: Executor | None = None,
                 advance: Callable[[int], None] | None = None, *, sync: bool = False) -> None:
     """Read ``work`` (on ``executor``) into ``folder/<table>/<chunk>.parquet`` (``sync``:
-    each file fsynced)."""
+    each file fsynced). Local workers write their files themselves; a cluster's return
+    them."""
     for name in work[0].tables if work else ():
         (folder / name).mkdir(parents=True, exist_ok=True)
+    here = str(folder) if executor is None or isinstance(executor, Processes | Serial) \
+        else None
+    tasks = [c._replace(out=here, number=i, sync=sync) for i, c in enumerate(work)]
     sizes = [len(c.sources) for c in work]
-    for i, parts in enumerate(run(read_chunk, work, executor, advance=advance, sizes=sizes)):
+    for i, parts in enumerate(run(read_chunk, tasks, executor, advance=advance, sizes=sizes)):
         for name, data in parts.items():
             path = folder / name / f"{i:06d}.parquet"
             if sync:
@@ -237,6 +300,25 @@ class Dataset:
         if not files:
             return pl.LazyFrame(schema=schema)
         return pl.scan_parquet(files, schema=schema)
+
+    def stream(self, table: str, rows: int = 2048) -> Iterator[pl.DataFrame]:
+        """One table a part at a time (at most ``rows`` stored rows each; at least one
+        part, perhaps empty; ``q_values`` derived part by part): memory bounded by a part
+        whatever the table's size."""
+        if table == "q_values":
+            for part in self.stream("q_snapshot", max(1, rows // 16)):
+                yield ex.q_values(part.lazy()).collect()
+            return
+        schema = ex.SCHEMAS[table]
+        empty = True
+        for f in self.files(table):
+            for batch in pq.ParquetFile(f).iter_batches(batch_size=rows):
+                df = pl.from_arrow(batch)
+                assert isinstance(df, pl.DataFrame)
+                empty = False
+                yield df.cast(dict(schema))  # type: ignore[arg-type]
+        if empty:
+            yield pl.DataFrame(schema=schema)
 
     def tables(self) -> dict[str, pl.LazyFrame]:
         """Every table (:data:`dalog.export.TABLE_NAMES`) as a lazy frame."""
@@ -443,5 +525,6 @@ def export_folder(paths: Sequence[Path], out_dir: Path, fmt: str, *, overwrite: 
 
     ex.targets(ex.TABLE_NAMES, out_dir, fmt, overwrite=overwrite)  # refuse before reading
     with tempfile.TemporaryDirectory(prefix="dalog-export-") as tmp:
-        tabs = read(paths, Path(tmp), executor=executor, advance=advance).tables()
+        data = read(paths, Path(tmp), executor=executor, advance=advance)
+        tabs = {name: data.stream(name) for name in ex.TABLE_NAMES}
         return ex.write_tables(tabs, out_dir, ex.check_format(fmt), overwrite=overwrite)
