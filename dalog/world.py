@@ -34,6 +34,12 @@ def _validate(world: World, where: str) -> World:
     return world
 
 
+def check_world(world: World, where: str) -> World:
+    """``world`` if its names are valid (none empty or repeated, true pairs of known names),
+    else a WorldError naming ``where`` (a recording's world is checked on reading)."""
+    return _validate(world, where)
+
+
 def parse_world(data: bytes, where: str = "<world>") -> World:
     """Decode and validate a world from JSON bytes."""
     try:

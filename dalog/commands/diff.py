@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dalog.commands._common import LenientOpt
+
 console = Console()
 
 
@@ -20,6 +22,7 @@ def diff(
     b: Annotated[Path, typer.Argument(help="Second recording of the same inputs.")],
     fmt: Annotated[str, typer.Option("--format", "-f",
                                      help="table, csv or markdown.")] = "table",
+    lenient: LenientOpt = False,
 ) -> None:
     """Compare two recordings of the same inputs (e.g. a file and its replay).
 

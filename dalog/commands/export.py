@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from dalog.commands._common import FilesArg, ForceOpt
+from dalog.commands._common import FilesArg, ForceOpt, LenientOpt
 
 console = Console()
 
@@ -23,6 +23,7 @@ def export(
     fmt: Annotated[str, typer.Option("--format", "-f",
                                      help="parquet, csv or ndjson.")] = "parquet",
     force: ForceOpt = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Export recordings as one table per event kind (many sessions concatenate).
 

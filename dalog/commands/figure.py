@@ -12,6 +12,7 @@ from typing import Annotated
 
 import typer
 
+from dalog.commands._common import LenientOpt
 from dalog.errors import DalogError, ParameterError
 
 
@@ -83,6 +84,7 @@ def figure(
         "of the simulation).", show_default=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing output.")]
     = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Draw one of the paper's figures (matplotlib; PNG, SVG and PDF) with its caption.
 

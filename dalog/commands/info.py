@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 from rich.console import Console
 
-from dalog.commands._common import FilesArg
+from dalog.commands._common import FilesArg, LenientOpt
 
 console = Console()
 
@@ -14,7 +14,7 @@ def register(app: typer.Typer) -> None:
     app.command()(info)
 
 
-def info(files: FilesArg) -> None:
+def info(files: FilesArg, lenient: LenientOpt = False) -> None:
     """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
 
     Example: [bold]dalog info recordings/stepwise-tightening.mcap[/bold]

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from dalog.commands._common import ForceOpt
+from dalog.commands._common import ForceOpt, LenientOpt
 
 console = Console()
 
@@ -21,6 +21,7 @@ def recover(
     src: Annotated[Path, typer.Argument(help="An unfinished (crashed) recording.")],
     out: Annotated[Path, typer.Option("-o", "--out", help="The finished copy to write.")],
     force: ForceOpt = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Write a finished, indexed copy of an unfinished recording; never touches the input.
 

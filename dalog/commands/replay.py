@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dalog.commands._common import LenientOpt
+
 console = Console()
 
 
@@ -27,6 +29,7 @@ def replay(
     = False,
     seed: Annotated[int | None, typer.Option(help="Another seed for the draws.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")] = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Re-reduce a recording with other parameters (teacher-forced) into a new file.
 

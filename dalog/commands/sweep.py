@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dalog.commands._common import LenientOpt
+
 console = Console()
 
 
@@ -37,6 +39,7 @@ def sweep(
         "here); needs dalog[cluster].", show_default=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Re-reduce recordings (teacher-forced) with every combination of a parameter grid.
 

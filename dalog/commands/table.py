@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from dalog.commands._common import LenientOpt
 from dalog.errors import FileFormatError, OutputExistsError, ParameterError
 
 if TYPE_CHECKING:
@@ -172,6 +173,7 @@ def table(
     = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")]
     = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Tables of many recordings (the paper's Tables I-II, Figs. 3 and 8-10), by participant.
 

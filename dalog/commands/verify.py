@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from dalog.commands._common import LenientOpt
+
 console = Console()
 
 
@@ -15,7 +17,8 @@ def register(app: typer.Typer) -> None:
     app.command()(verify)
 
 
-def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verify.")]) -> None:
+def verify(files: Annotated[list[Path], typer.Argument(help="Recordings to verify.")],
+           lenient: LenientOpt = False) -> None:
     """Re-reduce each file with its recorded learner, parameters and seed and compare.
 
     Example: [bold]dalog verify recordings/*.mcap[/bold]

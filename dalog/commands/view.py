@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 
+from dalog.commands._common import LenientOpt
 from dalog.errors import DalogError, ParameterError
 
 
@@ -68,6 +69,7 @@ def view(
         show_default=False)] = None,
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="No progress bar.")] = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Show recordings on a rerun timeline: Fig. 3, probabilities, memory, Q, the turn log.
 

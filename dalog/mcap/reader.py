@@ -16,6 +16,11 @@ the file's size) and checks it to its end: CRCs, the summary's message count, no
 appended after the footer. An unfinished file (no footer) gives every message of its
 complete records (groups), then one :class:`UnfinishedRecordingWarning` naming the
 trailing bytes dropped and any damaged bytes skipped.
+
+Every typed pass also checks what the events mean (:mod:`dalog.validate_stream`: session
+start first and once, the turn protocol, names in the world, parameters in range) before
+its consumer sees them; a reader opened ``lenient`` warns once
+(:class:`ProtocolViolationWarning`) instead and reads on.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from contextlib import contextmanager
 from typing import IO, Final, cast
 
 from dalog import events as ev
-from dalog.errors import FileFormatError
+from dalog.errors import FileFormatError, ProtocolError
 from dalog.mcap import records as r
 from dalog.mcap.scan import Damaged, Scanner, tail_is_footer
 from dalog.mcap.source import Source, name_of, open_path
@@ -40,9 +45,11 @@ from dalog.mcap.typed import (
     RawMessage,
     Reading,
 )
+from dalog.validate_stream import DERIVED_TOPICS, StreamCheck, lenient_default
 
 __all__ = ["MESSAGE_ENCODING", "PROFILE", "SCHEMA_ENCODING", "DalogWarning", "Message",
-           "RawMessage", "Recording", "UnfinishedRecordingWarning", "iter_events",
+           "ProtocolViolationWarning", "RawMessage", "Recording",
+           "UnfinishedRecordingWarning", "iter_events",
            "iter_messages", "open_recording", "read_events", "read_messages",
            "session_start"]
 
@@ -54,6 +61,11 @@ class DalogWarning(UserWarning):
 class UnfinishedRecordingWarning(DalogWarning):
     """A recording has no footer (a crash or a copy in progress): every complete message
     is read; the warning names the trailing bytes dropped and damaged bytes skipped."""
+
+
+class ProtocolViolationWarning(DalogWarning):
+    """A lenient reader met an event that breaks the recording protocol (the one line
+    names file, turn and rule); it reads on without checking the rest of the file."""
 
 
 class _Everything:
@@ -74,11 +86,13 @@ class Recording:
     ``skipped``: byte ranges of damaged records an unfinished file's reader skipped.
     Both are known once the file was read to its end (else the framing is read for them).
     A stream source is read from where it was when opened (seekable streams can be
-    read again).
+    read again). ``lenient``: a violation of the protocol is a warning, not an error
+    (default: :func:`dalog.validate_stream.lenient_default`).
     """
 
-    def __init__(self, source: Source) -> None:
+    def __init__(self, source: Source, *, lenient: bool | None = None) -> None:
         self.name = name_of(source)
+        self.lenient = lenient_default() if lenient is None else lenient
         self._path = source if isinstance(source, str | os.PathLike) else None
         self._stream: IO[bytes] | None = None if self._path is not None else cast(
             IO[bytes], source)
@@ -151,7 +165,7 @@ class Recording:
 
     def _scanned(self) -> tuple[int, list[tuple[int, int]]]:
         if self._done is None:
-            for _ in self._messages(False, _EVERYTHING, warn=False):
+            for _ in self._messages(False, _EVERYTHING, warn=False, checked=False):
                 pass
         assert self._done is not None
         return self._done
@@ -203,15 +217,15 @@ class Recording:
                 raise self._error(exc.what, exc.offset) from None
         return out
 
-    def _messages(self, full: bool, skip: Container[str], *, warn: bool
-                  ) -> Iterator[Message | ev.Event | RawMessage]:
+    def _messages(self, full: bool, skip: Container[str], *, warn: bool,
+                  checked: bool = True) -> Iterator[Message | ev.Event | RawMessage]:
         with self._open() as stream:
             self._rewind(stream)
             scanner = Scanner(stream, finished=self.finished if self._seekable else None)
             scanner.known_only = self.profile == PROFILE
             reading = Reading(self, scanner, full, skip)
             try:
-                yield from reading.run()
+                yield from (self._checked(reading.run()) if checked else reading.run())
             except Damaged as exc:
                 raise self._error(exc.what, exc.offset) from None
             except r.Corrupt as exc:  # pragma: no cover - each parse names its record
@@ -225,6 +239,40 @@ class Recording:
             self._warn()
 
 
+    def _checked(self, items: Iterator[Message | ev.Event | RawMessage]
+                 ) -> Iterator[Message | ev.Event | RawMessage]:
+        """``items`` with the meaning of each checked (:mod:`dalog.validate_stream`)."""
+        check = StreamCheck(self.name)
+        event, derived_topic = check.event, check.derived_topic
+        for item in items:
+            try:
+                if type(item) is RawMessage:
+                    if item.topic in DERIVED_TOPICS:
+                        derived_topic(item.topic)
+                    else:  # an input: decoded to be checked (inputs are few and small)
+                        event(self._decoded(item))
+                elif type(item) is Message:
+                    event(item.event)
+                else:
+                    event(cast(ev.Event, item))
+            except ProtocolError as exc:
+                if not self.lenient:
+                    raise
+                warnings.warn(ProtocolViolationWarning(
+                    f"{exc}; read anyway (--lenient), the rest of the file unchecked"),
+                    stacklevel=3)
+                yield item
+                yield from items
+                return
+            yield item
+
+    def _decoded(self, raw: RawMessage) -> ev.Event:
+        try:
+            return raw.decode().event
+        except FileFormatError as exc:
+            raise FileFormatError(f"{self.name}: {exc}") from None
+
+
 def _tell(stream: IO[bytes]) -> int | None:
     try:
         return stream.tell()
@@ -232,37 +280,38 @@ def _tell(stream: IO[bytes]) -> int | None:
         return None
 
 
-def open_recording(source: Source) -> Recording:
-    """Open a recording (a path or a binary stream): its header is read and checked."""
-    return Recording(source)
+def open_recording(source: Source, *, lenient: bool | None = None) -> Recording:
+    """Open a recording (a path or a binary stream): its header is read and checked.
+    ``lenient``: protocol violations warn instead of raising (:class:`Recording`)."""
+    return Recording(source, lenient=lenient)
 
 
-def iter_messages(source: Source, *, raw_topics: Container[str] = ()
-                  ) -> Iterator[Message | RawMessage]:
+def iter_messages(source: Source, *, raw_topics: Container[str] = (),
+                  lenient: bool | None = None) -> Iterator[Message | RawMessage]:
     """Every message of a recording in write order, streamed; those on ``raw_topics``
     undecoded (:class:`RawMessage`). Warns once, at the end, if it is unfinished."""
-    return open_recording(source).messages_skipping(raw_topics)
+    return open_recording(source, lenient=lenient).messages_skipping(raw_topics)
 
 
-def read_messages(source: Source) -> Iterator[Message]:
+def read_messages(source: Source, *, lenient: bool | None = None) -> Iterator[Message]:
     """Every message of a recording in write order, streamed (warns once, at the end, if
     it is unfinished)."""
-    return open_recording(source).messages()
+    return open_recording(source, lenient=lenient).messages()
 
 
-def iter_events(source: Source) -> Iterator[ev.Event]:
+def iter_events(source: Source, *, lenient: bool | None = None) -> Iterator[ev.Event]:
     """Every event of a recording in write order, streamed (warns once, at the end, if it
     is unfinished)."""
-    return open_recording(source).events()
+    return open_recording(source, lenient=lenient).events()
 
 
 #: The name read_events had before streaming (it streams too).
 read_events = iter_events
 
 
-def session_start(source: Source) -> ev.SessionStart:
+def session_start(source: Source, *, lenient: bool | None = None) -> ev.SessionStart:
     """The SessionStart that opens a recording (FileFormatError if the first event is not)."""
-    recording = open_recording(source)
+    recording = open_recording(source, lenient=lenient)
     first = next(recording.messages(warn=False), None)
     if first is None:
         raise FileFormatError(f"{recording.name}: no events, so no session start")

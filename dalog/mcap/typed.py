@@ -190,6 +190,8 @@ class Reading:
 
         last_seq = -1
         count = 0
+        # (a lenient reader leaves seq to the protocol check, which warns instead)
+        seq_checked = not rec.lenient
 
         def message(data: bytes, body: int, end: int, at: int, chunk: int | None
                     ) -> Message | ev.Event | RawMessage:
@@ -215,7 +217,7 @@ class Reading:
                 raise error(f"message fails schema {schema}: {exc}", at, topic,
                             chunk) from None
             seq = event.seq
-            if seq <= last_seq:
+            if seq <= last_seq and seq_checked:
                 raise error(f"seq {seq} after seq {last_seq}", at, topic, chunk)
             last_seq = seq
             return Message(event, topic, log_time) if full else event
