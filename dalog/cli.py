@@ -10,14 +10,14 @@ from __future__ import annotations
 import importlib
 import sys
 import warnings
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from rich.console import Console
 
 from dalog import __version__
 from dalog.commands import VERBS
-from dalog.errors import DalogError
+from dalog.errors import DalogError, one_line_warning
 
 app = typer.Typer(
     name="dalog",
@@ -49,11 +49,6 @@ for _verb in VERBS:
     importlib.import_module(f"dalog.commands.{_verb}").register(app)
 
 
-def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
-                      file: Any = None, line: str | None = None) -> None:
-    sys.stderr.write(f"dalog: warning: {message}\n")
-
-
 def _usage_line(exc: typer.TyperException) -> str:
     """A parser error as one line: the message and the command it belongs to."""
     message = " ".join(exc.format_message().split())
@@ -64,7 +59,7 @@ def _usage_line(exc: typer.TyperException) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning every user error into one line and an exit code."""
-    warnings.showwarning = _one_line_warning
+    warnings.showwarning = one_line_warning
     command = typer.main.get_command(app)
     try:
         code = command.main(args=argv, prog_name="dalog", standalone_mode=False)

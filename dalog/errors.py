@@ -8,6 +8,9 @@ and never shows a traceback for it; anything else escaping is a bug in dalog.
 
 from __future__ import annotations
 
+import sys
+from typing import Any
+
 
 class DalogError(Exception):
     """Root of every error dalog raises on bad input."""
@@ -60,3 +63,10 @@ class OutputError(DalogError):
 
 class LockedError(OutputExistsError):
     """A recording is being written by another process (it holds the file's lock)."""
+
+
+def one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
+                     file: Any = None, line: str | None = None) -> None:
+    """A :func:`warnings.showwarning` that prints ``dalog: warning: ...`` as one line (the
+    CLI and its worker processes install it)."""
+    sys.stderr.write(f"dalog: warning: {' '.join(str(message).split())}\n")

@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Protocol, TypeVar
 
-from dalog.errors import ParameterError
+from dalog.errors import ParameterError, one_line_warning
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -67,6 +68,11 @@ class Serial:
         pass
 
 
+def _worker_init() -> None:
+    """A worker's warnings are one line each, as the CLI's (``dalog: warning: ...``)."""
+    warnings.showwarning = one_line_warning
+
+
 class Processes:
     """A pool of worker processes; at most ``2 * workers`` tasks in flight.
 
@@ -84,7 +90,8 @@ class Processes:
         if self._pool is None:
             ctx = multiprocessing.get_context("forkserver")
             self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
-                                             max_tasks_per_child=self.max_tasks_per_child)
+                                             max_tasks_per_child=self.max_tasks_per_child,
+                                             initializer=_worker_init)
         return self._pool
 
     def map(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:

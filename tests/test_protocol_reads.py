@@ -1,0 +1,142 @@
+"""Meaning checked on every read: a recording that breaks the protocol (reward before
+decision, unknown particle, two session starts, alpha=5, turn going backwards, undo out
+of place, ...) is refused by every read command in one line naming file, turn and rule;
+``--lenient`` turns it into one warning and the command reads on where it can."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+import violations
+
+from dalog.errors import ProtocolError
+from dalog.mcap import ProtocolViolationWarning, open_recording, read_events
+from dalog.validate_stream import RULES
+
+#: the rule each violation breaks (its text is in the one line)
+BROKEN = {
+    "reward-before-decision": "derived", "unknown-particle": "names",
+    "two-session-starts": "one-recording", "alpha-5": "parameters",
+    "turn-backwards": "turn-order", "undo-out-of-place": "undo",
+    "derived-before-start": "start", "event-after-end": "end",
+    "utterance-without-decision": "derived",
+}
+#: commands that re-reduce: with --lenient they warn, then stop where the learner cannot
+REDUCING = {"verify", "replay", "sweep"}
+COMMANDS = ("info", "verify", "replay", "sweep", "table", "export", "view", "figure",
+            "diff", "recover")
+#: DALOG_PROTOCOL_MATRIX=full: every violation x every command (90 + 30 runs, ~3 min);
+#: else every command meets 3 violations (and each violation 3+ commands), lenient 1
+FULL = os.environ.get("DALOG_PROTOCOL_MATRIX") == "full"
+NAMES = sorted(violations.VIOLATIONS)
+
+
+def _cases(command: str, k: int) -> list[str]:
+    if FULL:
+        return NAMES
+    i = COMMANDS.index(command)
+    return [NAMES[(k * i + j) % len(NAMES)] for j in range(k)]
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    return violations.corpus(tmp_path_factory.mktemp("violations"))
+
+
+def test_the_corpus_breaks_every_rule_it_names() -> None:
+    assert set(BROKEN) == set(violations.VIOLATIONS)
+    assert set(BROKEN.values()) <= set(RULES)
+
+
+@pytest.mark.parametrize("name", sorted(violations.VIOLATIONS))
+def test_a_violation_is_one_error_naming_file_turn_and_rule(
+        corpus: dict[str, Path], name: str) -> None:
+    with pytest.raises(ProtocolError) as info:
+        list(read_events(corpus[name]))
+    message = str(info.value)
+    assert "\n" not in message and str(corpus[name]) in message
+    assert "turn " in message and RULES[BROKEN[name]] in message, message
+
+
+def test_the_valid_base_reads(corpus: dict[str, Path]) -> None:
+    assert len(list(read_events(corpus["valid"]))) > 40
+
+
+@pytest.mark.parametrize("name", sorted(violations.VIOLATIONS))
+def test_a_lenient_reader_warns_once_and_reads_every_event(
+        corpus: dict[str, Path], name: str) -> None:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        events = list(open_recording(corpus[name], lenient=True).events())
+        n = sum(1 for _ in open_recording(corpus[name], lenient=True).messages_skipping(()))
+    assert [type(w.message) for w in caught] == [ProtocolViolationWarning] * 2
+    assert len(events) == n > 0
+
+
+def _argv(command: str, path: Path, out: Path) -> list[str]:
+    return {
+        "info": ["info", str(path)], "verify": ["verify", str(path)],
+        "replay": ["replay", str(path), "-o", str(out / "r.mcap")],
+        "sweep": ["sweep", str(path), "-o", str(out / "s.csv"), "--grid", "alpha=0.1,0.2",
+                  "-q", "-j", "1"],
+        "table": ["table", "outcomes", str(path)],
+        "export": ["export", str(path), "-o", str(out / "e"), "--format", "csv"],
+        "view": ["view", str(path), "--save", str(out / "v.rrd"), "-q", "-j", "1"],
+        "figure": ["figure", "curves", str(path), "-o", str(out / "f.png")],
+        "diff": ["diff", str(path), str(path)],
+        "recover": ["recover", str(path), "-o", str(out / "rec.mcap")],
+    }[command]
+
+
+def _run(argv: list[str]) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "CI": "1"}
+    env.pop("DALOG_LENIENT", None)
+    return subprocess.run([sys.executable, "-m", "dalog", *argv], capture_output=True,
+                          text=True, timeout=300, env=env)
+
+
+def _runs(command: str, names: list[str], corpus: dict[str, Path], tmp: Path,
+          *extra: str) -> dict[str, subprocess.CompletedProcess[str]]:
+    def one(name: str) -> subprocess.CompletedProcess[str]:
+        out = tmp / name
+        out.mkdir()
+        return _run([*_argv(command, corpus[name], out), *extra])
+
+    with ThreadPoolExecutor(3) as pool:
+        return dict(zip(names, pool.map(one, names), strict=True))
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_read_command_refuses_every_violation_in_one_line(
+        corpus: dict[str, Path], tmp_path: Path, command: str) -> None:
+    for name, proc in _runs(command, _cases(command, 3), corpus, tmp_path).items():
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode != 0, (name, proc.stdout)
+        assert "Traceback" not in proc.stderr and len(lines) == 1, (name, proc.stderr)
+        assert lines[0].startswith("dalog: error: ") and str(corpus[name]) in lines[0]
+        assert RULES[BROKEN[name]] in lines[0], (name, lines[0])
+
+
+LENIENT_CASES = ["unknown-particle", "turn-backwards", "two-session-starts"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_lenient_warns_once_and_reads_on(
+        corpus: dict[str, Path], tmp_path: Path, command: str) -> None:
+    cases = LENIENT_CASES if FULL else [LENIENT_CASES[COMMANDS.index(command) % 3]]
+    for name, proc in _runs(command, cases, corpus, tmp_path, "--lenient").items():
+        lines = proc.stderr.strip().splitlines()
+        assert "Traceback" not in proc.stderr, (name, proc.stderr)
+        warned = [line for line in lines if line.startswith("dalog: warning: ")]
+        assert warned and RULES[BROKEN[name]] in warned[0], (name, proc.stderr)
+        assert all(line.startswith("dalog: ") for line in lines), (name, proc.stderr)
+        if command in REDUCING:  # a learner cannot fold it: one error line after the warning
+            assert proc.returncode != 0 and lines[-1].startswith("dalog: error: "), name
+        else:
+            assert proc.returncode == 0 and len(warned) == 1, (name, proc.stderr)
