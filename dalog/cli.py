@@ -18,6 +18,7 @@ from rich.console import Console
 from dalog import __version__
 from dalog.commands import VERBS
 from dalog.errors import DalogError, one_line_warning
+from dalog.terminal import terminal_text
 
 app = typer.Typer(
     name="dalog",
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         code = command.main(args=argv, prog_name="dalog", standalone_mode=False)
     except DalogError as exc:
-        sys.stderr.write(f"dalog: error: {exc}\n")
+        sys.stderr.write(f"dalog: error: {terminal_text(str(exc))}\n")
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)

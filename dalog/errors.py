@@ -69,4 +69,6 @@ def one_line_warning(message: Any, category: type[Warning], filename: str, linen
                      file: Any = None, line: str | None = None) -> None:
     """A :func:`warnings.showwarning` that prints ``dalog: warning: ...`` as one line (the
     CLI and its worker processes install it)."""
-    sys.stderr.write(f"dalog: warning: {' '.join(str(message).split())}\n")
+    from dalog.terminal import terminal_text
+
+    sys.stderr.write(f"dalog: warning: {terminal_text(' '.join(str(message).split()))}\n")

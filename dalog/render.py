@@ -1,4 +1,9 @@
-"""Rich renderings of library results for the terminal (no logic beyond layout)."""
+"""Rich renderings of library results for the terminal (no logic beyond layout).
+
+Every read command prints through a :class:`dalog.terminal.TerminalConsole`: text from
+recordings is never parsed as rich markup and its control characters are shown as escapes
+(:mod:`dalog.terminal`).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ from rich.text import Text
 
 from dalog.info import RecordingInfo
 from dalog.replay import DiffResult, ReplaySummary, VerifyResult
+from dalog.terminal import terminal_text
 
 
 def _fmt_p(p: float) -> str:
@@ -65,7 +71,8 @@ def info_renderable(info: RecordingInfo) -> Group:
     else:
         parts.append(Text("no state splits"))
     for turn, policy, old, new in info.policy_changes:
-        parts.append(Text(f"policy change at turn {turn}: {policy} {old} -> {new}"))
+        parts.append(Text(terminal_text(
+            f"policy change at turn {turn}: {policy} {old} -> {new}")))
     if info.final_probabilities:
         t = Table(title="final selection probabilities", title_justify="left")
         t.add_column("block")

@@ -6,11 +6,11 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from dalog.commands._common import FilesArg, ForceOpt, LenientOpt
+from dalog.terminal import TerminalConsole
 
-console = Console()
+console = TerminalConsole()
 
 
 def register(app: typer.Typer) -> None:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import typer
-from rich.console import Console
 
 from dalog.commands._common import FilesArg, LenientOpt
+from dalog.terminal import TerminalConsole
 
-console = Console()
+console = TerminalConsole()
 
 
 def register(app: typer.Typer) -> None:

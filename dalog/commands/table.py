@@ -185,15 +185,14 @@ def table(
     tightening: + then - for the same situation and the same robot response.
     stages: change points of the No-ratio per particle (Fig. 3).
     """
-    from rich.console import Console
-
     from dalog.analysis import to_markdown
+    from dalog.terminal import TerminalConsole, terminal_text
 
     _check_out(out, fmt, force, files)
     tabs = read_tables(files)
     df = compute(what, tabs, at_turn)
     if fmt is Format.table:
-        console = Console()
+        console = TerminalConsole()
         for renderable in _rich_tables(what, df, tabs, at_turn):
             console.print(renderable)
         return
@@ -203,6 +202,6 @@ def table(
         return
     text = to_markdown(df) if fmt is Format.markdown else df.write_csv()
     if out is None:
-        typer.echo(text, nl=False)
+        typer.echo(terminal_text(text), nl=False)
     else:
         out.write_text(text)
