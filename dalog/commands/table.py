@@ -1,33 +1,29 @@
 """``dalog table``: the paper's tables of many recordings (Table I, Table II, curves, ...).
 
-Reads recordings through :mod:`dalog.mcap`, builds the export tables
-(:func:`dalog.export.tables`) and computes one :mod:`dalog.analysis` table, shown as a
-rich table (default, one per learner for ``outcomes``) or written as markdown, csv or
-parquet. Rows are sorted by participant, then file.
+The tables are computed by :mod:`dalog.tables_of` (over a dataset or over recordings, a
+batch of sessions at a time) and shown as a rich table (default, one per learner for
+``outcomes``) or written as markdown, csv or parquet (written under a temporary name,
+then renamed).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import sys
+from collections.abc import Iterator, Sequence
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from dalog.commands._common import LenientOpt
-from dalog.errors import FileFormatError, OutputExistsError, ParameterError
+from dalog.commands._common import JobsOpt, LenientOpt, QuietOpt, complete_files
+from dalog.errors import OutputExistsError, ParameterError
+from dalog.tables_of import What
 
 if TYPE_CHECKING:
     import polars as pl
 
-
-class What(StrEnum):
-    utterances = "utterances"
-    outcomes = "outcomes"
-    curves = "curves"
-    tightening = "tightening"
-    stages = "stages"
+    from dalog.tables_of import Context
 
 
 class Format(StrEnum):
@@ -43,49 +39,12 @@ def register(app: typer.Typer) -> None:
 
 
 def read_tables(files: Sequence[Path]) -> dict[str, pl.DataFrame]:
-    """The export tables of ``files`` concatenated (``file`` = the file name, or the path
-    as given when two files share a name)."""
-    from dalog import export
-    from dalog.mcap import open_recording
+    """Every table of ``files`` in memory, concatenated (:func:`dalog.load`, collected;
+    ``file`` = the file name, or the path as given when two files share a name): for a
+    few recordings, e.g. a figure's."""
+    import dalog
 
-    seen: set[Path] = set()
-    for f in files:
-        if not f.exists():
-            raise FileFormatError(f"{f}: no such file")
-        if f.is_dir():
-            raise FileFormatError(f"{f}: is a directory, not a recording")
-        if f.resolve() in seen:
-            raise ParameterError(f"{f}: given twice")
-        seen.add(f.resolve())
-    by_name = len({f.name for f in files}) == len(files)
-    per = []
-    for f in files:
-        rec = open_recording(f)
-        per.append(export.tables(((m.event, m.log_time_ns) for m in rec.messages()),
-                                 file=f.name if by_name else str(f)))
-    return export.concat_tables(per)
-
-
-def compute(what: What, tabs: dict[str, pl.DataFrame], at_turn: int | None = None
-            ) -> pl.DataFrame:
-    """The table ``what`` of the recordings' tables, sorted by participant."""
-    from dalog import analysis as an
-
-    if at_turn is not None and what is not What.outcomes:
-        raise ParameterError(f"--at-turn applies to 'outcomes' only, not to '{what.value}'")
-    if at_turn is not None and at_turn < 0:
-        raise ParameterError(f"--at-turn = {at_turn} is out of range: allowed turns >= 0")
-    t = an.with_turns(tabs)
-    if what is What.utterances:
-        groups = an.durations(t).select("file", "group")
-        return an.utterance_table(t).join(groups, on="file", how="left")
-    if what is What.outcomes:
-        return an.outcome_table(t, at_turn=at_turn)
-    if what is What.curves:
-        return an.curves(t).sort("participant", "file", "block", "state", "action", "turn")
-    if what is What.tightening:
-        return an.tightening(t)
-    return an.stages(t)
+    return {name: lf.collect() for name, lf in dalog.load(list(files)).items()}
 
 
 def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path]) -> None:
@@ -120,7 +79,7 @@ def _terminal_columns(df: pl.DataFrame) -> pl.DataFrame:
     return df.drop(drop)
 
 
-def _rich_tables(what: What, df: pl.DataFrame, tabs: dict[str, pl.DataFrame] | None = None,
+def _rich_tables(what: What, df: pl.DataFrame, ctx: Context | None = None,
                  at_turn: int | None = None) -> list[object]:
     from rich.table import Table
 
@@ -131,16 +90,13 @@ def _rich_tables(what: What, df: pl.DataFrame, tabs: dict[str, pl.DataFrame] | N
             return f"{v:.3f}"
         return str(v)
 
-    if what is What.outcomes and tabs is not None and df.height:
-        from dalog import analysis as an
-
+    if what is What.outcomes and ctx is not None and df.height:
         # One table per learner; the stepwise learner's many states go one per row.
         parts = []
         for lrn in df["learner"].unique(maintain_order=True).to_list():
-            sub = an.of_learner(tabs, lrn)
-            wide = an.outcome_table(sub, at_turn=at_turn)
+            wide = ctx.outcomes(at_turn, lrn)
             if wide.width > 12:
-                wide = an.outcome_table(sub, at_turn=at_turn, by_state=True)
+                wide = ctx.outcomes(at_turn, lrn, by_state=True)
             parts.append((f"outcomes: {lrn}", wide))
     else:
         parts = [(what.value, df)]
@@ -158,12 +114,55 @@ def _rich_tables(what: What, df: pl.DataFrame, tabs: dict[str, pl.DataFrame] | N
     return out
 
 
+def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None,
+           overwrite: bool) -> None:
+    """Write a table part by part (csv, parquet), or whole (markdown), to stdout or to
+    ``out`` (:mod:`dalog.fsio`: it appears only when complete)."""
+    import polars as pl
+
+    from dalog import fsio
+    from dalog.analysis import to_markdown
+    from dalog.terminal import terminal_text
+
+    if fmt is Format.markdown:
+        text = to_markdown(pl.concat(list(parts), how="diagonal_relaxed"))
+        parts = iter(())
+        if out is None:
+            sys.stdout.write(terminal_text(text))
+            return
+    if out is None:
+        for i, part in enumerate(parts):
+            sys.stdout.write(terminal_text(part.write_csv(include_header=i == 0)))
+        return
+    if fmt is Format.parquet:
+        import pyarrow.parquet as pq
+
+        with fsio.atomic_path(out, overwrite=overwrite) as tmp:
+            writer = None
+            for part in parts:
+                arrow = part.to_arrow()
+                writer = writer or pq.ParquetWriter(tmp, arrow.schema)
+                writer.write_table(arrow)
+            if writer is not None:
+                writer.close()
+        return
+    with fsio.atomic_output(out, overwrite=overwrite) as stream:
+        if fmt is Format.markdown:
+            stream.write(text.encode())
+        for i, part in enumerate(parts):
+            part.write_csv(stream, include_header=i == 0)
+
+
 def table(
     what: Annotated[What, typer.Argument(
         help="utterances (Table I), outcomes (Table II), curves (Figs. 8-10), tightening "
              "or stages (of the No-ratio).", show_default=False)],
-    files: Annotated[list[Path], typer.Argument(help="Recordings (.mcap).",
-                                                show_default=False)],
+    files: Annotated[list[str] | None, typer.Argument(
+        help="Recordings (.mcap); or give --from DATASET.", metavar="FILE", show_default=False,
+        autocompletion=complete_files)] = None,
+    source: Annotated[Path | None, typer.Option(
+        "--from", help="A dataset (dalog export --dataset) instead of recordings.",
+        show_default=False)] = None,
     fmt: Annotated[Format, typer.Option("--format", "-f", help="How to show the table.")]
     = Format.table,
     out: Annotated[Path | None, typer.Option(
@@ -173,35 +172,39 @@ def table(
     = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")]
     = False,
+    jobs: JobsOpt = None,
+    quiet: QuietOpt = False,
     lenient: LenientOpt = False,
 ) -> None:
     """Tables of many recordings (the paper's Tables I-II, Figs. 3 and 8-10), by participant.
 
     Example: [bold]dalog table outcomes recordings/*.mcap --at-turn 68 --format markdown[/bold]
 
+    Over a dataset: [bold]dalog table utterances --from sessions.dataset[/bold]
+
     utterances: turns, Yes/No-utterances per particle (Table I), duration group.
     outcomes: key action probabilities at the end or after --at-turn (Table II).
-    curves: every action's probability by turn (Figs. 8-10).
+    curves: every action's probability by turn (Figs. 8-10), sessions in the order given.
     tightening: + then - for the same situation and the same robot response.
     stages: change points of the No-ratio per particle (Fig. 3).
     """
-    from dalog.analysis import to_markdown
-    from dalog.terminal import TerminalConsole, terminal_text
+    import polars as pl
 
-    _check_out(out, fmt, force, files)
-    tabs = read_tables(files)
-    df = compute(what, tabs, at_turn)
-    if fmt is Format.table:
-        console = TerminalConsole()
-        for renderable in _rich_tables(what, df, tabs, at_turn):
-            console.print(renderable)
-        return
-    if fmt is Format.parquet:
-        assert out is not None
-        df.write_parquet(out)
-        return
-    text = to_markdown(df) if fmt is Format.markdown else df.write_csv()
-    if out is None:
-        typer.echo(terminal_text(text), nl=False)
-    else:
-        out.write_text(text)
+    from dalog.tables_of import Context, check_at_turn, compute, dataset_of
+
+    inputs = [Path(f) for f in files or []]
+    check_at_turn(what, at_turn)
+    _check_out(out, fmt, force, inputs)
+    with dataset_of(what, inputs, source, jobs=jobs, quiet=quiet) as data:
+        ctx = Context(data, what)
+        result = compute(what, ctx, at_turn)
+        parts = iter([result]) if isinstance(result, pl.DataFrame) else result
+        if fmt is Format.table:
+            from dalog.terminal import TerminalConsole
+
+            df = pl.concat(list(parts), how="diagonal_relaxed")
+            console = TerminalConsole()
+            for renderable in _rich_tables(what, df, ctx, at_turn):
+                console.print(renderable)
+            return
+        _write(parts, fmt, out, force)
