@@ -15,6 +15,7 @@ read only the columns they use; recordings are read into memory first (on every 
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
+from contextlib import nullcontext
 from pathlib import Path
 
 import polars as pl
@@ -23,6 +24,7 @@ from dalog import dataset as ds
 from dalog.errors import FileFormatError
 from dalog.export import TABLE_NAMES
 from dalog.tasks import executor_for
+from dalog.validate_stream import lenient_reads
 
 Source = str | Path
 
@@ -75,11 +77,13 @@ def recordings_in(sources: Source | Sequence[Source]) -> list[Path]:
     return out
 
 
-def load(sources: Source | Sequence[Source], *, jobs: int | None = None) -> Data:
+def load(sources: Source | Sequence[Source], *, jobs: int | None = None,
+         lenient: bool = False) -> Data:
     """The tables of a dataset folder, or of recordings (files and folders of them).
 
     ``jobs``: worker processes reading recordings (default: every core; ignored for a
-    dataset, which polars scans itself).
+    dataset, which polars scans itself). A recording that breaks the protocol is a
+    ProtocolError (:mod:`dalog.validate_stream`); ``lenient``: one warning, read anyway.
     """
     if isinstance(sources, str | Path) and ds.is_dataset(Path(sources)):
         dataset = ds.open_dataset(sources)
@@ -88,8 +92,9 @@ def load(sources: Source | Sequence[Source], *, jobs: int | None = None) -> Data
     from dalog.progress import describe_files
 
     paths = recordings_in(sources)
-    with executor_for(-(-len(paths) // ds.CHUNK_FILES), jobs,
-                      preload=["dalog.dataset"]) as executor:
+    chunks = -(-len(paths) // ds.CHUNK_FILES)
+    with lenient_reads() if lenient else nullcontext(), executor_for(
+            chunks, jobs, preload=["dalog.dataset"]) as executor:
         frames = ds.read_frames(paths, executor=executor)
     tables = {name: frames[name].lazy() for name in ds.STORED}
     tables["q_values"] = q_values(tables["q_snapshot"])

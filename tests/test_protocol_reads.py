@@ -140,3 +140,32 @@ def test_lenient_warns_once_and_reads_on(
             assert proc.returncode != 0 and lines[-1].startswith("dalog: error: "), name
         else:
             assert proc.returncode == 0 and len(warned) == 1, (name, proc.stderr)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_dalog_load_refuses_a_violation_and_lenient_reads_it(
+        corpus: dict[str, Path], jobs: int) -> None:
+    """dalog.load (the Python API) is a read command too; run in a fresh interpreter so
+    that its worker processes start with the caller's choice."""
+    code = f"""
+import warnings, dalog
+from dalog.errors import ProtocolError
+bad, good = {str(corpus["unknown-particle"])!r}, {str(corpus["valid"])!r}
+try:
+    dalog.load([bad, good], jobs={jobs})
+except ProtocolError as exc:
+    print("refused:", exc)
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    data = dalog.load([bad, good], jobs={jobs}, lenient=True)
+print("warnings:", len(caught), caught[0].message if caught else "")
+print("sessions:", data.sessions.collect().height)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env={k: v for k, v in os.environ.items()
+                                            if k != "DALOG_LENIENT"})
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("refused: ") and RULES["names"] in lines[0], proc.stdout
+    assert lines[1].startswith("warnings: 1 ") and "unknown particle" in lines[1], proc.stdout
+    assert lines[2] == "sessions: 2", proc.stdout
