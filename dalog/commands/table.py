@@ -57,6 +57,9 @@ def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path
         return
     if out.exists() and any(out.resolve() == f.resolve() for f in inputs):
         raise OutputExistsError(f"{out}: is one of the input recordings")
+    from dalog import fsio
+
+    fsio.check_output(out, overwrite=True, inputs=inputs)  # the same inode as an input
     if out.is_dir():
         raise OutputExistsError(f"{out}: is a directory")
     if out.exists() and not force:
