@@ -1,10 +1,16 @@
 """Files dalog must refuse: one-line FileFormatError naming the file (and topic, offset),
-never another exception, and recover() writes nothing for them."""
+never another exception, and recover() writes nothing for them.
+
+Every file here is a valid recording (it starts with a session start and follows the turn
+protocol) up to the framing error it is made for, so the error is the framing's, not the
+meaning check's (:mod:`dalog.validate_stream`); a framing error in the first event that
+breaks the protocol wins over the protocol check."""
 
 from __future__ import annotations
 
 import io
 import os
+import re
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -16,19 +22,25 @@ from mcap.writer import CompressionType, Writer
 
 from dalog import codec
 from dalog import events as ev
-from dalog.errors import DalogError, FileFormatError, OutputExistsError
+from dalog.errors import DalogError, FileFormatError, OutputExistsError, ProtocolError
+from dalog.learners import make_start
 from dalog.mcap import (
     MAGIC,
+    ProtocolViolationWarning,
     open_recording,
     read_events,
     recover,
     session_start,
     write_recording,
 )
+from dalog.validate_stream import RULES
 
 PERCEPTION = b'{"kind":"perception","object":"apple","source":"camera","seq":%d,"turn":1}'
 BAD_PROBABILITY = (b'{"kind":"perception","object":"apple","source":"camera",'
-                   b'"confidence":2.0,"seq":1,"turn":1}')
+                   b'"confidence":2.0,"seq":2,"turn":1}')
+#: a valid session start (seq 0, the default world): what a recording starts with
+START_EVENT = make_start("stepwise", None, seed=1, world=None, participant="p")
+START = (ev.TOPICS[ev.SessionStart], "dalog.SessionStart", codec.encode(START_EVENT))
 
 
 def _raw(path: Path, messages: list[tuple[str, str, bytes]], *, chunked: bool = False,
@@ -105,7 +117,8 @@ def test_unknown_schema(tmp_path: Path, chunked: bool) -> None:
 @pytest.mark.parametrize("chunked", [False, True])
 def test_message_failing_validation(tmp_path: Path, chunked: bool) -> None:
     """A probability of 2.0, written with raw mcap: the file, topic, offset and the field."""
-    path = _raw(tmp_path / "x.mcap", [("/perception", "dalog.Perception", PERCEPTION % 0),
+    path = _raw(tmp_path / "x.mcap", [START,
+                                      ("/perception", "dalog.Perception", PERCEPTION % 1),
                                       ("/perception", "dalog.Perception", BAD_PROBABILITY)],
                 chunked=chunked)
     error = _refused(path, "topic /perception", "byte ", "$.confidence")
@@ -113,10 +126,12 @@ def test_message_failing_validation(tmp_path: Path, chunked: bool) -> None:
 
 
 def test_the_messages_before_a_bad_one_are_read_first(tmp_path: Path) -> None:
-    path = _raw(tmp_path / "x.mcap", [("/perception", "dalog.Perception", PERCEPTION % 0),
+    path = _raw(tmp_path / "x.mcap", [START,
+                                      ("/perception", "dalog.Perception", PERCEPTION % 1),
                                       ("/perception", "dalog.Perception", b"{not json")])
     events = read_events(path)
-    assert next(events) == ev.Perception(seq=0, turn=1, object="apple", source="camera")
+    assert next(events) == START_EVENT
+    assert next(events) == ev.Perception(seq=1, turn=1, object="apple", source="camera")
     with pytest.raises(FileFormatError, match="topic /perception"):
         next(events)
 
@@ -127,7 +142,7 @@ def test_the_messages_before_a_bad_one_are_read_first(tmp_path: Path) -> None:
      "message encoding 'cbor'"),
     ([("/perception", "dalog.Perception", PERCEPTION % 1)], {"schema_encoding": "protobuf"},
      "encoding 'protobuf'"),
-    ([("/perception", "dalog.Perception", PERCEPTION % 2),
+    ([START, ("/perception", "dalog.Perception", PERCEPTION % 2),
       ("/perception", "dalog.Perception", PERCEPTION % 2)], {}, "seq 2 after seq 2"),
     ([("/perception", "dalog.Perception", b'{"kind":"utterance","seq":1,"turn":1}')], {},
      "topic /perception"),
@@ -140,8 +155,12 @@ def test_files_that_break_dalogs_conventions(
 
 def test_session_start_must_be_the_first_event(tmp_path: Path) -> None:
     path = _raw(tmp_path / "x.mcap", [("/perception", "dalog.Perception", PERCEPTION % 1)])
-    with pytest.raises(FileFormatError, match="first event is perception"):
+    # the meaning check refuses it first (rule 'start'); read leniently, it has no start
+    with pytest.raises(ProtocolError, match=re.escape(RULES["start"])):
         session_start(path)
+    with pytest.warns(ProtocolViolationWarning, match=re.escape(RULES["start"])), \
+            pytest.raises(FileFormatError, match="first event is perception"):
+        session_start(path, lenient=True)
     empty = _raw(tmp_path / "empty.mcap", [])
     with pytest.raises(FileFormatError, match="no events"):
         session_start(empty)
@@ -151,14 +170,23 @@ def test_session_start_must_be_the_first_event(tmp_path: Path) -> None:
 
 
 def _valid_file(mode: str) -> bytes:
+    """Six messages of a valid recording: its start, one turn and a Q snapshot."""
     world = ev.World(name="w", objects=("apple",), words=("apple",), particles=("ka",),
                      true_pairs=())
-    stream: list[tuple[ev.Event, int]] = [(ev.SessionStart(rng="dalog.rng.v2",
-        seq=0, turn=0, learner="switching", params={"x": 1.5}, seed=2, world=world,
-        participant="p", dalog_version="0"), 0)]
-    for i in range(1, 6):
-        stream.append((ev.QSnapshot(seq=i, turn=i, block="speech", states={
-            "ka": {"yes": ev.ActionValue(q=i, p=0.25), "no": ev.ActionValue(q=-i, p=0.75)}}), i))
+    stream: list[tuple[ev.Event, int]] = [
+        (make_start("switching", {"alpha": 0.5}, seed=2, world=world, participant="p"), 0),
+        (ev.Perception(seq=1, turn=1, object="apple", source="camera"), 1),
+        (ev.Utterance(seq=2, turn=1, text="ringo da ka", word="apple", particle="ka",
+                      label="no"), 2),
+        (ev.Decision(seq=3, turn=1, object="apple", word="apple", particle="ka", blocks={
+            "speech": ev.BlockChoice(state="ka", action="no",
+                                     probabilities={"yes": 0.25, "no": 0.75}, draw=0.5)},
+            motion="shake", speech="no"), 3),
+        (ev.Reward(seq=4, turn=1, value=1, judged_turn=1), 4),
+        (ev.QSnapshot(seq=5, turn=1, block="speech", states={
+            "ka": {"yes": ev.ActionValue(q=1, p=0.25), "no": ev.ActionValue(q=-1, p=0.75)}}),
+         5),
+    ]
     buf = io.BytesIO()
     write_recording(buf, stream, mode=mode)  # type: ignore[arg-type]
     return buf.getvalue()
@@ -261,5 +289,6 @@ def test_recover_leaves_nothing_when_writing_fails(
 
 def test_schema_bytes_are_not_required_to_match(tmp_path: Path) -> None:
     """Validation is by decoding into the type the schema name names (raw files carry '{}')."""
-    path = _raw(tmp_path / "x.mcap", [("/perception", "dalog.Perception", PERCEPTION % 1)])
-    assert _read_all(path) == [codec.decode(ev.Perception, PERCEPTION % 1)]
+    path = _raw(tmp_path / "x.mcap", [START, ("/perception", "dalog.Perception",
+                                              PERCEPTION % 1)])
+    assert _read_all(path) == [START_EVENT, codec.decode(ev.Perception, PERCEPTION % 1)]

@@ -310,7 +310,9 @@ read_events = iter_events
 
 
 def session_start(source: Source, *, lenient: bool | None = None) -> ev.SessionStart:
-    """The SessionStart that opens a recording (FileFormatError if the first event is not)."""
+    """The SessionStart that opens a recording: ProtocolError if the first event is not
+    one or it is not valid (rule 'start'), FileFormatError if the first event is not one
+    when ``lenient`` (a warning first) or if there are no events."""
     recording = open_recording(source, lenient=lenient)
     first = next(recording.messages(warn=False), None)
     if first is None:
