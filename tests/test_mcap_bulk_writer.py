@@ -1,7 +1,10 @@
 """dalog's own bulk writer (dalog.mcap.chunks.ChunkWriter) against mcap's Writer: the same bytes for
 the same calls, and files that mcap's readers, rerun and dalog read the same; its worker
 thread (compression while the next chunk is built) changes nothing of that, nor of Ctrl-C.
-Also: the writer's fast path refuses what the general path refuses."""
+Also: the writer's fast path refuses what the general path refuses.
+
+The streams are of every kind in a cycle, the session start anywhere (framing, not
+meaning): dalog reads them lenient, its protocol warning filtered."""
 
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ import multiprocessing
 import shutil
 import subprocess
 import sys
+import warnings
 import zlib
 from collections import Counter
 from pathlib import Path
@@ -31,6 +35,8 @@ from dalog.mcap import (
     PROFILE,
     SESSION_METADATA,
     EventValidationError,
+    Message,
+    ProtocolViolationWarning,
     RecordingWriter,
     SeqOrderError,
     WriterClosedError,
@@ -38,6 +44,7 @@ from dalog.mcap import (
     write_recording,
 )
 from dalog.mcap import writer as writer_module
+from dalog.mcap.source import Source
 from dalog.mcap.writer import session_metadata
 
 from interrupting import InterruptingStream, default_sigint  # noqa: F401
@@ -92,6 +99,13 @@ def _session(n: int, start_at: int = 0) -> list[tuple[ev.Event, int]]:
                 for s in ("ka", "ka_yes", "ka_no")})
         out.append((event, t))
     return out
+
+
+def _read(source: Source) -> list[Message]:
+    """dalog's messages of a framing test's stream (not a protocol-valid one: lenient)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ProtocolViolationWarning)
+        return list(read_messages(source, lenient=True))
 
 
 def _dalog_bytes(stream: list[tuple[ev.Event, int]], target: io.BytesIO | None = None) -> bytes:
@@ -236,7 +250,7 @@ def test_mcaps_readers_and_dalogs_see_the_messages_in_write_order(tmp_path: Path
         streamed = [(r.data, r.log_time) for r in StreamReader(f, validate_crcs=True).records
                     if isinstance(r, McapMessage)]
     assert streamed == expected
-    assert [(m.event, m.log_time_ns) for m in read_messages(path)] == stream
+    assert [(m.event, m.log_time_ns) for m in _read(path)] == stream
     if RERUN is None:
         pytest.skip("rerun binary not installed: rerun mcap check not run")
     check = subprocess.run([RERUN, "mcap", "check", str(path)], capture_output=True,
@@ -292,7 +306,7 @@ def test_ctrl_c_with_chunks_in_flight_finishes_a_whole_file(
             written.append((event, t))
     summary = make_reader(io.BytesIO(target.getvalue()), validate_crcs=True).get_summary()
     assert summary is not None and summary.statistics is not None
-    got = [(m.event, m.log_time_ns) for m in read_messages(io.BytesIO(target.getvalue()))]
+    got = [(m.event, m.log_time_ns) for m in _read(io.BytesIO(target.getvalue()))]
     assert summary.statistics.message_count == len(got)
     assert got[: len(written)] == written and len(got) in (len(written), len(written) + 1)
 
@@ -359,4 +373,4 @@ def test_refusals_after_many_valid_events_of_the_same_type(mode: str) -> None:
     with pytest.raises(WriterClosedError):
         w.write(ev.Reward(seq=seq + 1, turn=1, value=1, judged_turn=1), 1)
     buf.seek(0)
-    assert [(m.event, m.log_time_ns) for m in read_messages(buf)] == [*stream, (last, 5)]
+    assert [(m.event, m.log_time_ns) for m in _read(buf)] == [*stream, (last, 5)]
