@@ -22,21 +22,29 @@ _WORLD = ev.World(name="crash", objects=("apple", "banana"), words=("apple", "ta
 
 
 def crash_event(i: int) -> tuple[ev.Event, int]:
-    """The i-th (event, log time) of the deterministic stream."""
+    """The i-th (event, log time) of the deterministic stream: a valid session (turns of
+    perception, utterance, decision, reward, Q snapshot), cut anywhere by the tests."""
     t = T0 + i * 1_000_000
     if i == 0:
         return ev.SessionStart(rng="dalog.rng.v2",
             seq=0, turn=0, learner="stepwise", params={"alpha": 0.5},
                                seed=3, world=_WORLD, participant="crash",
                                dalog_version="test"), t
-    turn = (i - 1) // 3 + 1
+    turn = (i - 1) // 5 + 1
     obj = ("apple", "banana")[turn % 2]
-    kind = (i - 1) % 3
+    kind = (i - 1) % 5
     if kind == 0:
         return ev.Perception(seq=i, turn=turn, object=obj, source="simulated"), t
     if kind == 1:
         return ev.Utterance(seq=i, turn=turn, text=f"message {i} " + "x" * (i % 97),
-                            word="tasty", particle="ka", label="yes"), t
+                            word="tasty", particle="ka", label="no"), t
+    if kind == 2:
+        block = ev.BlockChoice(state="ka", action="shake",
+                               probabilities={"nod": 0.5, "shake": 0.5}, draw=0.75)
+        return ev.Decision(seq=i, turn=turn, object=obj, word="tasty", particle="ka",
+                           blocks={"motion": block}, motion="shake", speech="no"), t
+    if kind == 3:
+        return ev.Reward(seq=i, turn=turn, value=1, judged_turn=turn), t
     return ev.QSnapshot(seq=i, turn=turn, block="motion", states={
         f"ka_{b}": {"nod": ev.ActionValue(q=i / 7, p=0.5), "shake": ev.ActionValue(q=-i, p=0.5)}
         for b in ("yes", "no")}), t
