@@ -24,6 +24,11 @@ environment variable ``DALOG_LENIENT=1``) turn the first violation into one warn
 read on without checking the rest (the re-reducing commands, ``verify``, ``replay`` and
 ``sweep``, stay strict: a learner cannot fold a stream that breaks its protocol).
 
+An unfinished file whose reader skipped damaged bytes (it resynchronised on the next
+whole record and says so in its warning) lost what they held: the check is told of the
+gap (:meth:`StreamCheck.gap`) and picks the turn protocol up again at the next perception
+(or session start or end); seq still strictly increases across it.
+
 Derived events are checked for where they stand, not for their values (``dalog verify``
 re-derives those): a Decision comes right after the utterance or correction it answers,
 names its (corrected) object, word and particle and has its turn; snapshots, splits and
@@ -117,6 +122,8 @@ class StreamCheck:
         self.allowed: frozenset[type[ev.Event]] = _NOTHING
         #: the last input decides (a Decision must come before the next input)
         self.undecided = False
+        #: damaged bytes were skipped: the turn protocol resumes at the next perception
+        self.resync = False
 
     # ---- errors
 
@@ -146,6 +153,8 @@ class StreamCheck:
             raise self.error(e, "seq", f"seq {seq} after seq {self.last_seq}")
         self.last_seq = seq
         cls = type(e)
+        if self.resync and not self._resynced(e):
+            return
         if cls in _AFTER_REWARD or cls is ev.Decision:
             self._derived(e, cls)
             return
@@ -169,9 +178,29 @@ class StreamCheck:
         else:
             self.allowed = _NOTHING
 
+    def gap(self) -> None:
+        """The reader skipped damaged bytes before the next event (and warns of them):
+        what they held is unknown, so the turn protocol is picked up again at the next
+        perception, session start or session end. Before the session start there is
+        nothing to pick up: the stream still has to start with one."""
+        if self.world is not None:
+            self.resync = True
+
+    def _resynced(self, e: ev.Event) -> bool:
+        """After a gap: whether ``e`` is checked (a perception of a later turn opens a
+        turn afresh, a session start or end is checked as always); else it passes."""
+        if isinstance(e, ev.Perception) and e.turn > self.cursor.turn:
+            self.cursor = protocol.TurnCursor(turn=e.turn - 1, ended=self.cursor.ended)
+        elif not isinstance(e, ev.SessionStart | ev.SessionEnd):
+            return False
+        self.resync, self.undecided, self.allowed = False, False, _NOTHING
+        return True
+
     def derived_topic(self, topic: str) -> None:
         """Check a derived event of ``topic`` that its reader did not decode (its place
         only). Inputs must be decoded and given to :meth:`event`."""
+        if self.resync:
+            return
         cls = DERIVED_TOPICS[topic]
         if cls not in self.allowed:
             assert self.input is not None or self.world is None

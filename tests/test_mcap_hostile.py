@@ -18,10 +18,11 @@ import zstandard
 
 from dalog import codec
 from dalog import events as ev
-from dalog.errors import FileFormatError
+from dalog.errors import FileFormatError, ProtocolError
 from dalog.mcap import (
     MAGIC,
     EventValidationError,
+    ProtocolViolationWarning,
     RecordingWriter,
     UnfinishedRecordingWarning,
     iter_records,
@@ -310,7 +311,9 @@ def test_a_flipped_byte_in_an_unfinished_live_file_is_never_a_changed_value() ->
 def test_a_damaged_record_length_is_skipped_and_reading_resynchronises(tmp_path: Path) -> None:
     """An unfinished live file whose third chunk has a damaged length: the reader skips to
     the next whole chunk, reads every other group and names the bytes it skipped; recover
-    reports the same lost range instead of silently truncating."""
+    reports the same lost range instead of silently truncating. The reader tells the
+    protocol check of the gap (it resumes at the next perception); the recovered copy has
+    no gap to tell of, so its hole breaks the protocol: refused, read leniently."""
     data, starts = _live_bytes(8, close=False)
     damaged = bytearray(data)
     damaged[starts[2] + 1:starts[2] + 9] = struct.pack("<Q", 2**40)
@@ -327,7 +330,11 @@ def test_a_damaged_record_length_is_skipped_and_reading_resynchronises(tmp_path:
     report = recover(path, tmp_path / "fixed.mcap")
     assert report.lost == ((starts[2], starts[3]),)
     assert f"lost damaged bytes {starts[2]}-{starts[3]}" in report.line()
-    assert list(read_events(tmp_path / "fixed.mcap")) == expected
+    with pytest.raises(ProtocolError, match="no decision in this turn to reward"):
+        list(read_events(tmp_path / "fixed.mcap"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ProtocolViolationWarning)
+        assert list(read_events(tmp_path / "fixed.mcap", lenient=True)) == expected
     cli = subprocess.run([sys.executable, "-m", "dalog", "recover", str(path), "-o",
                           str(tmp_path / "cli.mcap")], capture_output=True, text=True,
                          timeout=60)

@@ -6,6 +6,7 @@ of place, ...) is refused by every read command in one line naming file, turn an
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import warnings
@@ -169,3 +170,32 @@ print("sessions:", data.sessions.collect().height)
     assert lines[0].startswith("refused: ") and RULES["names"] in lines[0], proc.stdout
     assert lines[1].startswith("warnings: 1 ") and "unknown particle" in lines[1], proc.stdout
     assert lines[2] == "sessions: 2", proc.stdout
+
+
+def test_after_a_gap_the_check_resumes_at_the_next_perception() -> None:
+    """Damaged bytes a reader skipped (StreamCheck.gap): the turn they cut is not judged,
+    the next perception opens a turn afresh and the rules hold again after it."""
+    import msgspec
+
+    from dalog import events as ev
+    from dalog.validate_stream import StreamCheck
+
+    events = [msgspec.structs.replace(e, seq=k) for k, e in enumerate(violations.base())]
+    i = next(k for k, e in enumerate(events) if isinstance(e, ev.Utterance) and e.turn == 3)
+    holed = events[:i] + events[i + 2:]  # turn 3's utterance and decision lost
+
+    def run(stream: list[ev.Event], gap_at: int | None) -> None:
+        check = StreamCheck("x.mcap")
+        for k, e in enumerate(stream):
+            if k == gap_at:
+                check.gap()
+            check.event(e)
+
+    with pytest.raises(ProtocolError, match=re.escape(RULES["reward"])):
+        run(holed, None)
+    run(holed, i)
+    u5 = next(k for k, e in enumerate(holed) if isinstance(e, ev.Utterance) and e.turn == 5)
+    with pytest.raises(ProtocolError, match=re.escape(RULES["reward"])):
+        run(holed[:u5] + holed[u5 + 2:], i)  # turn 5 lost them too, with no gap told
+    with pytest.raises(ProtocolError, match=re.escape(RULES["start"])):
+        run(events[1:], 0)  # a gap before the session start: still no start

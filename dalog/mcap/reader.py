@@ -225,7 +225,8 @@ class Recording:
             scanner.known_only = self.profile == PROFILE
             reading = Reading(self, scanner, full, skip)
             try:
-                yield from (self._checked(reading.run()) if checked else reading.run())
+                yield from (self._checked(reading.run(), scanner) if checked
+                            else reading.run())
             except Damaged as exc:
                 raise self._error(exc.what, exc.offset) from None
             except r.Corrupt as exc:  # pragma: no cover - each parse names its record
@@ -239,12 +240,18 @@ class Recording:
             self._warn()
 
 
-    def _checked(self, items: Iterator[Message | ev.Event | RawMessage]
+    def _checked(self, items: Iterator[Message | ev.Event | RawMessage], scanner: Scanner
                  ) -> Iterator[Message | ev.Event | RawMessage]:
-        """``items`` with the meaning of each checked (:mod:`dalog.validate_stream`)."""
+        """``items`` with the meaning of each checked (:mod:`dalog.validate_stream`); the
+        check is told where the scanner skipped damaged bytes (the warning names them)."""
         check = StreamCheck(self.name)
         event, derived_topic = check.event, check.derived_topic
+        skipped = scanner.skipped
+        gaps = 0
         for item in items:
+            if len(skipped) != gaps:
+                gaps = len(skipped)
+                check.gap()
             try:
                 if type(item) is RawMessage:
                     if item.topic in DERIVED_TOPICS:
