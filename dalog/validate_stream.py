@@ -188,9 +188,11 @@ class StreamCheck:
 
     def _resynced(self, e: ev.Event) -> bool:
         """After a gap: whether ``e`` is checked (a perception of a later turn opens a
-        turn afresh, a session start or end is checked as always); else it passes."""
-        if isinstance(e, ev.Perception) and e.turn > self.cursor.turn:
-            self.cursor = protocol.TurnCursor(turn=e.turn - 1, ended=self.cursor.ended)
+        turn afresh, one of an earlier turn is refused, a session start or end is checked
+        as always); else it passes unchecked (its turn was cut by the gap)."""
+        if isinstance(e, ev.Perception):
+            if e.turn > self.cursor.turn:
+                self.cursor = protocol.TurnCursor(turn=e.turn - 1, ended=self.cursor.ended)
         elif not isinstance(e, ev.SessionStart | ev.SessionEnd):
             return False
         self.resync, self.undecided, self.allowed = False, False, _NOTHING

@@ -2,11 +2,14 @@
 
 Also: the files are ordinary typed MCAP (mcap's own reader sees the same messages,
 schemas, metadata), and the fast decoder agrees with msgspec's validating decoder.
+The generated streams are any events in any order (framing, not meaning): they are read
+back lenient, the protocol warning filtered.
 """
 
 from __future__ import annotations
 
 import io
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +26,7 @@ from dalog.mcap import (
     PROFILE,
     SESSION_METADATA,
     Message,
+    ProtocolViolationWarning,
     open_recording,
     read_events,
     read_messages,
@@ -43,7 +47,9 @@ def _roundtrip(messages: list[tuple[ev.Event, int]], mode: str) -> list[Message]
     buf = io.BytesIO()
     write_recording(buf, messages, mode=mode)  # type: ignore[arg-type]
     buf.seek(0)
-    return list(read_messages(buf))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ProtocolViolationWarning)
+        return list(read_messages(buf, lenient=True))
 
 
 @given(events())
@@ -142,7 +148,7 @@ def _sample_stream() -> list[tuple[ev.Event, int]]:
                            draw=0.25)
     events_: list[ev.Event] = [
         ev.SessionStart(rng="dalog.rng.v2",
-            seq=0, turn=0, learner="stepwise", params={"alpha": 0.1, "n": 2},
+            seq=0, turn=0, learner="stepwise", params={"alpha": 0.1, "tau": 0.2},
                         seed=7, world=world, participant="p1", dalog_version="0.1.0"),
         ev.Perception(seq=1, turn=1, object="apple", source="camera", confidence=0.9),
         ev.Utterance(seq=2, turn=1, text="ringo ka", word="apple", particle="ka", label="yes"),
