@@ -19,7 +19,12 @@ from mcap.stream_reader import breakup_chunk
 from dalog import events as ev
 from dalog import mcap as dalog_mcap
 from dalog.errors import FileFormatError
-from dalog.mcap import RecordingWriter, UnfinishedRecordingWarning, open_recording
+from dalog.mcap import (
+    ProtocolViolationWarning,
+    RecordingWriter,
+    UnfinishedRecordingWarning,
+    open_recording,
+)
 from dalog.mcap import writer as writer_module
 
 from strategies import timed_streams
@@ -29,24 +34,38 @@ def _stream(n: int) -> list[tuple[ev.Event, int]]:
     world = ev.World(name="w", objects=("apple",), words=("apple", "tasty"), particles=("ka",),
                      true_pairs=(ev.Pair("apple", "tasty"),))
     out: list[tuple[ev.Event, int]] = [(ev.SessionStart(rng="dalog.rng.v2",
-        seq=0, turn=0, learner="stepwise", params={"a": 1}, seed=1, world=world,
+        seq=0, turn=0, learner="stepwise", params={"alpha": 0.5}, seed=1, world=world,
         participant="p", dalog_version="0"), 1)]
-    for i in range(1, n):
+    for i in range(1, n):  # a valid session: turns of perception ... snapshot
         event: ev.Event
-        if i % 2:
-            event = ev.Utterance(seq=i, turn=i, text="é" * i, word="apple", particle="ka",
-                                 label="yes")
+        turn, kind = (i - 1) // 5 + 1, (i - 1) % 5
+        if kind == 0:
+            event = ev.Perception(seq=i, turn=turn, object="apple", source="camera")
+        elif kind == 1:
+            event = ev.Utterance(seq=i, turn=turn, text="é" * i, word="apple", particle="ka",
+                                 label="no")
+        elif kind == 2:
+            event = ev.Decision(seq=i, turn=turn, object="apple", word="apple", particle="ka",
+                                blocks={"motion": ev.BlockChoice(
+                                    state="ka", action="nod",
+                                    probabilities={"nod": 0.5, "shake": 0.5}, draw=0.25)},
+                                motion="nod", speech="yes")
+        elif kind == 3:
+            event = ev.Reward(seq=i, turn=turn, value=1, judged_turn=turn)
         else:
-            event = ev.QSnapshot(seq=i, turn=i, block="motion",
+            event = ev.QSnapshot(seq=i, turn=turn, block="motion",
                                  states={"ka": {"nod": ev.ActionValue(q=i, p=0.5)}})
         out.append((event, 10 * i))
     return out
 
 
 def _read(data: bytes) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
+    """Read leniently (generated streams are any events in any order: framing, not
+    meaning), the protocol warning filtered."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        got = list(dalog_mcap.read_events(io.BytesIO(data)))
+        warnings.simplefilter("ignore", ProtocolViolationWarning)
+        got = list(dalog_mcap.read_events(io.BytesIO(data), lenient=True))
     return got, list(caught)
 
 
