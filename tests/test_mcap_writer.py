@@ -1,4 +1,7 @@
-"""RecordingWriter's guarantees: refusals, ordering, closing, Ctrl-C, flushing."""
+"""RecordingWriter's guarantees: refusals, ordering, closing, Ctrl-C, flushing.
+
+The streams are framing, not meaning (perceptions one after another): files are read
+back lenient, the protocol warning filtered (:func:`_events`)."""
 
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from dalog import events as ev
 from dalog.errors import DalogError, OutputExistsError, ParameterError, ProtocolError
 from dalog.mcap import (
     EventValidationError,
+    ProtocolViolationWarning,
     RecordingWriter,
     SeqOrderError,
     UnfinishedRecordingWarning,
@@ -23,6 +27,7 @@ from dalog.mcap import (
     open_recording,
     read_events,
 )
+from dalog.mcap.source import Source
 
 from interrupting import InterruptingStream, default_sigint  # noqa: F401
 
@@ -41,6 +46,13 @@ def _perception(seq: int) -> ev.Perception:
     return ev.Perception(seq=seq, turn=seq, object="apple", source="simulated")
 
 
+def _events(source: Source) -> list[ev.Event]:
+    """The events of a test's file, read lenient (its stream is not a valid session)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ProtocolViolationWarning)
+        return list(read_events(source, lenient=True))
+
+
 def _finished_events(path: Path) -> list[ev.Event]:
     """The events of a file that must be finished: mcap's seeking reader needs the footer."""
     with open(path, "rb") as f:
@@ -49,7 +61,7 @@ def _finished_events(path: Path) -> list[ev.Event]:
         n = sum(1 for _ in reader.iter_messages(log_time_order=False))
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnfinishedRecordingWarning)
-        got = list(read_events(path))
+        got = _events(path)
     assert len(got) == n
     return got
 
@@ -179,7 +191,7 @@ def test_ctrl_c_inside_a_write_is_deferred_until_the_message_is_complete(
     summary = reader.get_summary()
     assert summary is not None and summary.statistics is not None
     stream.seek(0)
-    got = list(read_events(io.BytesIO(stream.getvalue())))
+    got = _events(io.BytesIO(stream.getvalue()))
     # every message counted in the summary is in the file, and it is the interrupted one too
     assert summary.statistics.message_count == len(got)
     assert got[: len(written)] == written and len(got) in (len(written), len(written) + 1)
@@ -207,9 +219,11 @@ def test_durable_mode_flushes_every_group_and_fsyncs_it_once(
             w.write_group([(e, j) for j, e in enumerate(group)])
             written.extend(group)
             assert len(synced) == i + 2
-            rec = open_recording(path)
+            rec = open_recording(path, lenient=True)
             assert not rec.finished
-            assert list(rec.events(warn=False)) == written
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ProtocolViolationWarning)
+                assert list(rec.events(warn=False)) == written
     assert _finished_events(path) == written
 
 
@@ -219,7 +233,7 @@ def test_a_stream_target_is_left_open(tmp_path: Path) -> None:
         w.write(_start(), 1)
     assert not buf.closed
     buf.seek(0)
-    assert list(read_events(buf)) == [_start()]
+    assert _events(buf) == [_start()]
 
 
 def test_fsync_needs_a_real_file() -> None:
@@ -247,7 +261,7 @@ def test_no_signal_cuts_a_group(signum: int) -> None:
     assert isinstance(info.value, Terminated) == (signum == signal.SIGTERM)
     assert writer.messages_written == 5
     writer.close()
-    got = list(read_events(io.BytesIO(stream.getvalue())))
+    got = _events(io.BytesIO(stream.getvalue()))
     assert got == [_start(), *(e for e, _ in _group(1))]
 
 
@@ -263,5 +277,5 @@ def test_a_group_with_one_invalid_event_writes_nothing_of_it(mode: str) -> None:
                 w.write_group(group)
         assert w.messages_written == 1
         w.write_group(_group(1))
-    assert list(read_events(io.BytesIO(buf.getvalue()))) == [
+    assert _events(io.BytesIO(buf.getvalue())) == [
         _start(), *(e for e, _ in _group(1))]
