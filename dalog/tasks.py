@@ -51,9 +51,15 @@ class WithWarnings(Generic[T, R]):
         self.fn = fn
 
     def __call__(self, task: T) -> tuple[R, list[tuple[str, type[Warning]]]]:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            result = self.fn(task)
+        caught: list[warnings.WarningMessage] = []
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                result = self.fn(task)
+        except BaseException:  # its error loses no warning raised before it: shown here
+            for w in caught:
+                warnings.warn(w.message, w.category, stacklevel=2)
+            raise
         return result, [(str(w.message), w.category) for w in caught]
 
 

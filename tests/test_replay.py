@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -12,9 +13,16 @@ import msgspec
 import pytest
 
 from dalog import events as ev
-from dalog.errors import DalogError, FileFormatError, OutputExistsError, ParameterError
-from dalog.mcap import read_events, read_messages, write_recording
+from dalog.errors import (
+    DalogError,
+    FileFormatError,
+    OutputExistsError,
+    ParameterError,
+    ProtocolError,
+)
+from dalog.mcap import ProtocolViolationWarning, read_events, read_messages, write_recording
 from dalog.replay import diff_files, replay_file, verify_file
+from dalog.validate_stream import RULES, lenient_reads
 
 from sessions import record_session
 
@@ -224,7 +232,12 @@ def test_replay_refuses_its_input_as_output_and_a_file_without_session_start(
     headless = tmp_path / "headless.mcap"
     write_recording(headless, [(m.event, m.log_time_ns) for m in read_messages(stepwise_file)
                                if not isinstance(m.event, ev.SessionStart)], mode="bulk")
-    with pytest.raises(FileFormatError, match="session start"):
+    # the meaning check refuses it first (rule 'start'); read leniently, replay has no start
+    with pytest.raises(ProtocolError, match=re.escape(RULES["start"])):
+        replay_file(headless, tmp_path / "o.mcap")
+    assert not (tmp_path / "o.mcap").exists()
+    with lenient_reads(), pytest.warns(ProtocolViolationWarning), \
+            pytest.raises(FileFormatError, match="session start"):
         replay_file(headless, tmp_path / "o.mcap")
     assert not (tmp_path / "o.mcap").exists()
 
