@@ -30,22 +30,25 @@ A refused input raises :class:`dalog.errors.ProtocolError` (or a parse/world err
 records nothing: the session goes on as if it had not been sent. Every input is checked
 against its schema (string lengths, names) before the learner sees it.
 
-Faults (decided here): an input and the events derived from it are written as one unit
-inside :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits them (the
-writer is opened under :func:`dalog.signals.deferrable_interrupts`, so that no writer-local
-SIGINT handler takes the default one's place); the context manager runs under
-:func:`dalog.signals.terminate_like_interrupt` (SIGTERM closes the session as
+Faults (decided here): an input and the events derived from it are one group
+(:meth:`dalog.mcap.RecordingWriter.write_group`: one chunk, one write, one flush, one sync
+with ``fsync``; a torn group is dropped by every reader), computed by the learner and
+written inside one :func:`dalog.signals.deferred`, so a Ctrl-C or SIGTERM never splits
+them (the writer is opened under :func:`dalog.signals.deferrable_interrupts`, so that no
+writer-local SIGINT handler takes the default one's place); the context manager runs
+under :func:`dalog.signals.terminate_like_interrupt` (SIGTERM closes the session as
 ``interrupted``, like Ctrl-C). No process-wide handler outlives a unit or a ``with``.
 A failed write (disk full, file too large, I/O error) raises one
-:class:`~dalog.errors.StorageError`; the session is then over: nothing more is written
-(a half-written record is never followed by another), the file keeps every complete
-message and reads as an unfinished recording, and ``close`` only releases it.
+:class:`~dalog.errors.StorageError`; the file is cut back to its last whole group and the
+session is over: nothing more is written, the file keeps every complete group and reads
+as an unfinished recording, and ``close`` only releases it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -55,7 +58,7 @@ from typing import IO, Any, Literal
 
 from dalog import events as ev
 from dalog import fsio, signals
-from dalog.errors import DalogError, OutputExistsError, StorageError
+from dalog.errors import DalogError, StorageError
 from dalog.lexicon import Lexicon, load_lexicon
 from dalog.session_core import EndReason, SessionCore, check_input, make_session_start
 
@@ -75,14 +78,12 @@ def _storage_error(path: Path, exc: OSError, doing: str) -> StorageError:
     return StorageError(f"{path}: cannot {doing} it: {why}" + (f" ({name})" if name else ""))
 
 
-def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
-    # locked for the session's life before it is emptied: a second writer is refused
-    # (naming the recording's pid), even with --force (dalog/fsio.py)
+def _open_new(path: Path, overwrite: bool) -> fsio.LiveFile:
+    # locked for the session's life: a second writer is refused (naming the recording's
+    # pid), even with --force; --force onto a closed file replaces it atomically once the
+    # session start is written (dalog/fsio.py)
     try:
-        return fsio.open_live_file(path, overwrite=overwrite)
-    except FileExistsError:
-        raise OutputExistsError(
-            f"{path}: file exists; refusing to overwrite it (--force to replace it)") from None
+        return fsio.LiveFile(path, overwrite=overwrite)
     except OSError as exc:
         raise _storage_error(path, exc, "create") from None
 
@@ -90,11 +91,12 @@ def _open_new(path: Path, overwrite: bool) -> IO[bytes]:
 class Session:
     """A recorded live session (``with dalog.Session(...) as s: s.perceive(...)``).
 
-    Every event is written to a durable MCAP file the moment it happens (flushed per
-    message), an input and its derived events as one unit, so a crash loses at most the
-    unit being written. ``listeners`` are called with each event and its log time after it
-    is written (e.g. a live view); a listener that fails is reported once on stderr and
-    dropped, never ending the session. ``foxglove``: a port (0: any free one) on which a
+    Every event is written to a durable MCAP file the moment it happens: an input and
+    its derived events as one group (one chunk, flushed at once; synced once with
+    ``fsync``), so a crash loses at most the group being written, never part of one.
+    ``listeners`` are called with each event and its log time after it is written (e.g.
+    a live view); a listener that fails is reported once on stderr and dropped, never
+    ending the session. ``foxglove``: a port (0: any free one) on which a
     Foxglove WebSocket server publishes every event as it is recorded, bound to
     ``foxglove_host`` (default 127.0.0.1); needs the ``dalog[foxglove]`` extra.
     ``seed`` None draws a fresh seed (recorded in the file and in :attr:`seed`).
@@ -123,13 +125,15 @@ class Session:
         self._broken: StorageError | None = None
         self._released = False
         self._stream: IO[bytes] | None = None
+        self._file: fsio.LiveFile | None = None
         self._signals = contextlib.ExitStack()
         self.foxglove: Any = None
         try:
             # (under deferrable_interrupts: no writer-local SIGINT handler replaces the
             # default one, so every deferred() unit below holds a Ctrl-C)
             with signals.deferrable_interrupts(), signals.deferred():
-                self._stream = _open_new(self.path, overwrite)
+                self._file = _open_new(self.path, overwrite)
+                self._stream = os.fdopen(self._file.fd, "wb", buffering=0, closefd=False)
                 try:
                     self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync)
                 except OSError as exc:
@@ -140,6 +144,11 @@ class Session:
                 self.foxglove = FoxgloveServer(start, port=foxglove, host=foxglove_host)
                 self._listeners.insert(0, self.foxglove.on_event)
             self._emit([start])
+            with signals.deferred():
+                try:  # a path replaced with --force takes the session now (fsio.LiveFile)
+                    self._file.commit()
+                except OSError as exc:
+                    raise _storage_error(self.path, exc, "replace") from None
         except BaseException:
             self._release()
             raise
@@ -151,22 +160,21 @@ class Session:
 
     # -- plumbing ----------------------------------------------------------------
     def _emit(self, events: Sequence[ev.Event]) -> None:
-        """Write ``events`` (an input and what it derived) as one unit, then tell the
+        """Write ``events`` (an input and what it derived) as one group: one chunk, one
+        write, one flush (one sync with ``fsync``), all or nothing; then tell the
         listeners. A failed write ends the session (see the module doc)."""
         now = self._clock()
-        writer = self._writer
         with signals.deferred():
             try:
-                for e in events:
-                    writer.write(e, now)
-            except OSError as exc:
+                self._writer.write_group([(e, now) for e in events])
+            except OSError as exc:  # the group was cut back: the file ends at the last one
                 self._broken = _storage_error(self.path, exc, "write")
                 self._release()
                 raise self._broken from None
             except BaseException:
                 self._broken = StorageError(
                     f"{self.path}: a write failed; the session is over (every complete "
-                    "message stays readable)")
+                    "group stays readable)")
                 self._release()
                 raise
             for e in events:
@@ -203,6 +211,8 @@ class Session:
         if self._stream is not None:
             with contextlib.suppress(OSError, ValueError):
                 self._stream.close()
+        if self._file is not None:
+            self._file.close()  # the lock (and a replacement never committed)
         writer = getattr(self, "_writer", None)
         if writer is not None and not writer.closed:
             # Its stream is closed, so nothing more reaches the file; closing the writer
