@@ -56,9 +56,14 @@ class WithWarnings(Generic[T, R]):
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 result = self.fn(task)
-        except BaseException:  # its error loses no warning raised before it: shown here
+        except BaseException:
+            # its error is its one line; but a protocol violation read past (--lenient) is
+            # shown before it: the warning, then where the learner could not go on
+            from dalog.mcap import ProtocolViolationWarning
+
             for w in caught:
-                warnings.warn(w.message, w.category, stacklevel=2)
+                if issubclass(w.category, ProtocolViolationWarning):
+                    warnings.warn(w.message, w.category, stacklevel=2)
             raise
         return result, [(str(w.message), w.category) for w in caught]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -33,12 +34,15 @@ def recover(
     invented, no decision the robot acted on is dropped), and a session without its end
     is said to be one.
     """
-    from dalog.mcap import read_events
+    from dalog.mcap import ProtocolViolationWarning, read_events
     from dalog.mcap import recover as recover_file
     from dalog.open_turn import open_turn
 
     report = recover_file(src, out, overwrite=force)
-    last = open_turn(read_events(out))
+    with warnings.catch_warnings():  # (the source was checked: warned once, if lenient)
+        warnings.simplefilter("ignore", ProtocolViolationWarning)
+        # a copy with damaged bytes left out can break the protocol where they were
+        last = open_turn(read_events(out, lenient=True))
     line = report.line()
     if last.open is not None:
         line += f"; {last.open.line()}"
