@@ -19,14 +19,15 @@ import importlib
 import signal
 import sys
 import warnings
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from rich.console import Console
 
 from dalog import __version__, signals
 from dalog.commands import VERBS
-from dalog.errors import DalogError
+from dalog.errors import DalogError, one_line_warning
+from dalog.terminal import terminal_text
 
 app = typer.Typer(
     name="dalog",
@@ -56,11 +57,6 @@ def _root(
 
 for _verb in VERBS:
     importlib.import_module(f"dalog.commands.{_verb}").register(app)
-
-
-def _one_line_warning(message: Any, category: type[Warning], filename: str, lineno: int,
-                      file: Any = None, line: str | None = None) -> None:
-    sys.stderr.write(f"dalog: warning: {message}\n")
 
 
 def _usage_line(exc: typer.TyperException) -> str:
@@ -95,7 +91,7 @@ def _forget_unhandled_interrupt() -> None:
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning every user error into one line and an exit code,
     and SIGINT/SIGTERM into one line and 130/143 once every clean-up has run."""
-    warnings.showwarning = _one_line_warning
+    warnings.showwarning = one_line_warning
     signals.forget_raised()
     try:
         # (SIGINT through dalog's handler too, so that raised() names it)
@@ -111,7 +107,7 @@ def _run(argv: list[str] | None) -> None:
         # (the parser turns a KeyboardInterrupt in a command into exit status 130)
         code = command.main(args=argv, prog_name="dalog", standalone_mode=False)
     except DalogError as exc:
-        sys.stderr.write(f"dalog: error: {exc}\n")
+        sys.stderr.write(f"dalog: error: {terminal_text(str(exc))}\n")
         sys.exit(exc.exit_code)
     except typer.Exit as exc:
         code = exc.exit_code

@@ -51,9 +51,20 @@ class WithWarnings(Generic[T, R]):
         self.fn = fn
 
     def __call__(self, task: T) -> tuple[R, list[tuple[str, type[Warning]]]]:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            result = self.fn(task)
+        caught: list[warnings.WarningMessage] = []
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                result = self.fn(task)
+        except BaseException:
+            # its error is its one line; but a protocol violation read past (--lenient) is
+            # shown before it: the warning, then where the learner could not go on
+            from dalog.mcap import ProtocolViolationWarning
+
+            for w in caught:
+                if issubclass(w.category, ProtocolViolationWarning):
+                    warnings.warn(w.message, w.category, stacklevel=2)
+            raise
         return result, [(str(w.message), w.category) for w in caught]
 
 

@@ -6,11 +6,18 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
-from dalog.commands._common import ClusterOpt, ForceOpt, JobsOpt, ManyFilesArg, QuietOpt
+from dalog.commands._common import (
+    ClusterOpt,
+    ForceOpt,
+    JobsOpt,
+    LenientOpt,
+    ManyFilesArg,
+    QuietOpt,
+)
+from dalog.terminal import TerminalConsole
 
-console = Console()
+console = TerminalConsole()
 
 
 def register(app: typer.Typer) -> None:
@@ -31,6 +38,7 @@ def export(
     jobs: JobsOpt = None,
     cluster: ClusterOpt = None,
     quiet: QuietOpt = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Export recordings: one table per event kind (fixed columns, see docs/DATA.md).
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
 
-from dalog.commands._common import JobsOpt, ManyFilesArg, QuietOpt
+from dalog.commands._common import JobsOpt, LenientOpt, ManyFilesArg, QuietOpt
+from dalog.terminal import TerminalConsole
 
-console = Console()
+console = TerminalConsole()
 #: Where the task function lives (imported once for all workers).
 TASK_MODULE = "dalog.recording"
 
@@ -18,7 +18,8 @@ def register(app: typer.Typer) -> None:
     app.command()(info)
 
 
-def info(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False) -> None:
+def info(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False,
+         lenient: LenientOpt = False) -> None:
     """Summarise recordings: who, which learner, turns, events, splits, final probabilities.
 
     Example: [bold]dalog info recordings/tightening-stepwise.mcap[/bold]

@@ -6,9 +6,11 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
-console = Console()
+from dalog.commands._common import LenientOpt
+from dalog.terminal import TerminalConsole
+
+console = TerminalConsole()
 
 
 def register(app: typer.Typer) -> None:
@@ -37,6 +39,7 @@ def sweep(
         "here); needs dalog[cluster].", show_default=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Re-reduce recordings (teacher-forced) with every combination of a parameter grid.
 

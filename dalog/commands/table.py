@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from dalog.commands._common import JobsOpt, QuietOpt, complete_files
+from dalog.commands._common import JobsOpt, LenientOpt, QuietOpt, complete_files
 from dalog.errors import OutputExistsError, ParameterError
 from dalog.tables_of import What
 
@@ -57,6 +57,9 @@ def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path
         return
     if out.exists() and any(out.resolve() == f.resolve() for f in inputs):
         raise OutputExistsError(f"{out}: is one of the input recordings")
+    from dalog import fsio
+
+    fsio.check_output(out, overwrite=True, inputs=inputs)  # the same inode as an input
     if out.is_dir():
         raise OutputExistsError(f"{out}: is a directory")
     if out.exists() and not force:
@@ -122,16 +125,17 @@ def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None,
 
     from dalog import fsio
     from dalog.analysis import to_markdown
+    from dalog.terminal import terminal_text
 
     if fmt is Format.markdown:
         text = to_markdown(pl.concat(list(parts), how="diagonal_relaxed"))
         parts = iter(())
         if out is None:
-            sys.stdout.write(text)
+            sys.stdout.write(terminal_text(text))
             return
     if out is None:
         for i, part in enumerate(parts):
-            sys.stdout.write(part.write_csv(include_header=i == 0))
+            sys.stdout.write(terminal_text(part.write_csv(include_header=i == 0)))
         return
     if fmt is Format.parquet:
         import pyarrow.parquet as pq
@@ -173,6 +177,7 @@ def table(
     = False,
     jobs: JobsOpt = None,
     quiet: QuietOpt = False,
+    lenient: LenientOpt = False,
 ) -> None:
     """Tables of many recordings (the paper's Tables I-II, Figs. 3 and 8-10), by participant.
 
@@ -198,10 +203,10 @@ def table(
         result = compute(what, ctx, at_turn)
         parts = iter([result]) if isinstance(result, pl.DataFrame) else result
         if fmt is Format.table:
-            from rich.console import Console
+            from dalog.terminal import TerminalConsole
 
             df = pl.concat(list(parts), how="diagonal_relaxed")
-            console = Console()
+            console = TerminalConsole()
             for renderable in _rich_tables(what, df, ctx, at_turn):
                 console.print(renderable)
             return
