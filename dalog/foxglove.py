@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any, Final
 
@@ -36,6 +37,11 @@ from dalog import codec
 from dalog import events as ev
 from dalog.errors import DalogError
 from dalog.world import default_world
+
+#: Seconds a server with subscribers keeps running after the session's last event, so
+#: that the SDK's send queue reaches them (it has no flush; under load the session end
+#: was lost in about one test run of four without it).
+STOP_GRACE: Final = 0.5
 
 #: The topic the layout's user script publishes the Yes/No walk on.
 WALK_TOPIC: Final = "/foxglove_script/yes_no_walk"
@@ -64,6 +70,7 @@ class FoxgloveServer:
         self.host = host
         self._start: tuple[ev.SessionStart, int] | None = None
         self._lock = threading.Lock()
+        self.subscriptions = 0  # (counted by the listener; read when stopping)
         self._context = fg.Context()
         self._channels: dict[type[ev.Event], Any] = {}
         for cls in ev.EVENT_TYPES:
@@ -99,7 +106,10 @@ class FoxgloveServer:
             self._channels[ev.SessionStart].log(codec.encode(start[0]), log_time=start[1])
 
     def stop(self) -> None:
-        """Stop serving (idempotent)."""
+        """Stop serving (idempotent); with subscribers, after :data:`STOP_GRACE` seconds
+        for the last events to reach them."""
+        if self.subscriptions > 0:
+            time.sleep(STOP_GRACE)
         self._server.stop()
 
 
@@ -109,8 +119,14 @@ def _listener(server: FoxgloveServer) -> Any:
 
     class Listener(ServerListener):
         def on_subscribe(self, client: Any, channel: Any) -> None:
+            with server._lock:
+                server.subscriptions += 1
             if channel.topic == server._start_topic:
                 server._resend_start()
+
+        def on_unsubscribe(self, client: Any, channel: Any) -> None:
+            with server._lock:
+                server.subscriptions -= 1
 
     return Listener()
 
