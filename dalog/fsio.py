@@ -239,19 +239,13 @@ class LiveFile:
         self.fd = self._old = -1
 
 
-def temporary(out: Path, suffix: str = ".part") -> tuple[Path, int]:
-    """A new, exclusive temporary file beside ``out`` and its descriptor (name
-    unpredictable, never through a symlink, created with the umask's permissions as the
-    output itself would be, unlike ``tempfile.mkstemp``'s 0600), for a writer that renames
-    it into place when complete."""
-    return _temporary(out, suffix)
-
-
-def _temporary(out: Path, suffix: str = ".part") -> tuple[Path, int]:
-    """A new, exclusive temporary file beside ``out`` (name unpredictable, no symlink)."""
+def _temporary(out: Path) -> tuple[Path, int]:
+    """A new, exclusive temporary file beside ``out`` (name unpredictable, no symlink;
+    created with the umask's permissions, as ``out`` itself would be, not
+    ``tempfile.mkstemp``'s 0600)."""
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
     for _ in range(16):
-        tmp = out.with_name(f".{out.name}.{secrets.token_hex(8)}{suffix}")
+        tmp = out.with_name(f".{out.name}.{secrets.token_hex(8)}.part")
         try:
             return tmp, os.open(tmp, flags, 0o666)
         except FileExistsError:

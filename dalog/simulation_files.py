@@ -228,17 +228,11 @@ def check_target(out: Path, overwrite: bool) -> None:
 def _atomic(out: Path, write: Callable[[IO[bytes]], None]) -> None:
     """``write`` into an unpredictable temporary file in ``out``'s folder, renamed into
     place only when complete."""
-    import os
 
     if not out.parent.is_dir():
         raise OutputExistsError(f"{out}: its folder {out.parent} does not exist")
-    tmp, fd = fsio.temporary(out)
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            write(stream)
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with fsio.atomic_output(out, overwrite=True) as stream:  # (refused before: check)
+        write(stream)
 
 
 def write_frame(df: pl.DataFrame, out: Path) -> None:

@@ -9,7 +9,6 @@ See :mod:`dalog.sweep` for the columns. Pure functions of the batch results, exc
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -252,7 +251,7 @@ def arrow_schema(cols: Mapping[str, pl.DataType]) -> pa.Schema:
 
 class RowWriter:
     """Streams tables of one schema into ``out`` (Parquet, or CSV for ``*.csv``): written
-    into a temporary file in the output's folder (:func:`dalog.fsio.temporary`: a name nobody can
+    into a temporary file in the output's folder (:class:`dalog.fsio.AtomicFile`: a name nobody can
     predict, created exclusively, so never through a symlink), renamed over ``out`` by
     :meth:`commit`; on an error (or without a commit) the temporary file is removed and
     ``out`` is untouched."""
@@ -260,8 +259,8 @@ class RowWriter:
     def __init__(self, out: Path, schema: pa.Schema) -> None:
         self.out = out
         self.schema = schema
-        self.tmp, fd = fsio.temporary(out, ".tmp")
-        self._file = os.fdopen(fd, "wb")
+        self._atomic = fsio.AtomicFile(out, overwrite=True)  # (--force checked before)
+        self._file = self._atomic.stream
         self.rows = 0
         try:
             if out.suffix.lower() == ".csv":
@@ -284,10 +283,7 @@ class RowWriter:
     def commit(self) -> None:
         """Finish the file and rename it into place."""
         self._writer.close()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
-        os.replace(self.tmp, self.out)
+        self._atomic.commit()
 
     def _abort(self) -> None:
         try:
@@ -295,9 +291,8 @@ class RowWriter:
             # so that it has nothing left to write when it is collected
             with contextlib.suppress(Exception):
                 self._writer.close()
-            self._file.close()
         finally:
-            self.tmp.unlink(missing_ok=True)
+            self._atomic.abort()
 
     def __enter__(self) -> RowWriter:
         return self

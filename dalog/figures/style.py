@@ -14,7 +14,6 @@ parameters (:func:`caption`); the same text is stored as the figure's ``Title``/
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final, cast
@@ -213,14 +212,7 @@ def save(fig: Figure, paths: Sequence[Path]) -> list[Path]:
         for path in paths:
             fmt = path.suffix.lstrip(".")
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp_path, fd = fsio.temporary(path)
-            os.close(fd)
-            tmp = str(tmp_path)
-            try:
+            with fsio.atomic_path(path, overwrite=True) as tmp:  # (refused before: check)
                 fig.savefig(tmp, format=fmt, metadata=_METADATA[fmt](meta_text))
-                os.replace(tmp, path)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
             written.append(path)
     return written

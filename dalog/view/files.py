@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,20 +87,13 @@ def write_rrd(out: Path, session: SessionInput, *, compare: SessionInput | None 
     """One recording (blueprint inside) in ``out``, written atomically."""
     bp = blueprint([layout_of(session, compare)])
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_path, fd = fsio.temporary(out, ".rrd")
-    os.close(fd)
-    tmp = str(tmp_path)
-    try:
+    with fsio.atomic_path(out, overwrite=True) as tmp:  # (--force checked by the caller)
         def to_file(name: str) -> rr.RecordingStream:
             rec = new_recording(name)
-            rec.save(tmp, default_blueprint=bp)
+            rec.save(str(tmp), default_blueprint=bp)
             return rec
 
         log_into(to_file, session, compare, mode)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return out
 
 
