@@ -75,7 +75,7 @@ def test_a_worker_killed_mid_sweep_changes_no_byte(files: list[Path], serial: st
     parent = psutil.Process(proc.pid)
     deadline = time.monotonic() + 300
     # Once the first row group is written, the next tasks run or wait on the workers.
-    while not any(p.stat().st_size > 4 for p in tmp_path.glob(".r.parquet.*.tmp")):
+    while not any(p.stat().st_size > 4 for p in tmp_path.glob(".r.parquet.*.part")):
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
         assert time.monotonic() < deadline
         time.sleep(0.01)
@@ -85,7 +85,7 @@ def test_a_worker_killed_mid_sweep_changes_no_byte(files: list[Path], serial: st
     os.kill(workers[0].pid, signal.SIGKILL)
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
-    assert proc.poll() is not None and not out.with_suffix(".tmp").exists()
+    assert proc.poll() is not None and not list(tmp_path.glob(".r.parquet.*"))
     assert digest(out) == serial
 
 
