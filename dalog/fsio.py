@@ -32,6 +32,7 @@ import fcntl
 import os
 import secrets
 import stat
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import IO
@@ -89,7 +90,20 @@ def _locked(path: Path, holder: int) -> LockedError:
 
 
 def holder_pid(path: PathLike) -> int:
-    """The pid holding an flock on ``path`` (from ``/proc/locks``), or -1 if unknown."""
+    """The pid holding an flock on ``path`` (from ``/proc/locks``), or -1 if unknown.
+
+    Looked up a few times over about 0.1 s: a writer replacing the file (``--force``)
+    moves its lock from the old file to the new one, and a lookup that stats the old
+    file and reads the lock table after the move would otherwise find nobody."""
+    for _ in range(20):
+        pid = _holder_once(path)
+        if pid > 0:
+            return pid
+        time.sleep(0.005)
+    return -1
+
+
+def _holder_once(path: PathLike) -> int:
     try:
         st = os.stat(path)
         with open("/proc/locks") as f:
