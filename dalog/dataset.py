@@ -312,7 +312,10 @@ class Dataset:
         schema = ex.SCHEMAS[table]
         empty = True
         for f in self.files(table):
-            for batch in pq.ParquetFile(f).iter_batches(batch_size=rows):
+            # pre_buffer (pyarrow's default) would keep every column chunk it has read
+            # until the file is closed: the whole file, 83 MB of a million decisions
+            for batch in pq.ParquetFile(f, pre_buffer=False).iter_batches(
+                    batch_size=rows, use_threads=False):
                 df = pl.from_arrow(batch)
                 assert isinstance(df, pl.DataFrame)
                 empty = False
@@ -523,8 +526,10 @@ def export_folder(paths: Sequence[Path], out_dir: Path, fmt: str, *, overwrite: 
     (``dalog export -o``): checked first, read into a scratch dataset, then streamed out."""
     import tempfile
 
-    ex.targets(ex.TABLE_NAMES, out_dir, fmt, overwrite=overwrite)  # refuse before reading
+    from dalog import table_files as tf
+
+    tf.targets(ex.TABLE_NAMES, out_dir, fmt, overwrite=overwrite)  # refuse before reading
     with tempfile.TemporaryDirectory(prefix="dalog-export-") as tmp:
         data = read(paths, Path(tmp), executor=executor, advance=advance)
         tabs = {name: data.stream(name) for name in ex.TABLE_NAMES}
-        return ex.write_tables(tabs, out_dir, ex.check_format(fmt), overwrite=overwrite)
+        return tf.write_tables(tabs, out_dir, tf.check_format(fmt), overwrite=overwrite)

@@ -25,10 +25,10 @@ Decisions (written down here and in ``docs/DATA.md``, relied on by ``dalog.analy
 
 from __future__ import annotations
 
+from array import array
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping
-from pathlib import Path
-from typing import Any, Final, Literal, NamedTuple
+from typing import Any, Final, NamedTuple
 
 import msgspec
 import numpy as np
@@ -36,10 +36,6 @@ import polars as pl
 import pyarrow as pa
 
 from dalog import events as ev
-from dalog.errors import DalogError, OutputExistsError
-
-Format = Literal["parquet", "csv", "ndjson"]
-FORMATS: tuple[Format, ...] = ("parquet", "csv", "ndjson")
 
 STR: Final = pl.String()
 INT: Final = pl.Int64()
@@ -289,11 +285,12 @@ class TableBuilder:
 
 class _Tally:
     """What the sessions row of a recording needs of its rows, taken as they are spilled:
-    the events, the rewarded seqs, the undone ones and the last session end."""
+    the events, the rewarded seqs (8 bytes each, not a Python int: a million-turn
+    session), the undone ones and the last session end."""
 
     def __init__(self) -> None:
         self.events = 0
-        self.rewarded: list[int] = []
+        self.rewarded = array("q")
         self.undone: set[int] = set()
         self.end: tuple[Any, ...] | None = None
 
@@ -307,7 +304,11 @@ class _Tally:
 
     def turns(self) -> int:
         """Answered turns: rewards not undone."""
-        return sum(s not in self.undone for s in self.rewarded)
+        if not self.undone:
+            return len(self.rewarded)
+        rewarded = np.frombuffer(self.rewarded, dtype=np.int64)
+        undone = np.fromiter(self.undone, dtype=np.int64, count=len(self.undone))
+        return len(rewarded) - int(np.isin(undone, rewarded).sum())
 
 
 def tables(messages: Iterable[tuple[ev.Event, int]], *, file: str,
@@ -368,108 +369,6 @@ def concat_tables(per_file: Iterable[Mapping[str, pl.DataFrame]]) -> dict[str, p
         for kind, df in t.items():
             grouped[kind].append(df)
     return {kind: pl.concat(dfs, how="vertical") for kind, dfs in grouped.items()}
-
-
-# --------------------------------------------------------------------------- writing
-
-
-def _json_column(name: str) -> pl.Expr:
-    prefix = f'{{"{name}":'
-    return (pl.struct(pl.col(name)).struct.json_encode().str.strip_prefix(prefix)
-            .str.strip_suffix("}").alias(name))
-
-
-def for_csv(schema: pl.Schema) -> list[pl.Expr]:
-    """The columns of ``schema`` for csv: lists of names joined by ``|``, lists of structs
-    as JSON."""
-    out = []
-    for c, t in schema.items():
-        if isinstance(t, pl.List) and isinstance(t.inner, pl.Struct):
-            out.append(_json_column(c))
-        elif isinstance(t, pl.List):
-            out.append(pl.col(c).list.join("|"))
-        else:
-            out.append(pl.col(c))
-    return out
-
-
-def write_frame(df: pl.DataFrame | pl.LazyFrame | Iterable[pl.DataFrame], path: Path,
-                fmt: Format) -> None:
-    """Write one table in ``fmt``: a frame, a lazy one (streamed from its source to the
-    file) or its parts (:func:`write_parts`)."""
-    if not isinstance(df, pl.DataFrame | pl.LazyFrame):
-        write_parts(df, path, fmt)
-        return
-    lf = df.lazy()
-    if fmt == "parquet":
-        lf.sink_parquet(path)
-    elif fmt == "csv":
-        lf.select(for_csv(lf.collect_schema())).sink_csv(path)
-    else:
-        lf.sink_ndjson(path)
-
-
-def write_parts(parts: Iterable[pl.DataFrame], path: Path, fmt: Format) -> None:
-    """Write a table part by part (one parquet row group each; csv with one header), in
-    memory bounded by a part whatever the table's size. Give at least one part (it may
-    have no rows): its schema is the file's."""
-    import pyarrow.parquet as pq
-
-    with path.open("wb") as stream:
-        writer: pq.ParquetWriter | None = None
-        for i, part in enumerate(parts):
-            if fmt == "parquet":
-                arrow = part.to_arrow()
-                writer = writer or pq.ParquetWriter(stream, arrow.schema, compression="zstd")
-                writer.write_table(arrow)
-            elif fmt == "csv":
-                part.select(for_csv(part.schema)).write_csv(stream, include_header=i == 0)
-            else:
-                part.write_ndjson(stream)
-        if writer is not None:
-            writer.close()
-
-
-def targets(names: Iterable[str], out_dir: str | Path, fmt: str, *, overwrite: bool = False
-            ) -> dict[str, Path]:
-    """``out_dir/<name>.<fmt>`` of each table, checked: refuses (one line) an existing
-    one unless ``overwrite``, and an ``out_dir`` that is not a folder."""
-    check_format(fmt)
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputExistsError(f"{out}: exists and is not a directory")
-    paths = {name: out / f"{name}.{fmt}" for name in names}
-    if not overwrite:
-        existing = [str(p) for p in paths.values() if p.exists()]
-        if existing:
-            raise OutputExistsError(
-                f"{existing[0]}: already exists (use --force to overwrite)")
-    return paths
-
-
-def write_tables(tabs: Mapping[str, pl.DataFrame | pl.LazyFrame | Iterable[pl.DataFrame]],
-                 out_dir: str | Path,
-                 fmt: Format, *, overwrite: bool = False) -> list[Path]:
-    """Write each table to ``out_dir/<name>.<fmt>``; refuses to overwrite unless asked.
-
-    Every target is checked before anything is written, so a refusal writes nothing; each
-    file appears only when complete (:mod:`dalog.fsio`).
-    """
-    from dalog import fsio
-
-    paths = targets(tabs, out_dir, fmt, overwrite=overwrite)
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    for name, df in tabs.items():
-        with fsio.atomic_path(paths[name], overwrite=overwrite) as tmp:
-            write_frame(df, tmp, fmt)
-    return list(paths.values())
-
-
-def check_format(fmt: str) -> Format:
-    """``fmt`` if it is an export format, else a one-line DalogError."""
-    if fmt not in FORMATS:
-        raise DalogError(f"unknown export format '{fmt}' (choose from {', '.join(FORMATS)})")
-    return fmt
 
 
 # --------------------------------------------------------------------------- docs

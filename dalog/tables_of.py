@@ -57,7 +57,7 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     needs, read on ``jobs`` workers with a progress bar) that lives as long as the
     context."""
     from dalog.progress import describe_files, progress
-    from dalog.tasks import executor_for
+    from dalog.tasks import executor_for, isolate_reading
 
     if source is not None:
         if files:
@@ -69,7 +69,8 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     ds.keys_of(files)  # a file given twice is refused before any work
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
-        with executor_for(tasks, jobs, preload=["dalog.dataset"]) as ex, progress(
+        with executor_for(tasks, jobs, preload=["dalog.dataset"],
+                          isolate=isolate_reading(files)) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
             data = ds.read(files, Path(tmp), NEEDS[what], executor=ex, advance=advance)
         yield data

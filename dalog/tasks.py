@@ -8,32 +8,41 @@ raised again here in task order, so stderr is the same whatever the executor.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Generic, TypeVar
+from typing import Final, Generic, TypeVar
 
 from dalog.parallel import Executor, Processes, Serial, available_cores, make_executor
 
 T = TypeVar("T")
 R = TypeVar("R")
+PathLike = str | os.PathLike[str]
 
 
 @contextmanager
 def executor_for(tasks: int, jobs: int | None, cluster: str | None = None,
-                 preload: Sequence[str] = ()) -> Iterator[Executor]:
+                 preload: Sequence[str] = (), *, isolate: bool = False) -> Iterator[Executor]:
     """The executor of ``--jobs``/``--cluster`` for ``tasks`` tasks (never more worker
     processes than tasks: one task runs in this process), closed after use.
 
     ``preload``: modules the tasks need, imported once by the process the workers are
     forked from rather than by every worker (a pool starts in about half the time).
+    ``isolate``: even one task runs in a worker process unless ``--jobs 1`` was asked
+    for, so that what the task allocated goes back to the system when the worker ends,
+    before this process goes on (reading a long recording into a scratch dataset leaves
+    about 150 MB that the query or the writing after it would add to; see
+    :data:`ISOLATE_BYTES`).
     """
+    asked = jobs
     if cluster is None and (jobs is None or jobs >= 1):
         jobs = min(available_cores() if jobs is None else jobs, max(1, tasks))
-        if jobs > 1 and preload:
+        if (jobs > 1 or isolate) and preload:
             multiprocessing.set_forkserver_preload(list(preload))
-    ex = make_executor(jobs, cluster)
+    ex = (Processes(1) if isolate and asked is None and cluster is None and jobs == 1
+          else make_executor(jobs, cluster))
     if isinstance(ex, Processes):  # the process workers fork from starts meanwhile
         from multiprocessing import forkserver
 
@@ -42,6 +51,23 @@ def executor_for(tasks: int, jobs: int | None, cluster: str | None = None,
         yield ex
     finally:
         ex.close()
+
+
+#: Recordings of at least this many bytes together are read in a worker process even
+#: when one task would run here (``executor_for(isolate=True)``): below it the
+#: worker's start (about 0.3 s) costs more than the memory it gives back.
+ISOLATE_BYTES: Final = 32 << 20
+
+
+def isolate_reading(paths: Sequence[PathLike]) -> bool:
+    """Whether reading ``paths`` should happen in a worker (:data:`ISOLATE_BYTES`)."""
+    total = 0
+    for p in paths:
+        try:
+            total += os.stat(p).st_size
+        except OSError:
+            continue
+    return total >= ISOLATE_BYTES
 
 
 class WithWarnings(Generic[T, R]):

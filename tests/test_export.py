@@ -178,3 +178,25 @@ def test_export_on_two_cores_writes_the_same_bytes(tmp_path: Path) -> None:
     assert outs[0] == outs[1]
     assert pl.read_parquet(tmp_path / "out2" / "sessions.parquet")["file"].to_list() == \
         [Path(f).name for f in files]
+
+
+def test_parquet_of_many_small_parts_has_few_row_groups(tmp_path: Path) -> None:
+    """write_parts gathers small parts into row groups of about ROW_GROUP_BYTES: a
+    parquet writer keeps every group's metadata until it closes, so a group per part
+    grew the memory of a million-turn export by 430 MB. Rows and order are kept."""
+    import pyarrow.parquet as pq
+
+    from dalog import table_files as tf
+
+    parts = [pl.DataFrame({"i": list(range(k * 100, k * 100 + 100)), "s": ["x" * 50] * 100})
+             for k in range(2000)]
+    size = sum(p.to_arrow().nbytes for p in parts)
+    out = tmp_path / "t.parquet"
+    tf.write_parts(iter(parts), out, "parquet")
+    meta = pq.ParquetFile(out).metadata
+    assert meta.num_rows == 200_000
+    assert meta.num_row_groups <= -(-size // tf.ROW_GROUP_BYTES) + 1 < len(parts)
+    assert pl.read_parquet(out)["i"].to_list() == list(range(200_000))
+    empty = tmp_path / "e.parquet"
+    tf.write_parts(iter([pl.DataFrame({"i": []}, schema={"i": pl.Int64})]), empty, "parquet")
+    assert pl.read_parquet(empty).schema == pl.Schema({"i": pl.Int64})

@@ -82,3 +82,26 @@ def test_workers_are_replaced_after_max_tasks_per_child() -> None:
         ex.close()
     assert os.getpid() not in pids
     assert len(set(pids)) == 3  # three tasks per process, then a fresh one
+
+
+def test_an_isolated_single_task_runs_in_a_worker_unless_jobs_1_was_asked(
+        tmp_path: Path) -> None:
+    """executor_for(isolate=True): a lone task (reading a long recording) runs in a
+    worker process, whose memory goes back to the system when it ends; --jobs 1 still
+    means this process; small inputs are not isolated (tasks.isolate_reading)."""
+    from dalog import tasks
+
+    with tasks.executor_for(1, None, isolate=True) as ex:
+        pids = {pid for _, pid in ex.map(_square_with_pid, range(3))}
+    assert isinstance(ex, Processes) and os.getpid() not in pids
+    with tasks.executor_for(1, 1, isolate=True) as ex:
+        assert isinstance(ex, Serial)
+    with tasks.executor_for(1, None) as ex:
+        assert isinstance(ex, Serial)
+    small, large = tmp_path / "small", tmp_path / "large"
+    small.write_bytes(b"x" * 10)
+    with large.open("wb") as f:
+        f.truncate(tasks.ISOLATE_BYTES)  # sparse: its size is what counts
+    assert not tasks.isolate_reading([small])
+    assert tasks.isolate_reading([small, large])
+    assert not tasks.isolate_reading([tmp_path / "missing"])

@@ -247,3 +247,24 @@ def test_without_undone_streams_lazily() -> None:
     assert first == events[:10]
     # it has read no further than the group after the last event it gave
     assert sum(1 for _ in source) >= len(events) - 10 - 8
+
+
+@pytest.mark.parametrize("every", [3, 4096])
+def test_the_sessions_index_counts_a_turn_whose_reward_was_undone_once(
+        tmp_path: Path, every: int) -> None:
+    """``turns`` of the sessions table is rewards not undone, also when the builder
+    spills between a reward and its undo (``every`` events at a time)."""
+    import polars as pl
+
+    from dalog.export import TableBuilder
+    from dalog.mcap import read_messages
+
+    f = tmp_path / "u.mcap"
+    _record_with_undo(f, "stepwise")
+    spilled: list[dict[str, pl.DataFrame]] = []
+    build = TableBuilder(spilled.append, every=every)
+    build.add(((m.event, m.log_time_ns) for m in read_messages(f)), file=f.name)
+    row = build.frames(["sessions"])["sessions"].row(0, named=True)
+    assert row["turns"] == 3
+    rewards = sum(len(s["reward"]) for s in spilled) + len(build.rows["reward"])
+    assert rewards == 4  # the undone reward is a row all the same

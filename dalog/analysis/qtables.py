@@ -28,7 +28,11 @@ def _last(lf: pl.LazyFrame, at_turn: int | None, last: bool) -> pl.LazyFrame:
         lf = lf.filter(pl.col("turn") <= at_turn)
     if last:  # each block's last snapshot of each session (the keys first: a small frame)
         keys = collect(lf.group_by("file", "block").agg(pl.col("seq").max()))
-        lf = lf.join(keys.lazy(), on=["file", "block", "seq"], how="semi")
+        # the seqs first (a filter on one column, pushed into the scan: the states of
+        # every other snapshot are never decoded), then exactly the keys
+        seqs = keys.get_column("seq").unique().sort().implode()
+        lf = (lf.filter(pl.col("seq").is_in(seqs))
+              .join(keys.lazy(), on=["file", "block", "seq"], how="semi"))
     return lf
 
 

@@ -50,7 +50,7 @@ def export(
     from dalog import dataset as ds
     from dalog.errors import ParameterError
     from dalog.progress import describe_files, progress
-    from dalog.tasks import executor_for
+    from dalog.tasks import executor_for, isolate_reading
 
     paths = [Path(f) for f in files]
     if (out is None) == (dataset is None):
@@ -60,7 +60,8 @@ def export(
                              "--force go with -o only")
     label = f"exporting {describe_files(paths)}"
     work = max(1, -(-len(paths) // ds.CHUNK_FILES))
-    with executor_for(work, jobs, cluster, ["dalog.dataset"]) as ex, progress(
+    with executor_for(work, jobs, cluster, ["dalog.dataset"],
+                      isolate=isolate_reading(paths)) as ex, progress(
             len(paths), label, quiet=quiet) as advance:
         if dataset is not None:
             s = ds.append(dataset, paths, executor=ex, advance=advance)

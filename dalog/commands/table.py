@@ -138,16 +138,10 @@ def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None,
             sys.stdout.write(terminal_text(part.write_csv(include_header=i == 0)))
         return
     if fmt is Format.parquet:
-        import pyarrow.parquet as pq
+        from dalog.table_files import write_parts
 
         with fsio.atomic_path(out, overwrite=overwrite) as tmp:
-            writer = None
-            for part in parts:
-                arrow = part.to_arrow()
-                writer = writer or pq.ParquetWriter(tmp, arrow.schema)
-                writer.write_table(arrow)
-            if writer is not None:
-                writer.close()
+            write_parts(parts, tmp, "parquet")
         return
     with fsio.atomic_output(out, overwrite=overwrite) as stream:
         if fmt is Format.markdown:
