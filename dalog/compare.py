@@ -15,7 +15,6 @@ from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
-from dalog.protocol import kept_rewards
 from dalog.reduce import Divergence, derive_groups
 
 
@@ -146,47 +145,116 @@ class DiffResult(msgspec.Struct, frozen=True):
     final: tuple[tuple[str, str, str, float | None, float | None], ...]
 
 
-def _inputs(events: Iterable[ev.Event]) -> list[ev.Event]:
-    return [ev.without_seq(e) for e in events if ev.is_input(e)
-            and not isinstance(e, ev.SessionStart)]
+class _Side:
+    """One recording of a diff, read once, an input at a time: what the diff needs of it
+    is taken as its events pass (the derived events since the last input, held only until
+    paired with the other side's)."""
+
+    def __init__(self, events: Iterable[ev.Event], name: str) -> None:
+        self._events = iter(events)
+        start = next(self._events, None)
+        if not isinstance(start, ev.SessionStart):
+            raise FileFormatError(f"{name}: no session start at the beginning of the "
+                                  "recording")
+        self._learner = get_learner(start.learner)
+        self._params = params_of(self._learner.params_type, dict(start.params))
+        self.decisions: collections.deque[ev.Decision] = collections.deque()
+        self.pairing = True  # decisions are kept for pairing until a difference is found
+        self.inputs = 0
+        self.divergent = 0
+        self.first_divergence: int | None = None
+        self.splits: list[tuple[int, str, str]] = []
+        self.last: dict[str, ev.QSnapshot] = {}
+        self.kept = 0  # rewards not undone (as protocol.kept_rewards counts them)
+        self._held: int | None = None  # the seq of a reward an Undo may still take back
+
+    def next_input(self) -> ev.Event | None:
+        """The next input event (without its seq; session starts aside), or None at the
+        end; the derived events on the way are taken."""
+        for e in self._events:
+            if not ev.is_input(e):
+                self._derived(e)
+                continue
+            if isinstance(e, ev.SessionStart):
+                continue
+            self.inputs += 1
+            self._count_reward(e)
+            return ev.without_seq(e)
+        if self._held is not None:
+            self.kept += 1
+            self._held = None
+        return None
+
+    def _count_reward(self, e: ev.Event) -> None:
+        if self._held is not None:
+            if isinstance(e, ev.Undo) and e.undone_seq == self._held:
+                self._held = None
+                return
+            self.kept += 1
+            self._held = None
+        if isinstance(e, ev.Reward):
+            self._held = e.seq
+
+    def _derived(self, e: ev.Event) -> None:
+        if isinstance(e, ev.Decision):
+            if self.pairing:
+                self.decisions.append(e)
+            if self._learner.divergences(e, self._params):
+                self.divergent += 1
+                if self.first_divergence is None:
+                    self.first_divergence = e.turn
+        elif isinstance(e, ev.QSnapshot):
+            self.last[e.block] = e
+        elif isinstance(e, ev.StateSplit):
+            self.splits.append((e.turn, e.block, e.parent))
 
 
-def _divergent_turns(events: Sequence[ev.Event]) -> list[int]:
-    start = events[0]
-    assert isinstance(start, ev.SessionStart)
-    learner = get_learner(start.learner)
-    params = params_of(learner.params_type, dict(start.params))
-    return [d.turn for d in events if isinstance(d, ev.Decision)
-            and learner.divergences(d, params)]
+def _choices(d: ev.Decision) -> tuple[dict[str, str], str, str]:
+    return {k: c.action for k, c in d.blocks.items()}, d.motion, d.speech
 
 
-def diff_streams(a: Sequence[ev.Event], b: Sequence[ev.Event], *, name_a: str = "A",
+def _first_choice(a: _Side, b: _Side) -> int | None:
+    """The turn of the first pair of decisions (in order) that chose differently, once
+    both sides hold one; None while they agree."""
+    while a.decisions and b.decisions:
+        x, y = a.decisions.popleft(), b.decisions.popleft()
+        if _choices(x) != _choices(y):
+            a.pairing = b.pairing = False
+            a.decisions.clear()
+            b.decisions.clear()
+            return x.turn
+    return None
+
+
+def diff_streams(a: Iterable[ev.Event], b: Iterable[ev.Event], *, name_a: str = "A",
                  name_b: str = "B") -> DiffResult:
-    """Compare two recordings of the same inputs (e.g. a file and its replay)."""
-    start_of(a, name_a)
-    start_of(b, name_b)
-    ia, ib = _inputs(a), _inputs(b)
-    for x, y in zip(ia, ib, strict=False):
+    """Compare two recordings of the same inputs (e.g. a file and its replay), each read
+    once, side by side: memory is bounded by what the result holds (splits, last
+    snapshots), not by the recordings' length."""
+    sa, sb = _Side(a, name_a), _Side(b, name_b)
+    first_choice: int | None = None
+    while True:
+        x, y = sa.next_input(), sb.next_input()
+        if first_choice is None:
+            first_choice = _first_choice(sa, sb)
+        if x is None or y is None:
+            break
         if x != y:
             raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: they differ "
                              f"at turn {x.turn} ({ev.kind_of(type(x))} vs "
                              f"{ev.kind_of(type(y))})")
-    if len(ia) != len(ib):
-        raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: {len(ia)} vs "
-                         f"{len(ib)} input events")
-    da = [d for d in a if isinstance(d, ev.Decision)]
-    db = [d for d in b if isinstance(d, ev.Decision)]
-    first_choice = next((x.turn for x, y in zip(da, db, strict=False)
-                         if {k: c.action for k, c in x.blocks.items()}
-                         != {k: c.action for k, c in y.blocks.items()}
-                         or (x.motion, x.speech) != (y.motion, y.speech)), None)
-    va, vb = _divergent_turns(a), _divergent_turns(b)
+    rest = sa if x is not None else sb
+    while rest.next_input() is not None:  # count the longer side's inputs
+        pass
+    if sa.inputs != sb.inputs:
+        raise DalogError(f"{name_a} and {name_b} do not hold the same inputs: {sa.inputs} "
+                         f"vs {sb.inputs} input events")
     return DiffResult(
-        a=name_a, b=name_b, turns=sum(1 for _ in kept_rewards(a)),
-        first_choice_difference=first_choice,
-        first_divergence_a=va[0] if va else None, first_divergence_b=vb[0] if vb else None,
-        divergences_a=len(va), divergences_b=len(vb),
-        splits_a=_splits(a), splits_b=_splits(b), final=compare_final(a, b))
+        a=name_a, b=name_b, turns=sa.kept, first_choice_difference=first_choice,
+        first_divergence_a=sa.first_divergence, first_divergence_b=sb.first_divergence,
+        divergences_a=sa.divergent, divergences_b=sb.divergent,
+        splits_a=tuple(sa.splits), splits_b=tuple(sb.splits),
+        final=compare_last(sa.last, sb.last))
 
 
 class DivergenceCounts:

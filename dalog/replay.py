@@ -410,8 +410,7 @@ def verify_file(path: str | Path) -> VerifyResult:
 
 
 def diff_files(a: str | Path, b: str | Path) -> DiffResult:
-    """Compare two recordings (read whole: a diff compares them in several passes)."""
+    """Compare two recordings, each read once as a stream, side by side."""
     from dalog.mcap import read_events
 
-    return diff_streams(list(read_events(a)), list(read_events(b)), name_a=str(a),
-                        name_b=str(b))
+    return diff_streams(read_events(a), read_events(b), name_a=str(a), name_b=str(b))

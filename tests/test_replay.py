@@ -11,6 +11,8 @@ from pathlib import Path
 
 import msgspec
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dalog import events as ev
 from dalog.errors import (
@@ -261,3 +263,66 @@ def test_replay_reads_the_source_without_decoding_its_q_snapshots_and_summarises
                                    source_sha256=sha256_of(stepwise_file),
                                    overrides={"tau": "0.2"})
     assert from_file == from_stream
+
+
+def _diff_reference(a: list[ev.Event], b: list[ev.Event]) -> tuple[object, ...]:
+    """What a diff reports, computed the plain way: whole lists, one pass per item."""
+    from dalog.learners import get
+    from dalog.learners.params import params_of
+    from dalog.protocol import kept_rewards
+
+    def divergent(events: list[ev.Event]) -> list[int]:
+        start = events[0]
+        assert isinstance(start, ev.SessionStart)
+        lrn = get(start.learner)
+        params = params_of(lrn.params_type, dict(start.params))
+        return [d.turn for d in events if isinstance(d, ev.Decision)
+                and lrn.divergences(d, params)]
+
+    def choices(d: ev.Decision) -> object:
+        return {k: c.action for k, c in d.blocks.items()}, d.motion, d.speech
+
+    da = [d for d in a if isinstance(d, ev.Decision)]
+    db = [d for d in b if isinstance(d, ev.Decision)]
+    first = next((x.turn for x, y in zip(da, db, strict=False) if choices(x) != choices(y)),
+                 None)
+    va, vb = divergent(a), divergent(b)
+    splits = [tuple((e.turn, e.block, e.parent) for e in s if isinstance(e, ev.StateSplit))
+              for s in (a, b)]
+    return (sum(1 for _ in kept_rewards(a)), first, va[:1], vb[:1], len(va), len(vb),
+            *splits)
+
+
+@settings(max_examples=25, deadline=None)
+@given(learner=st.sampled_from(["stepwise", "switching"]), seed=st.integers(0, 2**32),
+       other=st.integers(0, 2**32), turns=st.integers(1, 40),
+       alpha=st.sampled_from([None, "0.05", "0.5"]), changed=st.none() | st.integers(0, 80))
+def test_diff_reads_each_side_once_and_reports_what_the_whole_lists_give(
+        learner: str, seed: int, other: int, turns: int, alpha: str | None,
+        changed: int | None) -> None:
+    """diff_streams takes one-shot iterators (a recording read as a stream, never held
+    whole) and reports the same kept turns, first choice difference, divergences and
+    splits as the plain list computation, for a session and its replay under another
+    seed or parameters (same inputs, other choices)."""
+    from dalog.compare import diff_streams
+    from dalog.replay import replay_stream
+
+    from scripted import YesOnlyNodTeacher, run_closed_loop
+
+    events, _ = run_closed_loop(learner, YesOnlyNodTeacher(), seed, turns)
+    timed = [(e, 1_000 * i) for i, e in enumerate(events)]
+    replayed, _ = replay_stream(timed, source="a.mcap", source_sha256="0" * 64,
+                                seed=other, overrides={"alpha": alpha} if alpha else None)
+    b = [e for e, _ in replayed]
+    decisions = [i for i, e in enumerate(b) if isinstance(e, ev.Decision)]
+    if changed is not None and changed < len(decisions):
+        i = decisions[changed]
+        motion = "shake" if b[i].motion != "shake" else "nod"  # type: ignore[attr-defined]
+        b[i] = msgspec.structs.replace(b[i], motion=motion)
+    d = diff_streams(iter(events), iter(b))
+    got = (d.turns, d.first_choice_difference,
+           [d.first_divergence_a] if d.first_divergence_a is not None else [],
+           [d.first_divergence_b] if d.first_divergence_b is not None else [],
+           d.divergences_a, d.divergences_b, d.splits_a, d.splits_b)
+    assert got == _diff_reference(events, b)
+    assert d.turns == turns

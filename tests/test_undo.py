@@ -268,3 +268,16 @@ def test_the_sessions_index_counts_a_turn_whose_reward_was_undone_once(
     assert row["turns"] == 3
     rewards = sum(len(s["reward"]) for s in spilled) + len(build.rows["reward"])
     assert rewards == 4  # the undone reward is a row all the same
+
+
+def test_diff_counts_the_kept_turns_of_a_recording_with_an_undone_reward(
+        tmp_path: Path) -> None:
+    """dalog diff's turns are rewards not undone (3 of 4 here), read as a stream."""
+    from dalog.replay import diff_files
+
+    f = tmp_path / "u.mcap"
+    _record_with_undo(f, "stepwise")
+    out = tmp_path / "r.mcap"
+    replay_file(f, out, overrides={"alpha": "0.3"})
+    d = diff_files(f, out)
+    assert d.turns == 3 and d.first_choice_difference is None
