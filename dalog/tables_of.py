@@ -48,6 +48,9 @@ NEEDS: Final[dict[What, tuple[str, ...]]] = {
 #: Sessions per batch: curves have ~5,000 rows a session, the others a few.
 BATCH: Final = {What.curves: 128}
 DEFAULT_BATCH: Final = 1024
+#: Turns of snapshots whose curves are computed at once (~40 rows a turn: ~160,000 rows;
+#: a longer session a range at a time, :func:`dalog.analysis.batches.in_order`).
+CURVE_PART_TURNS: Final = 4096
 
 
 @contextmanager
@@ -114,7 +117,8 @@ def compute(what: What, ctx: Context, at_turn: int | None = None
     if what is What.outcomes:
         return ctx.outcomes(at_turn)
     if what is What.curves:
-        return by.in_order(an.curves, ctx.batches(), then=("block", "state", "action"))
+        return by.in_order(an.curves, ctx.batches(), then=("block", "state", "action"),
+                           part_turns=CURVE_PART_TURNS)
     if what is What.tightening:
         return by.across(an.tightening, ctx.batches())
     return by.across(an.stages, ctx.batches())
