@@ -48,9 +48,9 @@ NEEDS: Final[dict[What, tuple[str, ...]]] = {
 #: Sessions per batch: curves have ~5,000 rows a session, the others a few.
 BATCH: Final = {What.curves: 128}
 DEFAULT_BATCH: Final = 1024
-#: Turns of snapshots whose curves are computed at once (~40 rows a turn: ~160,000 rows;
+#: Turns of snapshots whose curves are computed at once (~40 rows a turn: ~40,000 rows;
 #: a longer session a range at a time, :func:`dalog.analysis.batches.in_order`).
-CURVE_PART_TURNS: Final = 4096
+CURVE_PART_TURNS: Final = 1024
 
 
 @contextmanager

@@ -443,6 +443,30 @@ def test_many_sessions_give_the_rows_of_each_one(name: str, short: dict) -> None
                                                      "p2"]
 
 
+@pytest.mark.parametrize("part_turns", [1, 2, 3, 7, 25, 10**6])
+def test_curves_of_a_session_split_into_turn_ranges_are_those_of_one_range(
+        part_turns: int) -> None:
+    """in_order(part_turns=...): long sessions a turn range at a time (their rows put
+    aside by curve), short ones together: exactly the rows, in exactly the order, of the
+    whole batch at once (splits and undone rewards across range boundaries included)."""
+    from dalog.analysis import batches as by
+
+    per = [short_session().tables("short.mcap"), *other_sessions(), empty_session(),
+           short_session_with_undos().tables("undos.mcap"), unrewarded_session()]
+    batch = concat_tables(per)
+    then = ("block", "state", "action")
+    whole = pl.concat(list(by.in_order(an.curves, [batch], then)))
+    parts = list(by.in_order(an.curves, [batch], then, part_turns=part_turns))
+    assert_frame_equal(pl.concat(parts), whole)
+    assert whole.height > 0 and whole["file"].unique(maintain_order=True).to_list() == (
+        batch["sessions"].filter(pl.col("file").is_in(whole["file"].implode()))["file"].to_list())
+    if part_turns < 23:  # the long sessions a range at a time: a part per curve
+        long = whole.filter(pl.col("file").is_in(["short.mcap", "undos.mcap"]))
+        assert len(parts) >= long.select("file", *then).n_unique() > 1
+    elif part_turns > 100:  # the whole batch at once
+        assert len(parts) == 1
+
+
 @pytest.mark.parametrize("name", FUNCS)
 @pytest.mark.parametrize("which", ["empty", "unrewarded", "nothing"])
 def test_empty_and_unrewarded_sessions_give_empty_rows(name: str, which: str) -> None:
