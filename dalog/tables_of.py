@@ -5,8 +5,11 @@ the messages the table needs, into a scratch dataset in a temporary folder), eac
 is computed batch by batch (:meth:`dalog.dataset.Dataset.batches`,
 :mod:`dalog.analysis.batches`): memory is bounded by a batch, not by the number of
 sessions. Rows are sorted by participant, then file, except ``curves``: millions of rows,
-written part by part in the order of the sessions (as given, or as stored), each curve in
-turn order.
+written part by part in the order of the sessions (as given, or as stored), then by
+block, state and action, each curve in turn order. A session of more than
+:data:`CURVE_PART_TURNS` turns is computed a turn range at a time (its rows put aside on
+disk by curve, then written curve by curve): the same rows in the same order, in memory
+bounded by a range (peak RSS ~270 MB at 10^4, 10^5 and 10^6 turns).
 """
 
 from __future__ import annotations
@@ -51,6 +54,11 @@ DEFAULT_BATCH: Final = 1024
 #: Turns of snapshots whose curves are computed at once (~40 rows a turn: ~40,000 rows;
 #: a longer session a range at a time, :func:`dalog.analysis.batches.in_order`).
 CURVE_PART_TURNS: Final = 1024
+#: Recordings of at least this many bytes together are read for ``curves`` in a worker
+#: process (:func:`dalog.tasks.executor_for`, ``isolate``), not only from
+#: :data:`dalog.tasks.ISOLATE_BYTES` on: what reading leaves (~60 MB at 10^4 turns, 4 MB)
+#: and the curves' ranges (~80 MB) would add up to more than 300 MB.
+CURVE_ISOLATE_BYTES: Final = 1 << 20
 
 
 @contextmanager
@@ -72,8 +80,11 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     ds.keys_of(files)  # a file given twice is refused before any work
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
+        isolate = isolate_reading(files) or (
+            what is What.curves and sum(f.stat().st_size for f in files if f.is_file())
+            >= CURVE_ISOLATE_BYTES)
         with executor_for(tasks, jobs, preload=["dalog.dataset"],
-                          isolate=isolate_reading(files)) as ex, progress(
+                          isolate=isolate) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
             data = ds.read(files, Path(tmp), NEEDS[what], executor=ex, advance=advance)
         yield data
