@@ -15,6 +15,15 @@ session is closed as ``interrupted``). The process then prints one line,
 
 from __future__ import annotations
 
+import os
+
+# Polars' allocator (jemalloc) keeps freed pages for ~10 s before giving them back: a
+# query run many times (``table curves`` a turn range at a time) then grows with the
+# number of runs (271 MB after 100 ranges of a 10^5-turn session, 310 MB after 1,000).
+# Given back at once: 222 MB, flat, the time the same. Set before polars is imported (the
+# verbs import it); a value the user set is kept.
+os.environ.setdefault("_RJEM_MALLOC_CONF", "dirty_decay_ms:0,muzzy_decay_ms:0")
+
 import importlib
 import signal
 import sys
