@@ -54,11 +54,11 @@ DEFAULT_BATCH: Final = 1024
 #: Turns of snapshots whose curves are computed at once (~40 rows a turn: ~40,000 rows;
 #: a longer session a range at a time, :func:`dalog.analysis.batches.in_order`).
 CURVE_PART_TURNS: Final = 1024
-#: Recordings of at least this many bytes together are read for ``curves`` in a worker
-#: process (:func:`dalog.tasks.executor_for`, ``isolate``), not only from
-#: :data:`dalog.tasks.ISOLATE_BYTES` on: what reading leaves (~60 MB at 10^4 turns, 4 MB)
-#: and the curves' ranges (~80 MB) would add up to more than 300 MB.
-CURVE_ISOLATE_BYTES: Final = 1 << 20
+#: Recordings of at least this many bytes together are read in a worker process
+#: (:func:`dalog.tasks.executor_for`, ``isolate``), not only from
+#: :data:`dalog.tasks.ISOLATE_BYTES` on: what reading leaves here (~60 MB at 10^4 turns,
+#: 4 MB) and the query would add up to 270-330 MB (the worker's start: ~0.3 s).
+TABLE_ISOLATE_BYTES: Final = 1 << 20
 
 
 @contextmanager
@@ -81,8 +81,7 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
         isolate = isolate_reading(files) or (
-            what is What.curves and sum(f.stat().st_size for f in files if f.is_file())
-            >= CURVE_ISOLATE_BYTES)
+            sum(f.stat().st_size for f in files if f.is_file()) >= TABLE_ISOLATE_BYTES)
         with executor_for(tasks, jobs, preload=["dalog.dataset"],
                           isolate=isolate) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
