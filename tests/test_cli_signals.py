@@ -70,11 +70,31 @@ def test_a_signal_mid_write_leaves_the_old_output_and_no_temporary_file(
         args = (["simulate", "--turns", "20000", "--seed", "2"] if command == "simulate"
                 else ["replay", str(big), "--seed", "5"]) + ["-o", str(out), "--force"]
     old = out.read_bytes()
-    code, err = _signal_mid_write(args, out, sig)
-    assert code == 128 + sig, err
-    assert err == LINE[sig]  # one line, no traceback
-    assert out.read_bytes() == old
-    assert _temporaries(tmp_path, out) == []
+    for _ in range(3):
+        code, err = _signal_mid_write(args, out, sig)
+        assert "Traceback" not in err
+        assert _temporaries(tmp_path, out) == []
+        if out.read_bytes() == old:  # it landed inside the write
+            assert code == 128 + sig, err
+            assert err == LINE[sig]  # one line, no traceback
+            return
+        # It landed after the rename (a loaded machine can take that long to deliver
+        # it): then the new output is complete, and the trial is made again.
+        _complete(out)
+        out.write_bytes(old)
+    pytest.fail("in 3 trials the signal never landed before the output was complete")
+
+
+def _complete(out: Path) -> None:
+    """``out`` is a whole output: a finished recording, or a parquet file that reads."""
+    if out.suffix == ".parquet":
+        import polars as pl
+
+        assert pl.read_parquet(out).height > 0
+        return
+    from dalog.mcap import Recording
+
+    assert Recording(str(out)).finished
 
 
 def test_sigterm_to_recover_keeps_the_old_copy(tmp_path: Path, inputs: Path) -> None:
