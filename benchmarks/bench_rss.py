@@ -8,9 +8,10 @@ that the benchmark's own memory is not counted in it). A streaming command's pea
 interpreter, its imports and a bounded working set, whatever the file's size; one that
 holds the session grows with it. ``python -c pass`` with dalog's imports is the floor.
 
-Commands: ``info``, ``verify``, ``replay``, ``recover`` (the MCAP layer's: target under
-300 MB at 10^6 turns, not growing with the file), and ``export``, ``sweep``, ``table``
-(their owners stream them; measured here as they are, up to ``--others-max`` turns).
+Commands: ``info``, ``verify``, ``replay``, ``recover`` (the MCAP layer's), and
+``export``, ``sweep``, ``table outcomes``, ``diff`` (a file against itself), up to
+``--others-max`` turns; the target of every one is under 300 MB at 10^6 turns, not
+growing with the file.
 
 Run: ``.venv/bin/python benchmarks/bench_rss.py [--quick] [--turns 10000,100000,1000000]
 [--others-max N] [--keep DIR] [--only export,table]`` (``--quick``: 10^3 and 10^4 turns).
@@ -81,6 +82,7 @@ def commands(path: Path, out: Path) -> dict[str, list[str]]:
         "sweep": [*dalog, "sweep", str(path), "--grid", "alpha=0.1:0.3:3", "-o",
                   str(out / "sweep.parquet"), "--force"],
         "table": [*dalog, "table", "outcomes", str(path)],
+        "diff": [*dalog, "diff", str(path), str(path)],
     }
 
 
@@ -139,7 +141,7 @@ def main() -> None:
             cells.append(f"{rss:.0f} ({took:.1f} s){mark}")
         print(f"| {turns:,} | {mb:.1f} | " + " | ".join(cells) + " |")
     largest = rows[-1][2]
-    for group in (MINE, ("export", "table")):
+    for group in (MINE, ("export", "sweep", "table", "diff")):
         worst = max((v[0] for k, v in largest.items() if k in group and v is not None),
                     default=0)
         if worst:

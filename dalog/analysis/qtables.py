@@ -39,17 +39,19 @@ def _last(lf: pl.LazyFrame, at_turn: int | None, last: bool) -> pl.LazyFrame:
 def _q_values(tables: Tables, *, at_turn: int | None = None, last: bool = False,
               snapshots: pl.Expr | None = None) -> pl.LazyFrame:
     """The tidy Q table (one row per snapshot, state and action), undone rewards' left
-    out: ``q_values``, else exploded from ``q_snapshot``'s ``states``. Only snapshots at
-    turns <= ``at_turn``, only each block's ``last`` one per session, only those where
-    ``snapshots`` (of learner, block, ...) holds, if asked: chosen before the snapshots
-    are exploded."""
+    out: exploded from ``q_snapshot``'s ``states``, else ``q_values`` (the same rows).
+    Only snapshots at turns <= ``at_turn``, only each block's ``last`` one per session,
+    only those where ``snapshots`` (of learner, block, ...) holds, if asked: chosen
+    before the snapshots are exploded (so a query of a session's last snapshots decodes
+    only theirs: from ``q_values``, which a dataset derives by exploding every snapshot,
+    it decoded all of them, 15 s and +100 MB at 10^6 turns)."""
     snap = tables.get("q_snapshot")
-    if "q_values" in tables or snap is None:
+    if snap is None or "states" not in snap.lazy().collect_schema().names():
+        if "q_values" not in tables:
+            return pl.LazyFrame(schema=TIDY_Q)
         lf = _frame(tables, "q_values", TIDY_Q)
         return _last(lf if snapshots is None else lf.filter(snapshots), at_turn, last)
     lf = snap.lazy()
-    if "states" not in lf.collect_schema().names():
-        return pl.LazyFrame(schema=TIDY_Q)
     lf = kept(tables, "q_snapshot", lf).select(*_session_cols(), "seq", "turn", "block",
                                                "states")
     if snapshots is not None:
