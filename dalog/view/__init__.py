@@ -2,10 +2,11 @@
 
 One rerun recording per session (application id ``dalog``, recording name
 ``participant · file``), two timelines: ``turn`` (sequence) and ``time`` (the MCAP log
-time). A whole file is folded once and sent in columns (:func:`log_session`); a session
-being recorded is streamed turn by turn with the same fold (:class:`LiveView`). Several
-files become one .rrd each (:func:`save_each`): an .rrd holding several recordings shows
-only one.
+time). A whole file is folded once and sent in columns, a block of turns at a time, its
+events streamed from the file, never held (:func:`log_session`, :class:`FileMessages`); a
+session being recorded is streamed turn by turn with the same fold (:class:`LiveView`).
+Several files become one .rrd each (:func:`save_each`): an .rrd holding several
+recordings shows only one.
 
 Entity paths (``{p}`` a particle, ``{s}`` a state key, ``{a}`` an action)::
 
@@ -42,6 +43,7 @@ from __future__ import annotations
 
 from dalog.view.blueprint import blueprint
 from dalog.view.files import (
+    FileMessages,
     SessionInput,
     compare_role,
     layout_of,
@@ -70,6 +72,7 @@ __all__ = [
     "DEFAULT_BIND",
     "TIMELINE_TIME",
     "TIMELINE_TURN",
+    "FileMessages",
     "Layout",
     "LiveView",
     "Message",

@@ -3,8 +3,11 @@
 * One rerun recording per session: rerun shows one recording of an .rrd, so
   :func:`save_each` writes one .rrd per session into a folder; :func:`save` writes one
   session (and, with ``compare``, a second one overlaid under ``/compare``) to one file.
-* Many files in bounded memory: sessions are read, folded, written and dropped one at a
-  time (the layout pass of a file reads its events once more, never all files at once).
+* Bounded memory whatever the length of a recording: a file's events are never held,
+  they are streamed from the file twice (:class:`FileMessages`): once for the layout
+  the blueprint needs before anything is sent, once folded and sent a block of turns at
+  a time (:func:`~dalog.view.recording.log_session`). Many files: one session at a
+  time per process.
 * Every .rrd is written to a temporary file beside its target and renamed, and every
   target is checked before the first is written: a failure leaves no half-written file
   and overwrites nothing.
@@ -12,7 +15,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,30 +32,55 @@ from dalog.view.recording import Message, log_session, new_recording, recording_
 from dalog.view.style import TextMode
 
 
+class FileMessages:
+    """A recording's messages, read anew from the file by every iteration (never held).
+
+    ``first``: its first message. An unfinished file warns once (on the first pass)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._passes = 0
+        first = next(self._read(warn=False), None)
+        if first is None:
+            raise DalogError(f"{path}: no events to show")
+        self.first: Message = first
+
+    def _read(self, *, warn: bool) -> Iterator[Message]:
+        from dalog.mcap import open_recording
+
+        for m in open_recording(self.path).messages(warn=warn):
+            yield m.event, m.log_time_ns
+
+    def __iter__(self) -> Iterator[Message]:
+        self._passes += 1
+        return self._read(warn=self._passes == 1)
+
+
 @dataclass(frozen=True)
 class SessionInput:
-    """One session to show: its name (the file) and its messages."""
+    """One session to show: its name (the file) and its messages (a list, or a file's
+    :class:`FileMessages`, streamed)."""
 
     file: str
-    messages: Sequence[Message]
+    messages: Sequence[Message] | FileMessages
 
     @property
     def start(self) -> ev.SessionStart | None:
-        first = self.messages[0][0] if self.messages else None
+        msgs = self.messages
+        if isinstance(msgs, FileMessages):
+            first: ev.Event | None = msgs.first[0]
+        else:
+            first = msgs[0][0] if msgs else None
         return first if isinstance(first, ev.SessionStart) else None
 
 
 def read_session(path: str | Path) -> SessionInput:
-    """A recording's messages (``dalog.mcap``); DalogError on a bad file."""
-    from dalog.mcap import open_recording
-
+    """A recording to show, its messages streamed from the file whenever they are
+    iterated (``dalog.mcap``); DalogError on a missing or empty file."""
     p = Path(path)
     if not p.is_file():
         raise DalogError(f"{p}: no such file")
-    msgs = [(m.event, m.log_time_ns) for m in open_recording(p).messages()]
-    if not msgs:
-        raise DalogError(f"{p}: no events to show")
-    return SessionInput(p.name, msgs)
+    return SessionInput(p.name, FileMessages(p))
 
 
 def compare_role(session: SessionInput) -> str:

@@ -2,7 +2,9 @@
 
 A recording has application id ``dalog``, a fresh recording id, the name
 ``participant · file`` and two timelines, ``turn`` (sequence) and ``time`` (the MCAP log
-time). :func:`log_session` folds a whole session and sends it in columns.
+time). :func:`log_session` folds a whole session and sends it in columns, a block of
+turns at a time (:class:`~dalog.view.sinks.Columns`): the messages are a stream, and
+what is held is one block, whatever the length of the session.
 """
 
 from __future__ import annotations
@@ -58,13 +60,18 @@ def send_properties(rec: rr.RecordingStream, start: ev.SessionStart, file: str,
 
 
 def log_session(rec: rr.RecordingStream, messages: Iterable[Message], *, file: str = "",
-                mode: TextMode = TextMode.native, role: str = "") -> Layout:
+                mode: TextMode = TextMode.native, role: str = "",
+                block_turns: int | None = None, block_points: int | None = None) -> Layout:
     """Fold a whole session into ``rec`` in columns; returns its layout for the blueprint.
 
     ``role`` (e.g. "replay"): log it as the compared session, under ``/compare``.
-    Pure apart from what is sent to ``rec`` (whose sink the caller chose).
+    Sent in blocks of ``block_turns`` turns or ``block_points`` points (default:
+    :data:`~dalog.view.sinks.BLOCK_TURNS`, :data:`~dalog.view.sinks.BLOCK_POINTS`), each
+    as a Perception opens a turn: no reward before it can be undone any more, so no
+    point sent is ever taken back. Pure apart from what is sent to ``rec`` (whose sink
+    the caller chose).
     """
-    sink = Columns(rec, mode)
+    sink = Columns(rec, mode, block_turns=block_turns, block_points=block_points)
     fold = Fold(sink, file=file, mode=mode, prefix="/compare" if role else "", role=role)
     first = True
     for e, t in messages:
@@ -77,6 +84,8 @@ def log_session(rec: rr.RecordingStream, messages: Iterable[Message], *, file: s
             else:
                 rec.send_recording_name(recording_name(e, file, mode))
                 send_properties(rec, e, file, mode)
+        elif isinstance(e, ev.Perception) and sink.full():
+            sink.send()
         fold.feed(e, t)
     fold.finish()
     sink.send()
