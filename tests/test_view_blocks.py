@@ -23,7 +23,7 @@ from test_view import blueprint_views, read_series, read_styles
 
 from dalog import events as ev
 from dalog import view
-from dalog.view import sinks
+from dalog.view import files, sinks
 
 from handmade import undo_session
 
@@ -94,3 +94,27 @@ def test_a_file_streamed_twice_shows_what_its_events_show(
     monkeypatch.setattr(sinks, "BLOCK_TURNS", 10)
     streamed = view.save([session], tmp_path / "streamed.rrd")
     same_view(listed, streamed)
+
+
+def has_footer(path: Path) -> bool:
+    """Whether the .rrd ends with rerun's manifest (``store()`` needs it)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (rerun warns of a file without one)
+        try:
+            RrdReader(path).store()
+        except Exception:
+            return False
+    return True
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_a_session_over_footer_turns_is_saved_without_the_footer_and_shows_the_same(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, simulated: Msgs) -> None:
+    small = save(tmp_path, "small.rrd", simulated, compare=simulated)
+    assert has_footer(small)  # 2 x 150 turns <= FOOTER_TURNS
+    monkeypatch.setattr(files, "FOOTER_TURNS", 299)
+    long = save(tmp_path, "long.rrd", simulated, compare=simulated)
+    assert not has_footer(long)  # rerun would hold every chunk's metadata for it
+    same_view(small, long)

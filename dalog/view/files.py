@@ -8,6 +8,12 @@
   the blueprint needs before anything is sent, once folded and sent a block of turns at
   a time (:func:`~dalog.view.recording.log_session`). Many files: one session at a
   time per process.
+* The .rrd footer (rerun's manifest of every chunk, for random access) is written for
+  sessions of up to :data:`FOOTER_TURNS` turns. rerun keeps the metadata of every chunk
+  sent to a file until it writes the footer at the close: 2-3 KB a chunk, ~90 chunks
+  (one per entity) a block, +60 MB at 10^6 turns. A longer session's .rrd has no footer
+  (still a valid .rrd, read whole by the viewer as any; ``rerun rrd optimize`` adds one),
+  so that its view is written in the same memory as that of a short one.
 * Every .rrd is written to a temporary file beside its target and renamed, and every
   target is checked before the first is written: a failure leaves no half-written file
   and overwrites nothing.
@@ -40,6 +46,7 @@ class FileMessages:
     def __init__(self, path: Path) -> None:
         self.path = path
         self._passes = 0
+        self.turns: int | None = None  # its Perceptions, once a pass has read them all
         first = next(self._read(warn=False), None)
         if first is None:
             raise DalogError(f"{path}: no events to show")
@@ -48,8 +55,12 @@ class FileMessages:
     def _read(self, *, warn: bool) -> Iterator[Message]:
         from dalog.mcap import open_recording
 
+        turns = 0
         for m in open_recording(self.path).messages(warn=warn):
+            if isinstance(m.event, ev.Perception):
+                turns += 1
             yield m.event, m.log_time_ns
+        self.turns = turns
 
     def __iter__(self) -> Iterator[Message]:
         self._passes += 1
@@ -83,6 +94,27 @@ def read_session(path: str | Path) -> SessionInput:
     return SessionInput(p.name, FileMessages(p))
 
 
+#: Sessions of more turns are saved without the .rrd footer (see the module doc).
+FOOTER_TURNS = 100_000
+
+
+def turns_of(session: SessionInput) -> int:
+    """The Perceptions of a session (a file's: counted by a pass over it, else read)."""
+    msgs = session.messages
+    if isinstance(msgs, FileMessages):
+        if msgs.turns is None:
+            for _ in msgs:
+                pass
+        assert msgs.turns is not None
+        return msgs.turns
+    return sum(isinstance(e, ev.Perception) for e, _ in msgs)
+
+
+def with_footer(session: SessionInput, compare: SessionInput | None = None) -> bool:
+    """Whether the .rrd of ``session`` gets rerun's footer (at most FOOTER_TURNS turns)."""
+    return turns_of(session) + (turns_of(compare) if compare else 0) <= FOOTER_TURNS
+
+
 def compare_role(session: SessionInput) -> str:
     """``replay`` for a replayed recording (its metadata says so), else ``compare``."""
     start = session.start
@@ -113,12 +145,13 @@ def log_into(rec_factory: Callable[[str], rr.RecordingStream], session: SessionI
 def write_rrd(out: Path, session: SessionInput, *, compare: SessionInput | None = None,
               mode: TextMode = TextMode.native) -> Path:
     """One recording (blueprint inside) in ``out``, written atomically."""
-    bp = blueprint([layout_of(session, compare)])
+    bp = blueprint([layout_of(session, compare)])  # (a pass over the files: turns known)
+    footer = with_footer(session, compare)
     out.parent.mkdir(parents=True, exist_ok=True)
     with fsio.atomic_path(out, overwrite=True) as tmp:  # (--force checked by the caller)
         def to_file(name: str) -> rr.RecordingStream:
             rec = new_recording(name)
-            rec.save(str(tmp), default_blueprint=bp)
+            rec.save(str(tmp), default_blueprint=bp, write_footer=footer)
             return rec
 
         log_into(to_file, session, compare, mode)
