@@ -10,10 +10,11 @@
   time per process.
 * The .rrd footer (rerun's manifest of every chunk, for random access) is written for
   sessions of up to :data:`FOOTER_TURNS` turns. rerun keeps the metadata of every chunk
-  sent to a file until it writes the footer at the close: 2-3 KB a chunk, ~90 chunks
-  (one per entity) a block, +60 MB at 10^6 turns. A longer session's .rrd has no footer
-  (still a valid .rrd, read whole by the viewer as any; ``rerun rrd optimize`` adds one),
-  so that its view is written in the same memory as that of a short one.
+  sent to a file until it writes the footer at the close (~90 chunks, one per entity, a
+  block): at 10^6 turns a peak of 342 MB with the footer, 276 MB without. A longer
+  session's .rrd has no footer (still a valid .rrd, read whole by the viewer as any;
+  ``rerun rrd optimize`` adds one), so that its view is written in the memory of a
+  short one.
 * Every .rrd is written to a temporary file beside its target and renamed, and every
   target is checked before the first is written: a failure leaves no half-written file
   and overwrites nothing.
