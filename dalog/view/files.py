@@ -3,8 +3,18 @@
 * One rerun recording per session: rerun shows one recording of an .rrd, so
   :func:`save_each` writes one .rrd per session into a folder; :func:`save` writes one
   session (and, with ``compare``, a second one overlaid under ``/compare``) to one file.
-* Many files in bounded memory: sessions are read, folded, written and dropped one at a
-  time (the layout pass of a file reads its events once more, never all files at once).
+* Bounded memory whatever the length of a recording: a file's events are never held,
+  they are streamed from the file twice (:class:`FileMessages`): once for the layout
+  the blueprint needs before anything is sent, once folded and sent a block of turns at
+  a time (:func:`~dalog.view.recording.log_session`). Many files: one session at a
+  time per process.
+* The .rrd footer (rerun's manifest of every chunk, for random access) is written for
+  sessions of up to :data:`FOOTER_TURNS` turns. rerun keeps the metadata of every chunk
+  sent to a file until it writes the footer at the close (~90 chunks, one per entity, a
+  block): at 10^6 turns a peak of 342 MB with the footer, 276 MB without. A longer
+  session's .rrd has no footer (still a valid .rrd, read whole by the viewer as any;
+  ``rerun rrd optimize`` adds one), so that its view is written in the memory of a
+  short one.
 * Every .rrd is written to a temporary file beside its target and renamed, and every
   target is checked before the first is written: a failure leaves no half-written file
   and overwrites nothing.
@@ -12,7 +22,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,30 +39,81 @@ from dalog.view.recording import Message, log_session, new_recording, recording_
 from dalog.view.style import TextMode
 
 
+class FileMessages:
+    """A recording's messages, read anew from the file by every iteration (never held).
+
+    ``first``: its first message. An unfinished file warns once (on the first pass)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._passes = 0
+        self.turns: int | None = None  # its Perceptions, once a pass has read them all
+        first = next(self._read(warn=False), None)
+        if first is None:
+            raise DalogError(f"{path}: no events to show")
+        self.first: Message = first
+
+    def _read(self, *, warn: bool) -> Iterator[Message]:
+        from dalog.mcap import open_recording
+
+        turns = 0
+        for m in open_recording(self.path).messages(warn=warn):
+            if isinstance(m.event, ev.Perception):
+                turns += 1
+            yield m.event, m.log_time_ns
+        self.turns = turns
+
+    def __iter__(self) -> Iterator[Message]:
+        self._passes += 1
+        return self._read(warn=self._passes == 1)
+
+
 @dataclass(frozen=True)
 class SessionInput:
-    """One session to show: its name (the file) and its messages."""
+    """One session to show: its name (the file) and its messages (a list, or a file's
+    :class:`FileMessages`, streamed)."""
 
     file: str
-    messages: Sequence[Message]
+    messages: Sequence[Message] | FileMessages
 
     @property
     def start(self) -> ev.SessionStart | None:
-        first = self.messages[0][0] if self.messages else None
+        msgs = self.messages
+        if isinstance(msgs, FileMessages):
+            first: ev.Event | None = msgs.first[0]
+        else:
+            first = msgs[0][0] if msgs else None
         return first if isinstance(first, ev.SessionStart) else None
 
 
 def read_session(path: str | Path) -> SessionInput:
-    """A recording's messages (``dalog.mcap``); DalogError on a bad file."""
-    from dalog.mcap import open_recording
-
+    """A recording to show, its messages streamed from the file whenever they are
+    iterated (``dalog.mcap``); DalogError on a missing or empty file."""
     p = Path(path)
     if not p.is_file():
         raise DalogError(f"{p}: no such file")
-    msgs = [(m.event, m.log_time_ns) for m in open_recording(p).messages()]
-    if not msgs:
-        raise DalogError(f"{p}: no events to show")
-    return SessionInput(p.name, msgs)
+    return SessionInput(p.name, FileMessages(p))
+
+
+#: Sessions of more turns are saved without the .rrd footer (see the module doc).
+FOOTER_TURNS = 100_000
+
+
+def turns_of(session: SessionInput) -> int:
+    """The Perceptions of a session (a file's: counted by a pass over it, else read)."""
+    msgs = session.messages
+    if isinstance(msgs, FileMessages):
+        if msgs.turns is None:
+            for _ in msgs:
+                pass
+        assert msgs.turns is not None
+        return msgs.turns
+    return sum(isinstance(e, ev.Perception) for e, _ in msgs)
+
+
+def with_footer(session: SessionInput, compare: SessionInput | None = None) -> bool:
+    """Whether the .rrd of ``session`` gets rerun's footer (at most FOOTER_TURNS turns)."""
+    return turns_of(session) + (turns_of(compare) if compare else 0) <= FOOTER_TURNS
 
 
 def compare_role(session: SessionInput) -> str:
@@ -85,12 +146,13 @@ def log_into(rec_factory: Callable[[str], rr.RecordingStream], session: SessionI
 def write_rrd(out: Path, session: SessionInput, *, compare: SessionInput | None = None,
               mode: TextMode = TextMode.native) -> Path:
     """One recording (blueprint inside) in ``out``, written atomically."""
-    bp = blueprint([layout_of(session, compare)])
+    bp = blueprint([layout_of(session, compare)])  # (a pass over the files: turns known)
+    footer = with_footer(session, compare)
     out.parent.mkdir(parents=True, exist_ok=True)
     with fsio.atomic_path(out, overwrite=True) as tmp:  # (--force checked by the caller)
         def to_file(name: str) -> rr.RecordingStream:
             rec = new_recording(name)
-            rec.save(str(tmp), default_blueprint=bp)
+            rec.save(str(tmp), default_blueprint=bp, write_footer=footer)
             return rec
 
         log_into(to_file, session, compare, mode)
