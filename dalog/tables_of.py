@@ -17,7 +17,6 @@ from __future__ import annotations
 import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from enum import StrEnum
 from pathlib import Path
 from typing import Final
 
@@ -27,15 +26,7 @@ from dalog import analysis as an
 from dalog import dataset as ds
 from dalog.analysis import batches as by
 from dalog.errors import ParameterError
-
-
-class What(StrEnum):
-    utterances = "utterances"
-    outcomes = "outcomes"
-    curves = "curves"
-    tightening = "tightening"
-    stages = "stages"
-
+from dalog.table_kinds import What
 
 #: The tables each analysis reads (the rest of a recording is not decoded).
 _TURN_TABLES: Final = ("sessions", "session_start", "perception", "utterance", "correction",

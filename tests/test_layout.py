@@ -62,3 +62,19 @@ def test_no_module_is_past_the_size_limit() -> None:
     sizes = {str(p.relative_to(PACKAGE)): len(p.read_text(encoding="utf-8").splitlines())
              for p in _modules()}
     assert not {name: n for name, n in sizes.items() if n > MAX_LINES}
+
+
+def test_the_command_line_starts_without_the_heavy_libraries() -> None:
+    """``dalog --help`` and every command's argument parsing load none of polars, pyarrow,
+    numpy, rerun, matplotlib or dask (each command imports what it uses when it runs):
+    a command module that imported one at its top made every command 50 MB and ~0.3 s
+    heavier (`dalog --help` 108 MB instead of 28)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, dalog.cli; "
+            "print(' '.join(m for m in ('polars', 'pyarrow', 'numpy', 'rerun', "
+            "'matplotlib', 'dask') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == ""

@@ -18,7 +18,7 @@ import typer
 
 from dalog.commands._common import JobsOpt, LenientOpt, QuietOpt, complete_files
 from dalog.errors import OutputExistsError, ParameterError
-from dalog.tables_of import What
+from dalog.table_kinds import What
 
 if TYPE_CHECKING:
     import polars as pl
