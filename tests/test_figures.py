@@ -11,12 +11,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import polars as pl
 import pytest
 from matplotlib.colors import to_hex
 from matplotlib.figure import Figure
 
+from dalog import events as ev
 from dalog import figures as fg
 from dalog.errors import DalogError, OutputExistsError
 from dalog.export import concat_tables, tables
@@ -307,3 +309,87 @@ def test_analysis_figures_script_writes_every_figure(tmp_path: Path) -> None:
         for suffix in ("pdf", "png"):
             assert (out / f"{name}.{suffix}").stat().st_size > 1000, (name, suffix)
     assert not (out / "replication_fitted.png").exists()
+
+
+# ------------------------------------------------------------------------------ long sessions
+
+
+def test_thin_keeps_every_bins_ends_and_extremes_and_nothing_new() -> None:
+    rng = np.random.default_rng(7)
+    n = 3_000
+    df = pl.DataFrame({"s": rng.choice(["a", "b"], n), "turn": np.arange(n),
+                       "p": rng.random(n)})
+    assert data.thin(df.lazy(), ["s"], width=1).equals(df)  # width 1: every point as is
+    width = 37
+    got = data.thin(df.lazy(), ["s"], width=width)
+    assert got.join(df, on=["s", "turn", "p"], how="anti").is_empty()  # only real points
+    for (s, b), part in df.with_columns(b=pl.col("turn") // width).group_by(
+            "s", "b", maintain_order=True):
+        kept = got.filter((pl.col("s") == s) & (pl.col("turn") // width == b))
+        assert kept.height <= 4
+        want = {part.row(0), part.row(-1), part.row(int(part["p"].arg_min() or 0)),
+                part.row(int(part["p"].arg_max() or 0))}
+        assert {r[:3] for r in want} <= set(kept.rows())
+    assert got.equals(got.sort("s", "turn"))  # each series in turn order
+
+
+def _line_points(fig: Figure) -> dict[str, list[list[tuple[float, float]]]]:
+    return {k: [xy(line) for line in v] for k, v in lines_by_label(fig).items()}
+
+
+def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A session longer than EXACT_TURNS has at most 4 * BINS points per line (fig3 and
+    curves), each line keeping its first and last point and its extremes; one within
+    EXACT_TURNS keeps every point (the constants made small here: same rule)."""
+    from dalog.simulate import simulate
+
+    long = tables(simulate("tightening", "stepwise", seed=3, turns=600), file="long.mcap")
+    exact3, exactc = _line_points(fg.fig3(long)), _line_points(fg.fig_curves(long))
+    full = data.walk(long).filter(pl.col("reward") == 1)
+    assert sorted(p for line in exact3["reward +1"] for p in line) == sorted(
+        full.select("turn", "cum").iter_rows())  # 600 <= EXACT_TURNS: every dot
+    monkeypatch.setattr(data, "EXACT_TURNS", 100)
+    monkeypatch.setattr(data, "BINS", 20)
+    binned3, binnedc = _line_points(fg.fig3(long)), _line_points(fg.fig_curves(long))
+    for exact, binned in ((exact3, binned3), (exactc, binnedc)):
+        assert exact.keys() == binned.keys()
+        assert max(len(p) for lines in exact.values() for p in lines) > 4 * 20
+        for label in exact:
+            for all_points, few in zip(exact[label], binned[label], strict=True):
+                assert len(few) <= min(4 * 20, len(all_points))
+                assert set(few) <= set(all_points)
+                assert few[0] == all_points[0] and few[-1] == all_points[-1]
+                ys, fys = [y for _, y in all_points], [y for _, y in few]
+                assert (min(fys), max(fys)) == (min(ys), max(ys))
+
+
+def test_walk_of_one_session_is_the_analysis_walk() -> None:
+    """data.walk_of (the narrow query fig3 draws) equals dalog.analysis.yes_no_walk, with
+    utterance and perception corrections and an undone reward."""
+    from dalog import analysis as an
+
+    from handmade import undo_session
+
+    msgs = split_session()
+    at = next(i for i, (e, _) in enumerate(msgs) if isinstance(e, ev.Utterance)
+              and e.turn == 2)
+    t = msgs[at][1]
+    fixes: list[tuple[ev.Event, int]] = [
+        (ev.Correction(seq=0, turn=2, target="utterance", text="ringo da ne", word="apple",
+                       particle="ne", label="no"), t)]
+    at4 = next(i for i, (e, _) in enumerate(msgs) if isinstance(e, ev.Utterance)
+               and e.turn == 4)
+    msgs = [*msgs[:at + 1], *fixes, *msgs[at + 1:at4 + 1],
+            (ev.Correction(seq=0, turn=4, target="perception", object="banana", label="no"),
+             msgs[at4][1]), *msgs[at4 + 1:]]
+    corrected = [(msgspec.structs.replace(e, seq=i), t) for i, (e, t) in enumerate(msgs)]
+    for name, events in (("fixed.mcap", corrected), ("undo.mcap", undo_session())):
+        tabs = tables(events, file=name)
+        want = an.yes_no_walk(tabs).select("file", "particle", "turn", "cum", "reward",
+                                           "label")
+        got = data.walk_of(tabs, name)
+        assert got.equals(want), (got, want)
+    fixed = data.walk_of(tables(corrected, file="c.mcap"), "c.mcap")
+    assert fixed.filter(pl.col("particle") == "ne").rows() == [
+        ("c.mcap", "ne", 2, -1, 1, "no")]

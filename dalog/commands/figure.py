@@ -116,21 +116,28 @@ def figure(
 
         fig = fg.replication(read_replication(str(files[0])), source=files[0].name,
                              note=note or "")
+        written = fg.save(fig, targets)
     else:
-        from dalog.commands.table import read_tables
+        from dalog.tables_of import What, dataset_of
 
-        tabs = read_tables(files)
-        if kind is Kind.fig3:
-            fig = fg.fig3(tabs, particles=particle, process=process)
-        elif kind is Kind.curves:
-            if particle and len(particle) > 1:
-                raise ParameterError("curves: one --particle per figure")
-            fig = fg.fig_curves(tabs, block=block, particle=particle[0] if particle
-                                else None, actions=action)
-        elif kind is Kind.table2:
-            fig = fg.table2(tabs, at_turn=at_turn)
-        else:
-            fig = fg.learning_curves(tabs, block=block, particles=particle)
-    written = fg.save(fig, targets)
+        if kind is Kind.curves and particle and len(particle) > 1:
+            raise ParameterError("curves: one --particle per figure")
+        # Only the tables the figure needs, read into a scratch dataset (in a worker for
+        # a large recording) and scanned lazily: memory bounded whatever the length.
+        needs = What.curves if kind in (Kind.curves, Kind.learning) else What.outcomes
+        with dataset_of(needs, files, None) as scratch:
+            # q_values is left to be derived from q_snapshot: a block's filter then
+            # applies before the snapshots' states are exploded
+            tabs = {k: v for k, v in scratch.tables().items() if k != "q_values"}
+            if kind is Kind.fig3:
+                fig = fg.fig3(tabs, particles=particle, process=process)
+            elif kind is Kind.curves:
+                fig = fg.fig_curves(tabs, block=block, particle=particle[0] if particle
+                                    else None, actions=action)
+            elif kind is Kind.table2:
+                fig = fg.table2(tabs, at_turn=at_turn)
+            else:
+                fig = fg.learning_curves(tabs, block=block, particles=particle)
+            written = fg.save(fig, targets)
     sys.stdout.write(f"{', '.join(str(p) for p in written)}: {kind.value} of "
                      f"{describe_files(files)}\n")

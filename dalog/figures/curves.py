@@ -5,6 +5,10 @@ its split (blue circles), and after the split its Yes-utterance state (brown dia
 No-utterance state (green crosses), the paper's markers; a dotted line at the split turn.
 The x axis counts utterances (turns), the y axis is the probability after each rewarded
 turn's update.
+
+A session longer than :data:`dalog.figures.data.EXACT_TURNS` turns is drawn binned: per
+bin of turns each curve keeps its first, lowest, highest and last point
+(:func:`dalog.figures.data.thin`); shorter ones point by point.
 """
 
 from __future__ import annotations
@@ -63,8 +67,8 @@ def fig_curves(tables: data.Tables, *, file: str | None = None, block: str | Non
     if unknown:
         raise DalogError(f"--action {', '.join(unknown)}: not an action of block "
                               f"'{block}' ({', '.join(known)})")
-    curves = data.state_curves(tables, block=block, particle=particle).filter(
-        pl.col("file") == f)
+    curves = data.state_curves(tables, block=block, particle=particle, file=f,
+                               width=data.bin_width(as_int(info.get("turns"))))
     splits = data.split_turns(tables, block=block).filter(
         (pl.col("file") == f) & (pl.col("state") == particle))
     split = int(splits["turn"][0]) if splits.height else None

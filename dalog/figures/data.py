@@ -22,10 +22,20 @@ Decisions (written down here, relied on by the figures and ``docs``):
 * **Group** of a session (learning curves): its simulated teacher's persona
   (``metadata.teacher``) when there is one, else its participant; with its learner.
   Statistics at a turn use the sessions that reached that turn (``n`` says how many).
+* **Long sessions are drawn binned** (Fig. 3, Figs. 8-10): a session of at most
+  :data:`EXACT_TURNS` turns is drawn point by point, as recorded. A longer one has more
+  points per line than a figure has pixels (a million turns across ~2,000 pixels), so
+  its turns are cut into :data:`BINS` bins of equal width (:func:`bin_width`) and each
+  series (a curve, or one reward's markers of a particle) keeps, per bin, its first and
+  last point and its lowest and highest one (the "M4" reduction): at most ``4 * BINS``
+  points per line, every extreme and every bin's ends kept, so the drawn line covers
+  the pixels the full one covers. The points are computed by a streaming query over the
+  tables (:func:`thin`); memory does not grow with the session.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Final
 
@@ -33,6 +43,8 @@ import msgspec
 import polars as pl
 
 from dalog import analysis as an
+from dalog.analysis._base import collect
+from dalog.analysis.curves import _curves_lazy
 from dalog.errors import DalogError
 
 Tables = an.Tables
@@ -48,6 +60,39 @@ REPLICATION_SCHEMA: Final[dict[str, pl.DataType]] = {
     "median": pl.Float64(), "lo": pl.Float64(), "hi": pl.Float64()}
 
 _STR = pl.String()
+#: Sessions of at most this many turns are drawn exactly; longer ones binned (above).
+EXACT_TURNS: Final = 5000
+#: Bins across a long session's turns: at most 4 points (first, min, max, last) each.
+BINS: Final = 1000
+
+
+def bin_width(turns: int) -> int:
+    """Turns per bin of a session of ``turns`` turns: 1 (every point) up to
+    :data:`EXACT_TURNS`, else ``ceil(turns / BINS)``."""
+    return 1 if turns <= EXACT_TURNS else math.ceil(turns / BINS)
+
+
+def thin(lf: pl.LazyFrame, by: Sequence[str], *, width: int, x: str = "turn",
+         y: str = "p") -> pl.DataFrame:
+    """``lf``'s points (columns ``by``, ``x``, ``y``) per series ``by``: all of them
+    when ``width`` is 1, else per bin of ``width`` consecutive ``x`` the first, lowest,
+    highest and last point (module docstring), sorted by ``by`` and ``x``.
+
+    Computed by polars' streaming engine: its state is a row per series and bin."""
+    keys = list(by)
+    if width <= 1:
+        return collect(lf.select(*keys, x, y))
+    xs, ys = pl.col(x), pl.col(y)
+    per_bin = collect(lf.select(*keys, x, y).with_columns(_bin=xs // width)
+                      .group_by(*keys, "_bin")
+                      .agg(xs.min().alias("_x0"), ys.get(xs.arg_min()).alias("_y0"),
+                           xs.get(ys.arg_min()).alias("_x1"), ys.min().alias("_y1"),
+                           xs.get(ys.arg_max()).alias("_x2"), ys.max().alias("_y2"),
+                           xs.max().alias("_x3"), ys.get(xs.arg_max()).alias("_y3")))
+    points = pl.concat([per_bin.select(*keys, pl.col(f"_x{i}").alias(x),
+                                       pl.col(f"_y{i}").alias(y)) for i in range(4)])
+    return points.unique(subset=[*keys, x], keep="first", maintain_order=True).sort(
+        [*keys, x], maintain_order=True)
 
 
 def _variant(state: pl.Expr) -> pl.Expr:
@@ -114,20 +159,88 @@ def world_particles(tables: Tables) -> list[str]:
 # --------------------------------------------------------------------------- Fig. 3
 
 
-def walk(tables: Tables) -> pl.DataFrame:
-    """Fig. 3's dots: per session and particle, (turn, cumulative Yes−No, reward)."""
-    return an.yes_no_walk(tables).select("file", "particle", "turn", "cum", "reward", "label")
+def walk(tables: Tables, *, file: str | None = None, width: int = 1) -> pl.DataFrame:
+    """Fig. 3's dots: per session and particle, (turn, cumulative Yes−No, reward, label)
+    (:func:`dalog.analysis.yes_no_walk`'s). Of one ``file``, binned by ``width`` turns
+    per particle and reward value (:func:`thin`, without ``label``), from
+    :func:`walk_of`: a narrow query of one session's rewards and utterances."""
+    if file is None:
+        return an.yes_no_walk(tables).select("file", "particle", "turn", "cum", "reward",
+                                             "label")
+    w = walk_of(tables, file)
+    if width <= 1:
+        return w
+    return thin(w.lazy(), ["file", "particle", "reward"], x="turn", y="cum", width=width)
 
 
-def fixed_process(tables: Tables, *, block: str, action: str) -> pl.DataFrame:
-    """P(``action`` | state) of ``block`` by turn: file, particle, variant, state, turn, p.
+_WALK_COLS: Final[dict[str, pl.DataType]] = {
+    "file": _STR, "turn": pl.Int64(), "seq": pl.Int64(), "judged_turn": pl.Int64(),
+    "value": pl.Int64(), "particle": _STR, "label": _STR}
+
+
+def walk_of(tables: Tables, file: str) -> pl.DataFrame:
+    """:func:`walk` of one session, computed on only the columns it needs (an answered
+    turn's particle and label, as corrected, and its reward; :mod:`dalog.analysis.turns`'
+    rules), in small dtypes: a few bytes per turn, not a turn table's hundred.
+
+    Columns file, particle, turn, cum, reward, label; by particle (world order), turn."""
+    from dalog.analysis._base import _frame
+    from dalog.analysis.turns import _latest
+
+    here = pl.col("file") == file
+    rewards = (_frame(tables, "reward", _WALK_COLS).filter(here)
+               .select(pl.col("judged_turn").alias("turn"),
+                       pl.col("value").cast(pl.Int8()).alias("reward")))
+    utterance = (_frame(tables, "utterance", _WALK_COLS).filter(here)
+                 .select("turn", pl.col("particle").cast(pl.Categorical()),
+                         pl.col("label").cast(pl.Categorical()),
+                         pl.col("seq").alias("_useq")))
+    correction = (_frame(tables, "correction", _WALK_COLS).filter(here).group_by("turn")
+                  .agg(_latest("particle").alias("_cparticle"),
+                       _latest("label").alias("_clabel"),
+                       pl.col("seq").filter(pl.col("label").is_not_null()).max()
+                       .alias("_clseq")))
+    later_label = pl.col("_clabel").is_not_null() & (
+        pl.col("_useq").is_null() | (pl.col("_clseq") > pl.col("_useq")))
+    steps = collect(
+        rewards.join(utterance, on="turn", how="left")
+        .join(correction, on="turn", how="left")
+        .select("turn", "reward",
+                pl.coalesce(pl.col("_cparticle"), pl.col("particle").cast(_STR))
+                .cast(pl.Categorical()).alias("particle"),
+                pl.when(later_label).then(pl.col("_clabel"))
+                .otherwise(pl.col("label").cast(_STR)).cast(pl.Categorical())
+                .alias("label"))
+        .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null()))
+    ps = an.particles_of(tables)
+    order = {p: i for i, p in enumerate(ps)}
+    heard = steps["particle"].unique().cast(_STR).to_list()
+    rank = {p: order.get(p, len(ps)) for p in heard}
+    out = (steps.with_columns(_o=pl.col("particle").cast(_STR).replace_strict(
+                rank, return_dtype=pl.Int32()))
+           .sort("_o", "particle", "turn")
+           .with_columns(cum=pl.when(pl.col("label") == "yes").then(1).otherwise(-1)
+                         .cast(pl.Int32()).cum_sum().over("particle")))
+    return out.select(pl.lit(file, dtype=_STR).alias("file"),
+                      pl.col("particle").cast(_STR), "turn", pl.col("cum").cast(pl.Int64()),
+                      pl.col("reward").cast(pl.Int64()), pl.col("label").cast(_STR))
+
+
+def fixed_process(tables: Tables, *, block: str, action: str, file: str | None = None,
+                  width: int = 1) -> pl.DataFrame:
+    """P(``action`` | state) of ``block`` by turn: file, particle, variant, state, turn, p
+    (of ``file`` only if given; binned by ``width`` turns: :func:`thin`).
 
     Rows by file, particle, variant (parent first), turn.
     """
-    c = an.curves(tables, blocks=[block]).filter(pl.col("action") == action)
-    return (c.select("file", _particle(pl.col("state")).alias("particle"),
-                     _variant(pl.col("state")).alias("variant"), "state", "turn", "p")
-            .sort("file", "particle", "variant", "turn"))
+    rows = pl.col("action") == action
+    if file is not None:
+        rows &= pl.col("file") == file
+    c = _curves_lazy(tables, [block], rows=rows).select(
+        "file", _particle(pl.col("state")).alias("particle"),
+        _variant(pl.col("state")).alias("variant"), "state", "turn", "p")
+    return thin(c, ["file", "particle", "variant", "state"], width=width).sort(
+        "file", "particle", "variant", "turn", maintain_order=True)
 
 
 def fixed_process_of(learner: str, override: str | None = None) -> tuple[str, str]:
@@ -148,17 +261,21 @@ def fixed_process_of(learner: str, override: str | None = None) -> tuple[str, st
 # --------------------------------------------------------------------------- Figs. 8-10
 
 
-def state_curves(tables: Tables, *, block: str, particle: str) -> pl.DataFrame:
-    """Figs. 8-10: P(action | state) of ``block`` for ``particle``'s states by turn.
+def state_curves(tables: Tables, *, block: str, particle: str, file: str | None = None,
+                 width: int = 1) -> pl.DataFrame:
+    """Figs. 8-10: P(action | state) of ``block`` for ``particle``'s states by turn (of
+    ``file`` only if given; binned by ``width`` turns: :func:`thin`).
 
     Columns file, variant ("", "yes", "no"), state, action, turn, p; the parent's curve
     ends at its split turn, the children's start there. Sorted by action, variant, turn.
     """
-    c = an.curves(tables, blocks=[block])
-    return (c.filter(_particle(pl.col("state")) == particle)
-            .select("file", _variant(pl.col("state")).alias("variant"), "state", "action",
-                    "turn", "p")
-            .sort("action", "variant", "turn"))
+    rows = _particle(pl.col("state")) == particle
+    if file is not None:
+        rows &= pl.col("file") == file
+    c = _curves_lazy(tables, [block], rows=rows).select(
+        "file", _variant(pl.col("state")).alias("variant"), "state", "action", "turn", "p")
+    return thin(c, ["file", "variant", "state", "action"], width=width).sort(
+        "action", "variant", "turn", maintain_order=True)
 
 
 def split_turns(tables: Tables, *, block: str) -> pl.DataFrame:
@@ -172,9 +289,19 @@ def split_turns(tables: Tables, *, block: str) -> pl.DataFrame:
 
 
 def block_actions(tables: Tables, block: str) -> list[str]:
-    """The actions of ``block`` in the recordings, in snapshot order."""
-    c = an.curves(tables, blocks=[block])
-    return c["action"].unique(maintain_order=True).to_list()
+    """The actions of ``block`` in the recordings, in snapshot order (by the first turn
+    that has each, then by their order in that turn's snapshots)."""
+    first = collect(_curves_lazy(tables, [block]).group_by("action").agg(
+        pl.col("turn").min()))
+    if first.is_empty():
+        return []
+    turns = first["turn"].unique().sort().implode()
+    # only the snapshots of the turns where an action first appears (pushed into the scan)
+    order = collect(_curves_lazy(tables, [block], snapshots=pl.col("turn").is_in(turns))
+                    .select("turn", "action"))
+    order = order.join(first, on=["turn", "action"], how="semi", maintain_order="left")
+    return (order.with_row_index("_i").sort("turn", "_i")["action"]
+            .unique(maintain_order=True).to_list())
 
 
 # --------------------------------------------------------------------------- Table II

@@ -6,6 +6,10 @@ red triangle when -1. Right axis: the selection probability of one *fixed* proce
 that particle (the paper's green line: P(recall & comparison) for the switching learner;
 :data:`dalog.figures.data.FIXED_PROCESS`), after each rewarded turn; after a split the
 ``_yes`` (dashed) and ``_no`` (dotted) children continue it.
+
+A session longer than :data:`dalog.figures.data.EXACT_TURNS` turns is drawn binned: per
+bin of turns each line and each reward's markers keep their first, lowest, highest and
+last point (:func:`dalog.figures.data.thin`); shorter ones point by point.
 """
 
 from __future__ import annotations
@@ -44,8 +48,9 @@ def fig3(tables: data.Tables, *, file: str | None = None,
     info = data.one_session(tables, file)
     block, action = data.fixed_process_of(str(info["learner"]), process)
     f = str(info["file"])
-    walk = data.walk(tables).filter(pl.col("file") == f)
-    fixed = data.fixed_process(tables, block=block, action=action).filter(pl.col("file") == f)
+    width = data.bin_width(as_int(info.get("turns")))
+    walk = data.walk(tables, file=f, width=width)
+    fixed = data.fixed_process(tables, block=block, action=action, file=f, width=width)
     ps = list(particles) if particles else [
         p for p in data.world_particles(tables) if p in set(walk["particle"].to_list())]
     unknown = [p for p in ps if p not in set(data.world_particles(tables))]
