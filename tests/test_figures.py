@@ -340,8 +340,9 @@ def _line_points(fig: Figure) -> dict[str, list[list[tuple[float, float]]]]:
 def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """A session longer than EXACT_TURNS has at most 4 * BINS points per line (fig3 and
-    curves), each line keeping its first and last point and its extremes; one within
-    EXACT_TURNS keeps every point (the constants made small here: same rule)."""
+    curves), each line keeping its first and last point and its extremes, computed a
+    chunk of turns at a time (the walk carried across chunks); one within EXACT_TURNS
+    keeps every point (the constants made small here: same rule)."""
     from dalog.simulate import simulate
 
     long = tables(simulate("tightening", "stepwise", seed=3, turns=600), file="long.mcap")
@@ -351,6 +352,7 @@ def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
         full.select("turn", "cum").iter_rows())  # 600 <= EXACT_TURNS: every dot
     monkeypatch.setattr(data, "EXACT_TURNS", 100)
     monkeypatch.setattr(data, "BINS", 20)
+    monkeypatch.setattr(data, "CHUNK_TURNS", 64)  # 60 turns (2 bins) a query: 10 chunks
     binned3, binnedc = _line_points(fg.fig3(long)), _line_points(fg.fig_curves(long))
     for exact, binned in ((exact3, binned3), (exactc, binnedc)):
         assert exact.keys() == binned.keys()

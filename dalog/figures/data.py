@@ -29,8 +29,9 @@ Decisions (written down here, relied on by the figures and ``docs``):
   series (a curve, or one reward's markers of a particle) keeps, per bin, its first and
   last point and its lowest and highest one (the "M4" reduction): at most ``4 * BINS``
   points per line, every extreme and every bin's ends kept, so the drawn line covers
-  the pixels the full one covers. The points are computed by a streaming query over the
-  tables (:func:`thin`); memory does not grow with the session.
+  the pixels the full one covers. The points are computed :data:`CHUNK_TURNS` turns
+  (whole bins) at a time, each chunk a query whose filter on the turn is pushed into
+  the scan (:func:`chunks`, :func:`thin`): memory does not grow with the session.
 """
 
 from __future__ import annotations
@@ -64,12 +65,33 @@ _STR = pl.String()
 EXACT_TURNS: Final = 5000
 #: Bins across a long session's turns: at most 4 points (first, min, max, last) each.
 BINS: Final = 1000
+#: A long session is queried this many turns (about; whole bins) at a time.
+CHUNK_TURNS: Final = 1 << 16
 
 
 def bin_width(turns: int) -> int:
     """Turns per bin of a session of ``turns`` turns: 1 (every point) up to
     :data:`EXACT_TURNS`, else ``ceil(turns / BINS)``."""
     return 1 if turns <= EXACT_TURNS else math.ceil(turns / BINS)
+
+
+def chunks(width: int, last_turn: int) -> list[tuple[int, int]]:
+    """``[lo, hi)`` turn ranges of whole bins of ``width`` covering turns 0..``last_turn``,
+    about :data:`CHUNK_TURNS` each (one range when ``width`` is 1: a short session)."""
+    if width <= 1:
+        return [(0, max(last_turn, 0) + 1)]
+    step = max(1, CHUNK_TURNS // width) * width
+    return [(lo, lo + step) for lo in range(0, max(last_turn, 0) + 1, step)]
+
+
+def last_turn(tables: Tables, file: str) -> int:
+    """The last turn of ``file`` with a reward (0 when none): a scan of two columns."""
+    r = tables.get("reward")
+    if r is None:
+        return 0
+    t = collect(r.lazy().filter(pl.col("file") == file).select(
+        pl.col("turn").max(), pl.col("judged_turn").max()))
+    return max((int(v) for v in t.row(0) if v is not None), default=0)
 
 
 def thin(lf: pl.LazyFrame, by: Sequence[str], *, width: int, x: str = "turn",
@@ -167,10 +189,19 @@ def walk(tables: Tables, *, file: str | None = None, width: int = 1) -> pl.DataF
     if file is None:
         return an.yes_no_walk(tables).select("file", "particle", "turn", "cum", "reward",
                                              "label")
-    w = walk_of(tables, file)
     if width <= 1:
-        return w
-    return thin(w.lazy(), ["file", "particle", "reward"], x="turn", y="cum", width=width)
+        return walk_of(tables, file)
+    parts, carry = [], {}
+    for lo, hi in chunks(width, last_turn(tables, file)):
+        w = walk_of(tables, file, turns=(lo, hi), start=carry)
+        if w.is_empty():
+            continue
+        carry = carry | dict(w.group_by("particle").agg(pl.col("cum").last()).iter_rows())
+        parts.append(thin(w.lazy(), ["file", "particle", "reward"], x="turn", y="cum",
+                          width=width))
+    if not parts:
+        return walk_of(tables, file).drop("label")
+    return pl.concat(parts)
 
 
 _WALK_COLS: Final[dict[str, pl.DataType]] = {
@@ -178,17 +209,26 @@ _WALK_COLS: Final[dict[str, pl.DataType]] = {
     "value": pl.Int64(), "particle": _STR, "label": _STR}
 
 
-def walk_of(tables: Tables, file: str) -> pl.DataFrame:
+def walk_of(tables: Tables, file: str, *, turns: tuple[int, int] | None = None,
+            start: Mapping[str, int] | None = None) -> pl.DataFrame:
     """:func:`walk` of one session, computed on only the columns it needs (an answered
     turn's particle and label, as corrected, and its reward; :mod:`dalog.analysis.turns`'
-    rules), in small dtypes: a few bytes per turn, not a turn table's hundred.
+    rules), in small dtypes: a few bytes per turn, not a turn table's hundred. Only the
+    turns in ``[lo, hi)`` if given, each particle's walk starting at ``start[particle]``
+    (default 0): the walk of a session a chunk of turns at a time.
 
     Columns file, particle, turn, cum, reward, label; by particle (world order), turn."""
     from dalog.analysis._base import _frame
     from dalog.analysis.turns import _latest
 
     here = pl.col("file") == file
-    rewards = (_frame(tables, "reward", _WALK_COLS).filter(here)
+    if turns is not None:
+        lo, hi = turns
+        judged = here & (pl.col("judged_turn") >= lo) & (pl.col("judged_turn") < hi)
+        here &= (pl.col("turn") >= lo) & (pl.col("turn") < hi)
+    else:
+        judged = here
+    rewards = (_frame(tables, "reward", _WALK_COLS).filter(judged)
                .select(pl.col("judged_turn").alias("turn"),
                        pl.col("value").cast(pl.Int8()).alias("reward")))
     utterance = (_frame(tables, "utterance", _WALK_COLS).filter(here)
@@ -221,6 +261,9 @@ def walk_of(tables: Tables, file: str) -> pl.DataFrame:
            .sort("_o", "particle", "turn")
            .with_columns(cum=pl.when(pl.col("label") == "yes").then(1).otherwise(-1)
                          .cast(pl.Int32()).cum_sum().over("particle")))
+    if start:
+        out = out.with_columns(pl.col("cum") + pl.col("particle").cast(_STR).replace_strict(
+            dict(start), default=0, return_dtype=pl.Int32()))
     return out.select(pl.lit(file, dtype=_STR).alias("file"),
                       pl.col("particle").cast(_STR), "turn", pl.col("cum").cast(pl.Int64()),
                       pl.col("reward").cast(pl.Int64()), pl.col("label").cast(_STR))
@@ -236,11 +279,25 @@ def fixed_process(tables: Tables, *, block: str, action: str, file: str | None =
     rows = pl.col("action") == action
     if file is not None:
         rows &= pl.col("file") == file
-    c = _curves_lazy(tables, [block], rows=rows).select(
-        "file", _particle(pl.col("state")).alias("particle"),
-        _variant(pl.col("state")).alias("variant"), "state", "turn", "p")
-    return thin(c, ["file", "particle", "variant", "state"], width=width).sort(
-        "file", "particle", "variant", "turn", maintain_order=True)
+    cols = ("file", _particle(pl.col("state")).alias("particle"),
+            _variant(pl.col("state")).alias("variant"), "state", "turn", "p")
+    out = _thin_curves(tables, block, rows, cols, ["file", "particle", "variant", "state"],
+                       file=file, width=width)
+    return out.sort("file", "particle", "variant", "turn", maintain_order=True)
+
+
+def _thin_curves(tables: Tables, block: str, rows: pl.Expr, cols: Sequence[str | pl.Expr],
+                 by: Sequence[str], *, file: str | None, width: int) -> pl.DataFrame:
+    """The curves' ``rows`` of ``block`` as ``cols``, thinned per ``by`` (:func:`thin`),
+    a chunk of turns at a time (:func:`chunks`) for a long session's ``file``."""
+    if width <= 1 or file is None:
+        return thin(_curves_lazy(tables, [block], rows=rows).select(*cols), by, width=width)
+    parts = []
+    for lo, hi in chunks(width, last_turn(tables, file)):
+        these = (pl.col("file") == file) & (pl.col("turn") >= lo) & (pl.col("turn") < hi)
+        lf = _curves_lazy(tables, [block], rows=rows, snapshots=these).select(*cols)
+        parts.append(thin(lf, by, width=width))
+    return pl.concat(parts)
 
 
 def fixed_process_of(learner: str, override: str | None = None) -> tuple[str, str]:
@@ -272,10 +329,11 @@ def state_curves(tables: Tables, *, block: str, particle: str, file: str | None 
     rows = _particle(pl.col("state")) == particle
     if file is not None:
         rows &= pl.col("file") == file
-    c = _curves_lazy(tables, [block], rows=rows).select(
-        "file", _variant(pl.col("state")).alias("variant"), "state", "action", "turn", "p")
-    return thin(c, ["file", "variant", "state", "action"], width=width).sort(
-        "action", "variant", "turn", maintain_order=True)
+    cols = ("file", _variant(pl.col("state")).alias("variant"), "state", "action", "turn",
+            "p")
+    out = _thin_curves(tables, block, rows, cols, ["file", "variant", "state", "action"],
+                       file=file, width=width)
+    return out.sort("action", "variant", "turn", maintain_order=True)
 
 
 def split_turns(tables: Tables, *, block: str) -> pl.DataFrame:
