@@ -191,7 +191,8 @@ def walk(tables: Tables, *, file: str | None = None, width: int = 1) -> pl.DataF
                                              "label")
     if width <= 1:
         return walk_of(tables, file)
-    parts, carry = [], {}
+    parts: list[pl.DataFrame] = []
+    carry: dict[str, int] = {}
     for lo, hi in chunks(width, last_turn(tables, file)):
         w = walk_of(tables, file, turns=(lo, hi), start=carry)
         if w.is_empty():
