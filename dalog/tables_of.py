@@ -52,10 +52,12 @@ DEFAULT_BATCH: Final = 1024
 
 @contextmanager
 def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
-               jobs: int | None = None, quiet: bool = False) -> Iterator[ds.Dataset]:
+               jobs: int | None = None, quiet: bool = False, isolate: bool | None = None
+               ) -> Iterator[ds.Dataset]:
     """The dataset ``source``, or a scratch one of ``files`` (only the tables ``what``
     needs, read on ``jobs`` workers with a progress bar) that lives as long as the
-    context."""
+    context. ``isolate``: read in a worker process even for one small file (default:
+    for large ones, :func:`dalog.tasks.isolate_reading`)."""
     from dalog.progress import describe_files, progress
     from dalog.tasks import executor_for, isolate_reading
 
@@ -70,7 +72,8 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
         with executor_for(tasks, jobs, preload=["dalog.dataset"],
-                          isolate=isolate_reading(files)) as ex, progress(
+                          isolate=isolate_reading(files) if isolate is None
+                          else isolate) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
             data = ds.read(files, Path(tmp), NEEDS[what], executor=ex, advance=advance)
         yield data

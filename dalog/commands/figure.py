@@ -125,7 +125,7 @@ def figure(
         # Only the tables the figure needs, read into a scratch dataset (in a worker for
         # a large recording) and scanned lazily: memory bounded whatever the length.
         needs = What.curves if kind in (Kind.curves, Kind.learning) else What.outcomes
-        with dataset_of(needs, files, None) as scratch:
+        with dataset_of(needs, files, None, isolate=True) as scratch:
             # q_values is left to be derived from q_snapshot: a block's filter then
             # applies before the snapshots' states are exploded
             tabs = {k: v for k, v in scratch.tables().items() if k != "q_values"}

@@ -65,8 +65,9 @@ _STR = pl.String()
 EXACT_TURNS: Final = 5000
 #: Bins across a long session's turns: at most 4 points (first, min, max, last) each.
 BINS: Final = 1000
-#: A long session is queried this many turns (about; whole bins) at a time.
-CHUNK_TURNS: Final = 1 << 16
+#: A long session is queried this many turns (about; whole bins) at a time (measured at
+#: 10^6 turns: 65,536 -> 309 MB, 16,384 -> 285 MB and twice the time, 4,096 -> 278 MB).
+CHUNK_TURNS: Final = 1 << 14
 
 
 def bin_width(turns: int) -> int:
@@ -348,19 +349,20 @@ def split_turns(tables: Tables, *, block: str) -> pl.DataFrame:
 
 
 def block_actions(tables: Tables, block: str) -> list[str]:
-    """The actions of ``block`` in the recordings, in snapshot order (by the first turn
-    that has each, then by their order in that turn's snapshots)."""
-    first = collect(_curves_lazy(tables, [block]).group_by("action").agg(
-        pl.col("turn").min()))
-    if first.is_empty():
-        return []
-    turns = first["turn"].unique().sort().implode()
-    # only the snapshots of the turns where an action first appears (pushed into the scan)
-    order = collect(_curves_lazy(tables, [block], snapshots=pl.col("turn").is_in(turns))
-                    .select("turn", "action"))
-    order = order.join(first, on=["turn", "action"], how="semi", maintain_order="left")
-    return (order.with_row_index("_i").sort("turn", "_i")["action"]
-            .unique(maintain_order=True).to_list())
+    """The actions of ``block`` in the recordings, in snapshot order: those of the
+    block's snapshots at its first turn (a learner's block has one set of actions for
+    every state, children copying their parent's), found without reading the others."""
+    snap = tables.get("q_snapshot")
+    if snap is not None and "q_values" not in tables:
+        first = collect(snap.lazy().filter(pl.col("block") == block)
+                        .select(pl.col("turn").min())).item()
+        if first is None:
+            return []
+        at = pl.col("turn") == first
+    else:
+        at = None
+    c = collect(_curves_lazy(tables, [block], snapshots=at).select("action"))
+    return c["action"].unique(maintain_order=True).to_list()
 
 
 # --------------------------------------------------------------------------- Table II
