@@ -353,7 +353,7 @@ def block_actions(tables: Tables, block: str) -> list[str]:
     block's snapshots at its first turn (a learner's block has one set of actions for
     every state, children copying their parent's), found without reading the others."""
     snap = tables.get("q_snapshot")
-    if snap is not None and "q_values" not in tables:
+    if snap is not None and "states" in snap.lazy().collect_schema().names():
         first = collect(snap.lazy().filter(pl.col("block") == block)
                         .select(pl.col("turn").min())).item()
         if first is None:
