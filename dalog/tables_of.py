@@ -54,10 +54,12 @@ TABLE_ISOLATE_BYTES: Final = 1 << 20
 
 @contextmanager
 def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
-               jobs: int | None = None, quiet: bool = False) -> Iterator[ds.Dataset]:
+               jobs: int | None = None, quiet: bool = False, isolate: bool | None = None
+               ) -> Iterator[ds.Dataset]:
     """The dataset ``source``, or a scratch one of ``files`` (only the tables ``what``
     needs, read on ``jobs`` workers with a progress bar) that lives as long as the
-    context."""
+    context. ``isolate``: read in a worker process even for one small file (default:
+    from :data:`TABLE_ISOLATE_BYTES`)."""
     from dalog.progress import describe_files, progress
     from dalog.tasks import executor_for, isolate_reading
 
@@ -71,8 +73,9 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     ds.keys_of(files)  # a file given twice is refused before any work
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
-        isolate = isolate_reading(files) or (
-            sum(f.stat().st_size for f in files if f.is_file()) >= TABLE_ISOLATE_BYTES)
+        if isolate is None:
+            isolate = isolate_reading(files) or (
+                sum(f.stat().st_size for f in files if f.is_file()) >= TABLE_ISOLATE_BYTES)
         with executor_for(tasks, jobs, preload=["dalog.dataset"],
                           isolate=isolate) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:
