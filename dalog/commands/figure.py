@@ -118,7 +118,8 @@ def figure(
                              note=note or "")
         written = fg.save(fig, targets)
     else:
-        from dalog.tables_of import What, dataset_of
+        from dalog.table_kinds import What
+        from dalog.tables_of import dataset_of
 
         if kind is Kind.curves and particle and len(particle) > 1:
             raise ParameterError("curves: one --particle per figure")
