@@ -28,6 +28,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Protocol, TypeVar
 
 from dalog.errors import ParameterError, one_line_warning
+from dalog.signals import deferred
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -100,7 +101,10 @@ class Processes:
         limit = 2 * self.workers
         try:
             for task in tasks:
-                window.append(pool.submit(fn, task))
+                # (a submit may start the workers: a signal that landed while one was
+                # being handed its start-up data left it to print a traceback)
+                with deferred():
+                    window.append(pool.submit(fn, task))
                 if len(window) >= limit:
                     yield window.popleft().result()
             while window:
@@ -112,6 +116,18 @@ class Processes:
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def abort(self) -> None:
+        """Stop now (an interrupted command): the workers are ended, not waited for (a
+        worker reading a million-turn recording would otherwise hold Ctrl-C for minutes);
+        their results were to be thrown away."""
+        if self._pool is not None:
+            with deferred():
+                # ProcessPoolExecutor has no public way to end its running tasks
+                for proc in list(getattr(self._pool, "_processes", {}).values()):
+                    proc.terminate()
+                self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
 

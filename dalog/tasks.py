@@ -49,8 +49,13 @@ def executor_for(tasks: int, jobs: int | None, cluster: str | None = None,
         threading.Thread(target=forkserver.ensure_running, daemon=True).start()
     try:
         yield ex
-    finally:
-        ex.close()
+    except BaseException:
+        if isinstance(ex, Processes):
+            ex.abort()
+        else:
+            ex.close()
+        raise
+    ex.close()
 
 
 #: Recordings of at least this many bytes together are read in a worker process even

@@ -105,3 +105,45 @@ def test_an_isolated_single_task_runs_in_a_worker_unless_jobs_1_was_asked(
     assert not tasks.isolate_reading([small])
     assert tasks.isolate_reading([small, large])
     assert not tasks.isolate_reading([tmp_path / "missing"])
+
+
+_INTERRUPTED_POOL = """
+import os, sys, time
+from pathlib import Path
+from dalog import tasks
+
+def forever(path):
+    Path(path).write_text(str(os.getpid()))
+    while True:
+        time.sleep(1)
+
+if __name__ == "__main__":
+    note = Path(sys.argv[1])
+    try:
+        with tasks.executor_for(1, None, isolate=True) as ex:
+            ex._get().submit(forever, str(note))
+            while not note.exists():
+                time.sleep(0.01)
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        print("interrupted")
+"""
+
+
+def test_an_interrupted_pool_ends_its_workers_instead_of_waiting_for_them(
+        tmp_path: Path) -> None:
+    """Ctrl-C (or SIGTERM) in a command whose worker is reading a long recording: the
+    worker is ended at once (Processes.abort), not waited for (waiting held the
+    interrupt as long as the task ran: here a task that never ends, so a pool that waits
+    never lets the program go on, and the run below times out)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "interrupted_pool.py"
+    script.write_text(_INTERRUPTED_POOL)
+    note = tmp_path / "pid"
+    proc = subprocess.run([sys.executable, str(script), str(note)], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.stdout == "interrupted\n", proc.stderr
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(note.read_text()), 0)
