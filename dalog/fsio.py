@@ -351,8 +351,17 @@ class AtomicFile:
         self.path = Path(path)
         self._overwrite, self._inputs = overwrite, tuple(inputs)
         check_output(self.path, overwrite=overwrite, inputs=self._inputs)
-        self.tmp, fd = _temporary(self.path)
-        self.stream: IO[bytes] = os.fdopen(fd, "wb")
+        created: Path | None = None
+        try:  # made whole or not at all: a signal held here lands where the file goes
+            with deferred():
+                self.tmp, fd = _temporary(self.path)
+                created = self.tmp
+                self.stream: IO[bytes] = os.fdopen(fd, "wb")
+        except BaseException:
+            if created is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(created)
+            raise
         self.done = False
 
     def commit(self) -> None:

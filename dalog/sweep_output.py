@@ -25,6 +25,7 @@ from dalog.events import World
 from dalog.learners import get as get_learner
 from dalog.learners.batch import CRITERION_BLOCKS, LEARNERS, BatchResult, ParamSets, Program
 from dalog.learners.stepwise import MOTION, pair_keys
+from dalog.signals import deferred
 
 Layout = Literal["tidy", "wide"]
 
@@ -259,14 +260,24 @@ class RowWriter:
     def __init__(self, out: Path, schema: pa.Schema) -> None:
         self.out = out
         self.schema = schema
-        self._atomic = fsio.AtomicFile(out, overwrite=True)  # (--force checked before)
-        self._file = self._atomic.stream
+        # The temporary file and what removes it come into being in one critical section:
+        # a signal that landed between the two (a SIGTERM sent as the file appeared) left
+        # the file behind; held, it lands below, where the file is removed.
+        try:
+            with deferred():
+                self._atomic = fsio.AtomicFile(out, overwrite=True)  # (--force checked)
+                self._file = self._atomic.stream
+        except BaseException:
+            if hasattr(self, "_atomic"):
+                self._atomic.abort()
+            raise
         self.rows = 0
+        self._writer: Any = None
         try:
             if out.suffix.lower() == ".csv":
                 import pyarrow.csv as pacsv
 
-                self._writer: Any = pacsv.CSVWriter(self._file, schema)
+                self._writer = pacsv.CSVWriter(self._file, schema)
             else:
                 import pyarrow.parquet as pq
 

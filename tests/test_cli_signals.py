@@ -134,3 +134,31 @@ def test_sigterm_to_table_o_never_leaves_a_partial_table(
         assert proc.returncode == 0, err
         assert "participant" in out.read_text().splitlines()[0]
     assert _temporaries(tmp_path, out) == []
+
+
+@pytest.mark.parametrize("writer", ["AtomicFile", "RowWriter"])
+def test_a_signal_as_the_temporary_file_appears_leaves_no_temporary_file(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, writer: str) -> None:
+    """A Ctrl-C that lands just after a writer's temporary file is created (where the
+    CI's SIGTERM to `sweep` once landed, leaving `.S.parquet.<hex>.part`) is held until
+    whatever removes the file owns it, then raised: no temporary file is left."""
+    import pyarrow as pa
+
+    from dalog import fsio
+    from dalog.sweep_output import RowWriter
+
+    made = fsio._temporary
+
+    def then_interrupted(out: Path) -> tuple[Path, int]:
+        got = made(out)
+        signal.raise_signal(signal.SIGINT)  # (Python's handler: KeyboardInterrupt)
+        return got
+
+    monkeypatch.setattr(fsio, "_temporary", then_interrupted)
+    out = tmp_path / "S.parquet"
+    with pytest.raises(KeyboardInterrupt):
+        if writer == "AtomicFile":
+            fsio.AtomicFile(out)
+        else:
+            RowWriter(out, pa.schema([("x", pa.int64())]))
+    assert list(tmp_path.iterdir()) == []
