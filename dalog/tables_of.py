@@ -74,8 +74,7 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
     with tempfile.TemporaryDirectory(prefix="dalog-table-") as tmp:
         tasks = -(-len(files) // ds.CHUNK_FILES)
         if isolate is None:
-            isolate = isolate_reading(files) or (
-                sum(f.stat().st_size for f in files if f.is_file()) >= TABLE_ISOLATE_BYTES)
+            isolate = isolate_reading(files, TABLE_ISOLATE_BYTES)
         with executor_for(tasks, jobs, preload=["dalog.dataset"],
                           isolate=isolate) as ex, progress(
                 len(files), f"reading {describe_files(files)}", quiet=quiet) as advance:

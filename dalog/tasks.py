@@ -64,15 +64,16 @@ def executor_for(tasks: int, jobs: int | None, cluster: str | None = None,
 ISOLATE_BYTES: Final = 32 << 20
 
 
-def isolate_reading(paths: Sequence[PathLike]) -> bool:
-    """Whether reading ``paths`` should happen in a worker (:data:`ISOLATE_BYTES`)."""
+def isolate_reading(paths: Sequence[PathLike], at_least: int = ISOLATE_BYTES) -> bool:
+    """Whether reading ``paths`` should happen in a worker: ``at_least`` bytes together
+    (:data:`ISOLATE_BYTES` unless a command knows its own threshold)."""
     total = 0
     for p in paths:
         try:
             total += os.stat(p).st_size
         except OSError:
             continue
-    return total >= ISOLATE_BYTES
+    return total >= at_least
 
 
 class WithWarnings(Generic[T, R]):
