@@ -38,10 +38,6 @@ class Mismatch(msgspec.Struct, frozen=True):
                 f"{self.recorded}, recomputed {self.recomputed}")
 
 
-def _splits(events: Iterable[ev.Event]) -> tuple[tuple[int, str, str], ...]:
-    return tuple((e.turn, e.block, e.parent) for e in events if isinstance(e, ev.StateSplit))
-
-
 def _last_snapshots(events: Iterable[ev.Event]) -> dict[str, ev.QSnapshot]:
     last: dict[str, ev.QSnapshot] = {}
     for e in events:
