@@ -9,7 +9,9 @@ written part by part in the order of the sessions (as given, or as stored), then
 block, state and action, each curve in turn order. A session of more than
 :data:`CURVE_PART_TURNS` turns is computed a turn range at a time (its rows put aside on
 disk by curve, then written curve by curve): the same rows in the same order, in memory
-bounded by a range (peak RSS ~270 MB at 10^4, 10^5 and 10^6 turns).
+bounded by a range (peak RSS ~270 MB at 10^4, 10^5 and 10^6 turns). Likewise a session
+of more than :data:`TURN_PART_TURNS` answered turns is given to utterances, tightening
+and stages a turn range at a time (:func:`dalog.analysis.batches.across_ranges`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 from typing import Final
 
@@ -45,6 +48,10 @@ DEFAULT_BATCH: Final = 1024
 #: Turns of snapshots whose curves are computed at once (~40 rows a turn: ~40,000 rows;
 #: a longer session a range at a time, :func:`dalog.analysis.batches.in_order`).
 CURVE_PART_TURNS: Final = 1024
+#: Answered turns of a session whose utterances, tightening or stages are computed at
+#: once (a longer one a range at a time, :func:`dalog.analysis.batches.across_ranges`:
+#: its per-turn table, 13 columns, held a range at a time).
+TURN_PART_TURNS: Final = 1 << 16
 #: Recordings of at least this many bytes together are read in a worker process
 #: (:func:`dalog.tasks.executor_for`, ``isolate``), not only from
 #: :data:`dalog.tasks.ISOLATE_BYTES` on: what reading leaves here (~60 MB at 10^4 turns,
@@ -89,8 +96,10 @@ class Context:
         full = data.tables()
         self.data, self.what = data, what
         self.particles = an.particles_of(full)
-        self.base = an.sessions(full).join(an.durations(full).select("file", "turns"),
-                                           on="file", how="left")
+        durations = an.durations(full)
+        self.base = an.sessions(full).join(durations.select("file", "turns"), on="file",
+                                           how="left")
+        self.groups = durations.select("file", "group")
 
     def batches(self) -> Iterator[dict[str, pl.LazyFrame | pl.DataFrame]]:
         shared = pl.DataFrame({"particle": self.particles}, schema={"particle": pl.String})
@@ -110,21 +119,27 @@ class Context:
                                 by_state=by_state)
 
 
-def compute(what: What, ctx: Context, at_turn: int | None = None
+def compute(what: What, ctx: Context, at_turn: int | None = None, *,
+            max_utterances: int | None = an.MAX_STAGE_UTTERANCES
             ) -> pl.DataFrame | Iterator[pl.DataFrame]:
-    """The table ``what`` (``curves``: its parts, in session order)."""
+    """The table ``what`` (``curves``: its parts, in session order). ``max_utterances``:
+    of ``stages`` (:func:`dalog.analysis.stages`)."""
     check_at_turn(what, at_turn)
     if what is What.utterances:
-        return by.across(lambda b: an.utterance_table(b).join(
-            an.durations(b).select("file", "group"), on="file", how="left"), ctx.batches())
+        counts = by.across_ranges(an.utterance_table, an.utterance_table_of_ranges,
+                                  ctx.batches(), TURN_PART_TURNS)
+        return counts.join(ctx.groups, on="file", how="left", maintain_order="left")
     if what is What.outcomes:
         return ctx.outcomes(at_turn)
     if what is What.curves:
         return by.in_order(an.curves, ctx.batches(), then=("block", "state", "action"),
                            part_turns=CURVE_PART_TURNS)
     if what is What.tightening:
-        return by.across(an.tightening, ctx.batches())
-    return by.across(an.stages, ctx.batches())
+        return by.across_ranges(an.tightening, an.tightening_of_ranges, ctx.batches(),
+                                TURN_PART_TURNS)
+    return by.across_ranges(partial(an.stages, max_utterances=max_utterances),
+                            partial(an.stages_of_ranges, max_utterances=max_utterances),
+                            ctx.batches(), TURN_PART_TURNS)
 
 
 def check_at_turn(what: What, at_turn: int | None) -> None:
@@ -132,3 +147,17 @@ def check_at_turn(what: What, at_turn: int | None) -> None:
         raise ParameterError(f"--at-turn applies to 'outcomes' only, not to '{what.value}'")
     if at_turn is not None and at_turn < 0:
         raise ParameterError(f"--at-turn = {at_turn} is out of range: allowed turns >= 0")
+
+
+def stage_limit(what: What, max_utterances: int | None) -> int | None:
+    """The limit of :func:`dalog.analysis.stages` for ``--max-utterances`` (None: the
+    default; 0: none)."""
+    if max_utterances is None:
+        return an.MAX_STAGE_UTTERANCES
+    if what is not What.stages:
+        raise ParameterError(f"--max-utterances applies to 'stages' only, not to "
+                             f"'{what.value}'")
+    if max_utterances < 0:
+        raise ParameterError(f"--max-utterances = {max_utterances} is out of range: "
+                             "allowed 0 (no limit) or more")
+    return max_utterances or None

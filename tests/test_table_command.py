@@ -119,6 +119,27 @@ def test_errors_are_single_line_dalog_errors(recordings: tuple, tmp_path: Path) 
     assert isinstance(exc, DalogError) and "\n" not in str(exc)
 
 
+def test_stages_over_max_utterances_is_one_error_and_zero_lifts_the_limit(
+        recordings: tuple) -> None:
+    """The quadratic segmentation's limit (--max-utterances) names session and particle;
+    0 is no limit; another table or a negative limit is refused before any reading."""
+    files, tabs = recordings
+    most = an.turns(tabs).group_by("file", "particle").len()["len"].max()
+    assert isinstance(most, int) and most > 2
+    code, _, exc = run("stages", *map(str, files), "--max-utterances", str(most - 1))
+    assert isinstance(exc, ParameterError) and "\n" not in str(exc)
+    assert "more than" in str(exc) and "utterances with '" in str(exc)
+    assert any(f.name in str(exc) for f in files)
+    for limit in (str(most), "0"):
+        code, out, exc = run("stages", *map(str, files), "--max-utterances", limit,
+                             "--format", "csv")
+        assert code == 0, exc
+        assert pl.read_csv(out.encode()).rows() == an.stages(tabs).rows()
+    for args in (["utterances", "--max-utterances", "5"], ["stages", "--max-utterances", "-1"]):
+        code, _, exc = run(args[0], "/nowhere.mcap", *args[1:])
+        assert isinstance(exc, ParameterError) and "--max-utterances" in str(exc), args
+
+
 def test_help_has_an_example() -> None:
     result = CliRunner().invoke(app(), ["table", "--help"])
     assert result.exit_code == 0

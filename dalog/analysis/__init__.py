@@ -48,7 +48,10 @@ Scaffolding measures (Sec. II-C, III-C of the paper):
   20-200 utterances it finds a spurious change in at most ~4 % (against ~15 % at
   ``1.0 * ln n``), and it finds a 0.05 -> 0.5 jump half-way in 100 utterances > 99 % of
   the time. A sequence shorter than ``2 * min_segment`` is one stage. Ties between equal
-  costs go to the smallest candidate start (the longer last segment).
+  costs go to the smallest candidate start (the longer last segment). Its time grows with
+  the square of the sequence: a sequence of more than ``max_utterances``
+  (:data:`MAX_STAGE_UTTERANCES`, 50,000: ~100 s) is refused with one line naming the
+  session and particle, unless the limit is raised (``None``: no limit).
 * :func:`tightening` (Sec. III-C): within one session and one situation (label, particle,
   robot motion, robot speech), taken in turn order, every run of ``+`` rewards followed
   directly by a run of ``-`` rewards (of at least ``min_plus`` and ``min_minus`` rewards)
@@ -94,13 +97,21 @@ from dalog.analysis.curves import (
     turns_to_criterion,
 )
 from dalog.analysis.report import all_tables, concat_frames, to_markdown
-from dalog.analysis.scaffolding import TIGHTENING_SCHEMA, WALK_SCHEMA, tightening, yes_no_walk
+from dalog.analysis.scaffolding import (
+    TIGHTENING_SCHEMA,
+    WALK_SCHEMA,
+    tightening,
+    tightening_of_ranges,
+    yes_no_walk,
+)
 from dalog.analysis.stages import (
+    MAX_STAGE_UTTERANCES,
     STAGE_SCHEMA,
     change_points,
     change_points_batch,
     segment_cost,
     stages,
+    stages_of_ranges,
 )
 from dalog.analysis.tables import (
     KEY_ACTIONS,
@@ -110,16 +121,19 @@ from dalog.analysis.tables import (
     outcomes,
     pivot_outcomes,
     utterance_table,
+    utterance_table_of_ranges,
 )
 from dalog.analysis.turns import TURN_SCHEMA, turns, with_turns
 
 __all__ = [
     "BOOL", "CORRECT_RESPONSES", "CRITERION_SCHEMA", "CURVE_SCHEMA", "DEFAULT_LONG_FROM",
     "DEFAULT_MIN_SEGMENT", "DEFAULT_PARTICLES", "DEFAULT_PENALTY_SCALE", "DEFAULT_SHORT_BELOW",
-    "DEFAULT_THRESHOLD", "FLOAT", "INT", "KEY_ACTIONS", "OUTCOME_SCHEMA", "SESSION_KEYS",
-    "STAGE_SCHEMA", "STR", "TIGHTENING_SCHEMA", "TURN_SCHEMA", "WALK_SCHEMA", "Frame",
+    "DEFAULT_THRESHOLD", "FLOAT", "INT", "KEY_ACTIONS", "MAX_STAGE_UTTERANCES",
+    "OUTCOME_SCHEMA", "SESSION_KEYS", "STAGE_SCHEMA", "STR", "TIGHTENING_SCHEMA",
+    "TURN_SCHEMA", "WALK_SCHEMA", "Frame",
     "Tables", "all_tables", "change_points", "change_points_batch", "concat_frames",
     "curves", "durations", "of_learner", "outcome_table", "outcomes", "particles_of",
-    "pivot_outcomes", "segment_cost", "sessions", "stages", "state_sort_key", "tightening",
-    "to_markdown", "turns", "turns_to_criterion", "utterance_table", "with_turns", "yes_no_walk",
+    "pivot_outcomes", "segment_cost", "sessions", "stages", "stages_of_ranges", "state_sort_key",
+    "tightening", "tightening_of_ranges", "to_markdown", "turns", "turns_to_criterion",
+    "utterance_table", "utterance_table_of_ranges", "with_turns", "yes_no_walk",
 ]

@@ -17,14 +17,17 @@ from typing import Final
 
 import polars as pl
 
-from dalog.analysis._base import Tables, collect
+from dalog.analysis._base import Tables, collect, sessions
 from dalog.analysis.tables import KEY_ACTIONS, outcomes, pivot_outcomes
 
 
 def across(fn: Callable[[Tables], pl.DataFrame], batches: Iterable[Tables]) -> pl.DataFrame:
     """``fn`` of every batch, concatenated, by participant then file (each session's rows
     in the order ``fn`` gave them)."""
-    parts = [fn(b) for b in batches]
+    return _joined([fn(b) for b in batches])
+
+
+def _joined(parts: Sequence[pl.DataFrame]) -> pl.DataFrame:
     if not parts:
         raise ValueError("no batches")
     return (pl.concat(parts, how="diagonal_relaxed")
@@ -40,6 +43,39 @@ def outcome_table(batches: Iterable[Tables], base: pl.DataFrame, particles: Sequ
     return pivot_outcomes(long, base, particles, key_actions=key_actions, by_state=by_state)
 
 
+#: The tables whose rows are snapshots (restricted to a part's turns).
+_SNAPSHOTS: Final = ("q_snapshot", "q_values")
+#: The tables of the per-turn table (:func:`dalog.analysis.turns`) restricted to a turn
+#: range: the rest (sessions, undos, ...) are given whole, of the range's session.
+TURN_ROWS: Final = ("perception", "utterance", "correction", "decision", "reward")
+
+
+def across_ranges(fn: Callable[[Tables], pl.DataFrame],
+                  of_ranges: Callable[[Iterator[Tables]], pl.DataFrame],
+                  batches: Iterable[Tables], part_turns: int) -> pl.DataFrame:
+    """:func:`across` ``fn`` of the batches, a session of more than ``part_turns``
+    answered turns apart, a turn range at a time: ``of_ranges`` is given its tables of
+    ``part_turns`` turns after ``part_turns`` turns (:data:`TURN_ROWS` restricted to the
+    range, in turn order) and gives what ``fn`` gives of the whole session (a test holds
+    each to it). Memory is bounded by a range and what ``of_ranges`` carries across."""
+    parts: list[pl.DataFrame] = []
+    for b in batches:
+        reward = b.get("reward")
+        spans = (pl.DataFrame() if reward is None else
+                 _spans(reward).filter(pl.col("hi") - pl.col("lo") >= part_turns))
+        if spans.is_empty():
+            parts.append(fn(b))
+            continue
+        long = set(spans["file"].to_list())
+        if short := [f for f in sessions(b)["file"].to_list() if f not in long]:
+            parts.append(fn(_only(b, short)))
+        for file, lo, hi in spans.sort("file").select("file", "lo", "hi").iter_rows():
+            parts.append(of_ranges(
+                _only(b, [file], (r, min(r + part_turns, hi + 1)), TURN_ROWS)
+                for r in range(lo, hi + 1, part_turns)))
+    return _joined(parts)
+
+
 def in_order(fn: Callable[[Tables], pl.DataFrame], batches: Iterable[Tables],
              then: Sequence[str] = (), *, part_turns: int | None = None
              ) -> Iterator[pl.DataFrame]:
@@ -48,7 +84,7 @@ def in_order(fn: Callable[[Tables], pl.DataFrame], batches: Iterable[Tables],
     part by part).
 
     ``part_turns``: a batch whose sessions' snapshots span more turns is computed a part
-    at a time (:func:`_parts`): a few short sessions together, a long one a range of
+    at a time (:func:`_pieces`): a few short sessions together, a long one a range of
     ``part_turns`` turns at a time (only that range's snapshots read), each range's rows
     put aside on disk by ``then`` and given back by ``then``, range after range. The rows
     and their order are those of the whole batch at once (a test holds them to it): ``fn``
@@ -68,19 +104,15 @@ def in_order(fn: Callable[[Tables], pl.DataFrame], batches: Iterable[Tables],
                 yield from _ranges(fn, b, files[0], turns, then, part_turns)
 
 
-#: The tables whose rows are snapshots (restricted to a part's turns).
-_SNAPSHOTS: Final = ("q_snapshot", "q_values")
-
-
 def _ordered(df: pl.DataFrame, order: pl.DataFrame, then: Sequence[str]) -> pl.DataFrame:
     return (df.join(order, on="file", how="left")
             .sort("_rank", *then, maintain_order=True).drop("_rank"))
 
 
-def _only(tables: Tables, files: Sequence[str], turns: tuple[int, int] | None = None
-          ) -> dict[str, pl.LazyFrame | pl.DataFrame]:
-    """The rows of ``tables`` of ``files`` (snapshots: of turns ``lo <= turn < hi``
-    only), the filters on the scans' columns (pushed into them)."""
+def _only(tables: Tables, files: Sequence[str], turns: tuple[int, int] | None = None,
+          ranged: Sequence[str] = _SNAPSHOTS) -> dict[str, pl.LazyFrame | pl.DataFrame]:
+    """The rows of ``tables`` of ``files`` (the tables ``ranged``: of turns
+    ``lo <= turn < hi`` only), the filters on the scans' columns (pushed into them)."""
     out: dict[str, pl.LazyFrame | pl.DataFrame] = {}
     for name, t in tables.items():
         lf = t.lazy()
@@ -88,7 +120,7 @@ def _only(tables: Tables, files: Sequence[str], turns: tuple[int, int] | None = 
             out[name] = t
             continue
         keep = pl.col("file").is_in(list(files))
-        if turns is not None and name in _SNAPSHOTS:
+        if turns is not None and name in ranged:
             keep &= (pl.col("turn") >= turns[0]) & (pl.col("turn") < turns[1])
         out[name] = lf.filter(keep)
     return out
@@ -102,9 +134,7 @@ def _pieces(tables: Tables, order: pl.DataFrame, part_turns: int
     snap = next((tables[n] for n in _SNAPSHOTS if n in tables), None)
     if snap is None:
         return None
-    spans = collect(snap.lazy().group_by("file").agg(
-        pl.col("turn").min().alias("lo"), pl.col("turn").max().alias("hi")))
-    spans = spans.join(order, on="file", how="inner").sort("_rank").drop_nulls(["lo", "hi"])
+    spans = _spans(snap).join(order, on="file", how="inner").sort("_rank")
     widths = [hi - lo + 1 for hi, lo in zip(spans["hi"], spans["lo"], strict=True)]
     if sum(widths) <= part_turns:
         return None
@@ -124,6 +154,13 @@ def _pieces(tables: Tables, order: pl.DataFrame, part_turns: int
     if group:
         out.append((group, None))
     return out
+
+
+def _spans(table: pl.LazyFrame | pl.DataFrame) -> pl.DataFrame:
+    """(file, lo, hi): the first and last turn of each session's rows of ``table``."""
+    return collect(table.lazy().group_by("file").agg(
+        pl.col("turn").min().alias("lo"), pl.col("turn").max().alias("hi"))
+                   .drop_nulls(["lo", "hi"]))
 
 
 #: Rows of one group given back at a time (ranges put together up to this many).

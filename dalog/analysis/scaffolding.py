@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from typing import Final
 
 import polars as pl
@@ -12,6 +13,7 @@ from dalog.analysis._base import (
     STR,
     Tables,
     _session_order,
+    collect,
     particles_of,
 )
 from dalog.analysis.turns import _turns_of
@@ -61,24 +63,64 @@ def tightening(tables: Tables, *, min_plus: int = 1, min_minus: int = 1) -> pl.D
     least ``min_minus`` ``-`` rewards is one row: first and last ``+`` turn, the first
     ``-`` turn (``minus_turn``) and the runs' lengths.
     """
-    situation = ["file", "label", "particle", "motion", "speech"]
-    t = (_turns_of(tables)
-         .drop_nulls(["label", "particle", "motion", "speech", "reward"])
-         .sort(*situation, "turn"))
-    # A new run where the situation or the reward changes (rows are sorted by situation).
-    new_sit = pl.any_horizontal([pl.col(c) != pl.col(c).shift() for c in situation])
-    new_sit = new_sit.fill_null(True)
-    runs = (t.with_columns(_sit=new_sit.cum_sum(),
-                           _run=(new_sit | (pl.col("reward") != pl.col("reward").shift())
-                                 .fill_null(True)).cum_sum())
-            .group_by("_run")
-            .agg(pl.col("_sit", "participant", "learner", *situation, "reward").first(),
-                 pl.col("turn").min().alias("start"), pl.col("turn").max().alias("end"),
-                 pl.len().cast(INT).alias("len"))
-            .sort("_run")
-            .with_columns(pl.col("_sit", "reward", "start", "len").shift(-1)
-                          .name.prefix("next_"))
-            .filter((pl.col("_sit") == pl.col("next__sit")) & (pl.col("reward") == 1)
+    return tightening_of_ranges([tables], min_plus=min_plus, min_minus=min_minus)
+
+
+_SITUATION: Final = ("file", "label", "particle", "motion", "speech")
+#: A run: consecutive rewards of one value in one situation (turns start..end, len).
+_RUN: Final = ("participant", "learner", *_SITUATION, "reward", "start", "end", "len")
+
+
+def tightening_of_ranges(ranges: Iterable[Tables], *, min_plus: int = 1, min_minus: int = 1
+                         ) -> pl.DataFrame:
+    """:func:`tightening` of sessions given a turn range at a time, in turn order
+    (:func:`dalog.analysis.batches.across_ranges`): each range's turns make runs that
+    continue the last two runs of each situation carried from the ranges before (a pair
+    of runs is final once a third run of its situation follows, or at the end)."""
+    carry = pl.DataFrame(schema={c: TIGHTENING_SCHEMA.get(c, INT) for c in _RUN})
+    pairs: list[pl.DataFrame] = []
+    for tables in ranges:
+        turns = (_turns_of(tables)
+                 .drop_nulls(["label", "particle", "motion", "speech", "reward"])
+                 .select("participant", "learner", *_SITUATION, "reward",
+                         pl.col("turn").alias("start"), pl.col("turn").alias("end"),
+                         pl.lit(1, dtype=INT).alias("len")))
+        runs = _merged(pl.concat([carry.lazy(), turns], how="vertical_relaxed"))
+        pairs.append(_pairs(runs, min_plus, min_minus, final=False))
+        carry = runs.filter((pl.col("_sit").shift(-2) != pl.col("_sit"))
+                            .fill_null(True)).select(_RUN)
+    pairs.append(_pairs(_merged(carry.lazy()), min_plus, min_minus, final=True))
+    out = pl.concat(pairs).select([pl.col(c).cast(dt) for c, dt in TIGHTENING_SCHEMA.items()])
+    return _session_order(out, "minus_turn", "particle", "label")
+
+
+def _merged(runs: pl.LazyFrame) -> pl.DataFrame:
+    """``runs`` in situation and turn order with each run of one reward in one situation
+    made one (``_sit`` numbers the situations)."""
+    def new(cols: Sequence[str]) -> pl.Expr:
+        return pl.any_horizontal([pl.col(c) != pl.col(c).shift() for c in cols]
+                                 ).fill_null(True)
+
+    return collect(runs.sort(*_SITUATION, "start")
+                   .with_columns(_sit=new(_SITUATION).cum_sum(),
+                                 _run=(new(_SITUATION) | new(["reward"])).cum_sum())
+                   .group_by("_run")
+                   .agg(pl.col("_sit", "participant", "learner", *_SITUATION, "reward")
+                        .first(), pl.col("start").min(), pl.col("end").max(),
+                        pl.col("len").sum())
+                   .sort("_run").drop("_run"))
+
+
+def _pairs(runs: pl.DataFrame, min_plus: int, min_minus: int, *, final: bool
+           ) -> pl.DataFrame:
+    """The rows of ``runs`` (:func:`_merged`) whose + run is followed in its situation by
+    a - run, with the lengths asked for; unless ``final``, only those whose - run is
+    followed by another run (it cannot grow any more)."""
+    settled = pl.lit(True) if final else (pl.col("_sit").shift(-2) == pl.col("_sit"))
+    return (runs.with_columns(pl.col("_sit", "reward", "start", "len").shift(-1)
+                              .name.prefix("next_"), _settled=settled.fill_null(False))
+            .filter(pl.col("_settled") & (pl.col("_sit") == pl.col("next__sit"))
+                    & (pl.col("reward") == 1)
                     & (pl.col("next_reward") == -1) & (pl.col("len") >= min_plus)
                     & (pl.col("next_len") >= min_minus))
             .select(*SESSION_KEYS, "label", "particle", "motion", "speech",
@@ -86,9 +128,4 @@ def tightening(tables: Tables, *, min_plus: int = 1, min_minus: int = 1) -> pl.D
                     pl.col("end").alias("last_plus_turn"),
                     pl.col("next_start").alias("minus_turn"),
                     pl.col("len").alias("n_plus"),
-                    pl.col("next_len").alias("n_minus"))
-            .select([pl.col(c).cast(dt) for c, dt in TIGHTENING_SCHEMA.items()])
-            .collect())
-    return _session_order(runs, "minus_turn", "particle", "label")
-
-
+                    pl.col("next_len").alias("n_minus")))

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Final
 
 import numpy as np
@@ -19,9 +19,11 @@ from dalog.analysis._base import (
     STR,
     Tables,
     _particle_order,
+    collect,
     particles_of,
 )
 from dalog.analysis.turns import _turns_of
+from dalog.errors import ParameterError
 
 
 def _xlogx(n: int) -> npt.NDArray[np.float64]:
@@ -135,28 +137,68 @@ STAGE_SCHEMA: Final[dict[str, pl.DataType]] = {
 }
 
 
+#: The longest sequence (utterances of one particle in one session) that :func:`stages`
+#: segments unless told otherwise: the exact segmentation takes time quadratic in it
+#: (~16 s for three sequences of 20,000, ~100 s at 50,000 on one core).
+MAX_STAGE_UTTERANCES: Final = 50_000
+
+
 def stages(tables: Tables, *, min_segment: int = DEFAULT_MIN_SEGMENT,
-           penalty: float | None = None) -> pl.DataFrame:
+           penalty: float | None = None, max_utterances: int | None = MAX_STAGE_UTTERANCES
+           ) -> pl.DataFrame:
     """Stages of the No-ratio per session and particle (see the module docstring).
 
     One row per stage: its number (from 1), first and last turn, utterances ``n``,
     No-utterances ``n_no`` and ``no_ratio``. The stage boundaries are the ``start_turn``
-    of stages 2, 3, ...
+    of stages 2, 3, ... A sequence of more than ``max_utterances`` utterances (None: no
+    limit) is a ParameterError naming session and particle, before any segmentation.
     """
-    t = (_turns_of(tables)
-         .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null())
-         .select("file", "participant", "learner", "particle", "turn",
-                 (pl.col("label") == "no").cast(INT).alias("x"))
-         .sort("file", "particle", "turn")
-         .collect())
+    return stages_of_ranges([tables], min_segment=min_segment, penalty=penalty,
+                            max_utterances=max_utterances)
+
+
+def stages_of_ranges(ranges: Iterable[Tables], *, min_segment: int = DEFAULT_MIN_SEGMENT,
+                     penalty: float | None = None,
+                     max_utterances: int | None = MAX_STAGE_UTTERANCES) -> pl.DataFrame:
+    """:func:`stages` of sessions given a turn range at a time, in turn order
+    (:func:`dalog.analysis.batches.across_ranges`; each with the same ``"_particles"``):
+    the utterances' labels are gathered range by range (a few bytes each, at most
+    ``max_utterances`` per sequence), then segmented."""
+    rows: list[pl.DataFrame] = []
+    counts: dict[tuple[str, str], int] = {}
+    particles: list[str] | None = None
+    for tables in ranges:
+        if particles is None:
+            particles = particles_of(tables)
+        part = collect(_turns_of(tables)
+                       .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null())
+                       .select("file", "participant", "learner", "particle", "turn",
+                               (pl.col("label") == "no").cast(pl.Int8).alias("x")))
+        for file, particle, n in part.group_by("file", "particle").len().iter_rows():
+            counts[(file, particle)] = counts.get((file, particle), 0) + n
+            if max_utterances is not None and counts[(file, particle)] > max_utterances:
+                raise ParameterError(
+                    f"{file}: more than {max_utterances:,} utterances with '{particle}'; "
+                    "stages segments at most that many per session and particle (the "
+                    "exact segmentation takes time quadratic in them): raise the limit "
+                    "(dalog table stages --max-utterances N, 0 for none)")
+        rows.append(part)
+    t = (pl.concat(rows) if rows else pl.DataFrame()).sort("file", "particle", "turn")
     if t.is_empty():
         return pl.DataFrame(schema=STAGE_SCHEMA)
+    return _stages_of(t, particles or [], min_segment, penalty)
+
+
+def _stages_of(t: pl.DataFrame, particles: Sequence[str], min_segment: int,
+               penalty: float | None) -> pl.DataFrame:
+    """The stages of ``t``: rows (file, participant, learner, particle, turn, x = a
+    No-utterance) by file, particle and turn."""
     new = (t.select((pl.col("file") != pl.col("file").shift())
                     | (pl.col("particle") != pl.col("particle").shift()))
            .to_series().fill_null(True).to_numpy())
     first_row = np.flatnonzero(new)
     lengths = np.diff(np.r_[first_row, t.height])
-    x = t["x"].to_numpy()
+    x = t["x"].cast(INT).to_numpy()
     turn = t["turn"].to_numpy()
     which, start = _segment_flat(x, lengths, min_segment, penalty)
     seg = first_row[which] + start  # global row of each stage's first utterance
@@ -173,6 +215,6 @@ def stages(tables: Tables, *, min_segment: int = DEFAULT_MIN_SEGMENT,
         pl.Series("n", end - seg, dtype=INT),
         pl.Series("n_no", k[end] - k[seg], dtype=INT),
     ).with_columns(no_ratio=pl.col("n_no") / pl.col("n")).select(list(STAGE_SCHEMA))
-    return _particle_order(long, particles_of(tables), "stage")
+    return _particle_order(long, particles, "stage")
 
 

@@ -3,7 +3,7 @@ probabilities), per session."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Final
 
 import polars as pl
@@ -54,6 +54,19 @@ def utterance_table(tables: Tables, *, particles: Sequence[str] | None = None
     out = (sessions(tables).join(counts, on="file", how="left")
            .with_columns(pl.col("turns", *names).fill_null(0)))
     return _session_order(out)
+
+
+def utterance_table_of_ranges(ranges: Iterable[Tables]) -> pl.DataFrame:
+    """:func:`utterance_table` of one session given a turn range at a time (in turn order,
+    :func:`dalog.analysis.batches.across_ranges`; each with the same ``"_particles"``):
+    the counts of its ranges summed."""
+    parts = [utterance_table(r) for r in ranges]
+    if not parts:
+        raise ValueError("no turn ranges")
+    counts = [c for c in parts[0].columns if c not in SESSION_KEYS]
+    summed = (pl.concat(parts, how="diagonal").group_by(SESSION_KEYS, maintain_order=True)
+              .agg(pl.col(counts).fill_null(0).sum().cast(INT)))
+    return _session_order(summed)
 
 
 def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,

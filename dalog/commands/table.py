@@ -167,6 +167,10 @@ def table(
     at_turn: Annotated[int | None, typer.Option(
         "--at-turn", help="outcomes: the probabilities after this turn, not at the end.")]
     = None,
+    max_utterances: Annotated[int | None, typer.Option(
+        "--max-utterances", help="stages: the most utterances with one particle in one "
+        "session that it segments (default 50,000; 0: no limit; time grows with its "
+        "square).", show_default=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing OUT.")]
     = False,
     jobs: JobsOpt = None,
@@ -187,14 +191,15 @@ def table(
     """
     import polars as pl
 
-    from dalog.tables_of import Context, check_at_turn, compute, dataset_of
+    from dalog.tables_of import Context, check_at_turn, compute, dataset_of, stage_limit
 
     inputs = [Path(f) for f in files or []]
     check_at_turn(what, at_turn)
+    limit = stage_limit(what, max_utterances)
     _check_out(out, fmt, force, inputs)
     with dataset_of(what, inputs, source, jobs=jobs, quiet=quiet) as data:
         ctx = Context(data, what)
-        result = compute(what, ctx, at_turn)
+        result = compute(what, ctx, at_turn, max_utterances=limit)
         parts = iter([result]) if isinstance(result, pl.DataFrame) else result
         if fmt is Format.table:
             from dalog.terminal import TerminalConsole
