@@ -22,7 +22,7 @@ from dalog import events as ev
 from dalog import figures as fg
 from dalog.errors import DalogError, OutputExistsError
 from dalog.export import concat_tables, tables
-from dalog.figures import data
+from dalog.figures import bands, data
 from dalog.figures.style import NEGATIVE, POSITIVE, PROCESS, VARIANT_STYLE
 
 from handmade import split_session
@@ -192,8 +192,8 @@ def test_learning_curves_show_median_and_band_per_turn(
         seeds: dict[str, pl.DataFrame]) -> None:
     fig = fg.learning_curves(seeds)
     assert len(fig.axes) == 2 * 3  # two personas, three particles
-    curves = data.correct_curves(seeds, block="motion")
-    groups = data.session_groups(seeds)
+    curves = bands.correct_curves(seeds, block="motion")
+    groups = bands.session_groups(seeds)
     patient = groups.filter(pl.col("file") == "patient-1.mcap")["group"][0]
     first = curves["group"].unique(maintain_order=True).sort()[0]  # rows in group order
     ka_yes = curves.filter((pl.col("group") == patient) & (pl.col("particle") == "ka")
@@ -211,7 +211,7 @@ def test_learning_curves_show_median_and_band_per_turn(
 
 def test_correct_response_uses_the_split_child_from_the_split_turn(
         hand: dict[str, pl.DataFrame]) -> None:
-    c = data.correct_curves(hand, block="motion", particles=["ka"])
+    c = bands.correct_curves(hand, block="motion", particles=["ka"])
     yes = c.filter(pl.col("label") == "yes").select("turn", "state", "action", "p").rows()
     assert yes == [(1, "ka", "nod", pytest.approx(0.6)), (2, "ka", "nod", pytest.approx(0.7)),
                    (3, "ka_yes", "nod", pytest.approx(0.85)),
@@ -347,6 +347,7 @@ def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
 
     long = tables(simulate("tightening", "stepwise", seed=3, turns=600), file="long.mcap")
     exact3, exactc = _line_points(fg.fig3(long)), _line_points(fg.fig_curves(long))
+    assert "binned" not in fg.caption_of(fg.fig3(long))
     full = data.walk(long).filter(pl.col("reward") == 1)
     assert sorted(p for line in exact3["reward +1"] for p in line) == sorted(
         full.select("turn", "cum").iter_rows())  # 600 <= EXACT_TURNS: every dot
@@ -354,6 +355,8 @@ def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
     monkeypatch.setattr(data, "BINS", 20)
     monkeypatch.setattr(data, "CHUNK_TURNS", 64)  # 60 turns (2 bins) a query: 10 chunks
     binned3, binnedc = _line_points(fg.fig3(long)), _line_points(fg.fig_curves(long))
+    for fig in (fg.fig3(long), fg.fig_curves(long)):  # the caption says so
+        assert "drawn binned: 30 turns a bin" in fg.caption_of(fig)
     for exact, binned in ((exact3, binned3), (exactc, binnedc)):
         assert exact.keys() == binned.keys()
         assert max(len(p) for lines in exact.values() for p in lines) > 4 * 20
@@ -364,6 +367,46 @@ def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
                 assert few[0] == all_points[0] and few[-1] == all_points[-1]
                 ys, fys = [y for _, y in all_points], [y for _, y in few]
                 assert (min(fys), max(fys)) == (min(ys), max(ys))
+
+
+def test_learning_bands_of_long_sessions_are_binned_and_cover_the_exact_band(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Over a session longer than EXACT_TURNS the learning figure's bands are computed a
+    chunk of turns at a time and binned: per series and bin, the median keeps real points
+    including the bin's first, last, lowest and highest; lo/hi are the bin's lowest lo
+    and highest hi, n its fewest sessions. Within EXACT_TURNS: every turn, exactly."""
+    from dalog.simulate import simulate
+
+    two = concat_tables([tables(simulate("tightening", "stepwise", seed=s, turns=n),
+                                file=f"s{s}.mcap") for s, n in ((3, 600), (4, 350))])
+    ps = data.world_particles(two)
+    exact = bands.bands(bands.correct_curves(two, block="motion", particles=ps))
+    assert bands.learning_bands(two, block="motion", particles=ps).equals(exact)
+    monkeypatch.setattr(data, "EXACT_TURNS", 100)
+    monkeypatch.setattr(data, "BINS", 20)
+    monkeypatch.setattr(data, "CHUNK_TURNS", 64)  # 2 bins of 30 turns a query
+    width = data.bin_width(600)
+    got = bands.learning_bands(two, block="motion", particles=ps)
+    keys = ["group", "learner", "particle", "label"]
+    assert got.select(keys).unique().sort(keys).equals(exact.select(keys).unique().sort(keys))
+    assert got.join(exact, on=[*keys, "turn", "median"], how="anti").is_empty()
+    assert got.height < exact.height and got.equals(got.sort([*keys, "turn"]))
+    binned = exact.with_columns(_bin=pl.col("turn") // width)
+    for key, part in binned.group_by(*keys, "_bin"):
+        same = [pl.col(c) == v for c, v in zip(keys, key[:4], strict=True)]
+        kept = got.filter(pl.all_horizontal(same) & (pl.col("turn") // width == key[-1]))
+        assert 1 <= kept.height <= 4
+        assert {part["turn"].min(), part["turn"].max()} <= set(kept["turn"])
+        assert (kept["median"].min(), kept["median"].max()) == (part["median"].min(),
+                                                                part["median"].max())
+        assert set(kept["lo"]) == {part["lo"].min()} and set(kept["hi"]) == {part["hi"].max()}
+        assert set(kept["n"]) == {part["n"].min()}
+    fig = fg.learning_curves(two)
+    medians = [ln for ax in fig.axes for ln in ax.get_lines()
+               if str(ln.get_label()).endswith("median")]
+    assert medians and max(len(xy(ln)) for ln in medians) <= 4 * 20
+    assert "drawn binned: 30 turns a bin" in fg.caption_of(fig)
+    assert "the band: the bin's lowest and highest" in fg.caption_of(fig)
 
 
 def test_walk_of_one_session_is_the_analysis_walk() -> None:

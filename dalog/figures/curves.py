@@ -92,7 +92,8 @@ def draw(curves: pl.DataFrame, actions: Sequence[str], info: dict[str, object], 
         figure_legend(fig)
         where = f"; {particle} split at turn {split}" if split is not None else "; no split"
         add_caption(fig, caption(info, what=f"Figs. 8-10: P(action | {particle}) of the "
-                                 f"{block} block{where}"), width=width)
+                                 f"{block} block{where}", extra=data.binned_text(
+                                     data.bin_width(turns))), width=width)
     return fig
 
 

@@ -22,7 +22,7 @@ Decisions (written down here, relied on by the figures and ``docs``):
 * **Group** of a session (learning curves): its simulated teacher's persona
   (``metadata.teacher``) when there is one, else its participant; with its learner.
   Statistics at a turn use the sessions that reached that turn (``n`` says how many).
-* **Long sessions are drawn binned** (Fig. 3, Figs. 8-10): a session of at most
+* **Long sessions are drawn binned** (Fig. 3, Figs. 8-10, the learning curves): a session of at most
   :data:`EXACT_TURNS` turns is drawn point by point, as recorded. A longer one has more
   points per line than a figure has pixels (a million turns across ~2,000 pixels), so
   its turns are cut into :data:`BINS` bins of equal width (:func:`bin_width`) and each
@@ -76,6 +76,15 @@ def bin_width(turns: int) -> int:
     return 1 if turns <= EXACT_TURNS else math.ceil(turns / BINS)
 
 
+def binned_text(width: int, *, band: bool = False) -> str:
+    """The caption's note of a binned figure (``""`` when every point is drawn)."""
+    if width <= 1:
+        return ""
+    text = (f"drawn binned: {width:,} turns a bin (each line's first, lowest, highest and "
+            "last point")
+    return text + ("; the band: the bin's lowest and highest)" if band else ")")
+
+
 def chunks(width: int, last_turn: int) -> list[tuple[int, int]]:
     """``[lo, hi)`` turn ranges of whole bins of ``width`` covering turns 0..``last_turn``,
     about :data:`CHUNK_TURNS` each (one range when ``width`` is 1: a short session)."""
@@ -118,12 +127,14 @@ def thin(lf: pl.LazyFrame, by: Sequence[str], *, width: int, x: str = "turn",
         [*keys, x], maintain_order=True)
 
 
-def _variant(state: pl.Expr) -> pl.Expr:
+def variant_of(state: pl.Expr) -> pl.Expr:
+    """A state key's variant: ``"yes"``/``"no"`` of a split child, ``""`` of a parent."""
     tail = state.str.extract(r"_(yes|no)$", 1)
     return tail.fill_null("")
 
 
-def _particle(state: pl.Expr) -> pl.Expr:
+def particle_of(state: pl.Expr) -> pl.Expr:
+    """A state key's particle (``ka_no`` -> ``ka``)."""
     return state.str.replace(r"_(yes|no)$", "")
 
 
@@ -281,8 +292,8 @@ def fixed_process(tables: Tables, *, block: str, action: str, file: str | None =
     rows = pl.col("action") == action
     if file is not None:
         rows &= pl.col("file") == file
-    cols = ("file", _particle(pl.col("state")).alias("particle"),
-            _variant(pl.col("state")).alias("variant"), "state", "turn", "p")
+    cols = ("file", particle_of(pl.col("state")).alias("particle"),
+            variant_of(pl.col("state")).alias("variant"), "state", "turn", "p")
     out = _thin_curves(tables, block, rows, cols, ["file", "particle", "variant", "state"],
                        file=file, width=width)
     return out.sort("file", "particle", "variant", "turn", maintain_order=True)
@@ -328,10 +339,10 @@ def state_curves(tables: Tables, *, block: str, particle: str, file: str | None 
     Columns file, variant ("", "yes", "no"), state, action, turn, p; the parent's curve
     ends at its split turn, the children's start there. Sorted by action, variant, turn.
     """
-    rows = _particle(pl.col("state")) == particle
+    rows = particle_of(pl.col("state")) == particle
     if file is not None:
         rows &= pl.col("file") == file
-    cols = ("file", _variant(pl.col("state")).alias("variant"), "state", "action", "turn",
+    cols = ("file", variant_of(pl.col("state")).alias("variant"), "state", "action", "turn",
             "p")
     out = _thin_curves(tables, block, rows, cols, ["file", "variant", "state", "action"],
                        file=file, width=width)
@@ -431,69 +442,6 @@ def correct_action_for(block_spec: Mapping[str, str], particle: str, label: str)
     if any(k.startswith(f"{particle}_") for k in block_spec):
         return block_spec.get("*")
     return block_spec.get(particle, block_spec.get("*"))
-
-
-def session_groups(tables: Tables) -> pl.DataFrame:
-    """file -> group (persona, else participant) and learner."""
-    info = session_info(tables)
-    return info.select("file", "learner",
-                       pl.coalesce("teacher", "participant").alias("group"))
-
-
-def correct_curves(tables: Tables, *, block: str,
-                   particles: Sequence[str] | None = None) -> pl.DataFrame:
-    """P(correct response) by turn, per session, particle and utterance label.
-
-    Columns file, group, learner, particle, label, turn, p, state, action (module
-    docstring: *correct response*, *group*).
-    """
-    ps = list(particles) if particles is not None else an.particles_of(tables)
-    c = (an.curves(tables, blocks=[block])
-         .with_columns(_particle(pl.col("state")).alias("particle"),
-                       _variant(pl.col("state")).alias("variant"))
-         .filter(pl.col("particle").is_in(ps)))
-    splits = split_turns(tables, block=block).rename({"state": "particle",
-                                                      "turn": "split_turn"})
-    c = c.join(splits, on=["file", "particle"], how="left")
-    rows = []
-    for learner in c["learner"].unique(maintain_order=True).to_list():
-        spec = an.CORRECT_RESPONSES.get(learner, {}).get(block, {})
-        for p in ps:
-            for label in ("yes", "no"):
-                action = correct_action_for(spec, p, label)
-                if action is not None:
-                    rows.append((learner, p, label, action))
-    schema = {"file": _STR, "group": _STR, "learner": _STR, "particle": _STR,
-              "label": _STR, "turn": pl.Int64(), "p": pl.Float64(), "state": _STR,
-              "action": _STR}
-    if not rows:
-        return pl.DataFrame(schema=schema)
-    want = pl.DataFrame(rows, schema={"learner": _STR, "particle": _STR, "label": _STR,
-                                      "action": _STR}, orient="row")
-    # The state a label's utterance uses: the child from the split turn on, else the parent.
-    used = (pl.when(pl.col("variant") == "").then(
-        pl.col("split_turn").is_null() | (pl.col("turn") < pl.col("split_turn")))
-        .otherwise((pl.col("variant") == pl.col("label"))
-                   & (pl.col("turn") >= pl.col("split_turn"))))
-    out = (c.join(want, on=["learner", "particle", "action"], how="inner")
-           .filter(used)
-           .join(session_groups(tables).drop("learner"), on="file", how="left")
-           .select(list(schema)))
-    return out.sort("group", "learner", "particle", "label", "file", "turn")
-
-
-def bands(curves: pl.DataFrame, *, lo: float = 0.05, hi: float = 0.95) -> pl.DataFrame:
-    """Median and [``lo``, ``hi``] quantiles per group, learner, particle, label and turn
-    over the sessions (``n``) of :func:`correct_curves`."""
-    if not 0.0 <= lo < 0.5 < hi <= 1.0:
-        raise DalogError(f"band [{lo}, {hi}]: expected 0 <= lo < 0.5 < hi <= 1")
-    keys = ["group", "learner", "particle", "label", "turn"]
-    return (curves.group_by(keys)
-            .agg(pl.len().cast(pl.Int64()).alias("n"),
-                 pl.col("p").median().alias("median"),
-                 pl.col("p").quantile(lo, interpolation="linear").alias("lo"),
-                 pl.col("p").quantile(hi, interpolation="linear").alias("hi"))
-            .sort(keys))
 
 
 # --------------------------------------------------------------------------- replication

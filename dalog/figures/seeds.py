@@ -2,7 +2,8 @@
 
 For many sessions of the same group (a simulated persona, else a participant) and
 learner, the probability of the correct response to a Yes- and to a No-utterance with
-each particle, by turn (:func:`dalog.figures.data.correct_curves`); one row of panels per
+each particle, by turn (:func:`dalog.figures.bands.learning_bands`; binned for a session
+of more than 5,000 turns); one row of panels per
 group, one panel per particle. At each turn the statistics are over the sessions that
 reached it; the caption says how many there were at the first and the last turn, so a
 thinning tail is visible for what it is.
@@ -17,7 +18,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from dalog.errors import DalogError
-from dalog.figures import data
+from dalog.figures import bands, data
 from dalog.figures.style import (
     DOUBLE,
     LABEL_COLOR,
@@ -44,12 +45,11 @@ def learning_curves(tables: data.Tables, *, block: str | None = None,
                                   "block: give --block")
         block = str(blocks.pop())
     ps = list(particles) if particles else data.world_particles(tables)
-    curves = data.correct_curves(tables, block=block, particles=ps)
-    if curves.height == 0:
+    lines = bands.learning_bands(tables, block=block, particles=ps, lo=lo, hi=hi)
+    if lines.height == 0:
         raise DalogError(f"no snapshots of block '{block}' with a correct response "
                               f"for {', '.join(ps)}")
-    return draw(data.bands(curves, lo=lo, hi=hi), info, block=block, particles=ps,
-                lo=lo, hi=hi)
+    return draw(lines, info, block=block, particles=ps, lo=lo, hi=hi)
 
 
 def draw(bands: pl.DataFrame, info: pl.DataFrame, *, block: str,
@@ -80,7 +80,8 @@ def draw(bands: pl.DataFrame, info: pl.DataFrame, *, block: str,
                   f"turn, {_span(counts['last'].to_list())} at the last")
         add_caption(fig, many_caption(info, what=(
             f"learning curves of the {block} block: median and {_band(lo, hi)} band "
-            "over sessions per turn"), extra=n_text), width=width)
+            "over sessions per turn"), extra=_joined(n_text, data.binned_text(
+                data.bin_width(_most(info["turns"].to_list())), band=True))), width=width)
     return fig
 
 
@@ -96,6 +97,14 @@ def _panel(ax: Axes, bands: pl.DataFrame, *, lo: float, hi: float) -> None:
         ax.plot(t, s["median"].to_list(), color=color, linewidth=1.1,
                 label=f"{_LABEL[label]}: median")
     ax.set_ylim(-0.02, 1.02)
+
+
+def _most(turns: Sequence[int | None]) -> int:
+    return max((t for t in turns if t is not None), default=0)
+
+
+def _joined(*parts: str) -> str:
+    return " · ".join(p for p in parts if p)
 
 
 def _band(lo: float, hi: float) -> str:

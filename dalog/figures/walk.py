@@ -76,7 +76,8 @@ def draw(walk: pl.DataFrame, fixed: pl.DataFrame, particles: Sequence[str],
                    letter=chr(ord("a") + i) if len(particles) > 1 else "", turns=turns)
         figure_legend(fig)
         add_caption(fig, caption(info, what=f"Fig. 3: Yes−No walk and P({action}) of the "
-                                 f"{block} block"), width=width)
+                                 f"{block} block", extra=data.binned_text(
+                                     data.bin_width(turns))), width=width)
     return fig
 
 
