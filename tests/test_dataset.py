@@ -18,6 +18,7 @@ from polars.testing import assert_frame_equal
 
 import dalog
 from dalog import dataset as ds
+from dalog import dataset_chunks
 from dalog import export as ex
 from dalog.errors import DatasetError
 from dalog.mcap import session_start, write_recording
@@ -266,7 +267,7 @@ def test_a_recording_is_read_a_bounded_number_of_events_at_a_time(
     whole = ds.read_frames(files[:3])
     monkeypatch.setattr(ex, "SPILL_EVENTS", 7)
     monkeypatch.setattr(ex.TableBuilder.__init__, "__kwdefaults__", {"every": 7})
-    monkeypatch.setattr(ds, "ROW_GROUP_BYTES", 1)  # a row group per non-empty spill
+    monkeypatch.setattr(dataset_chunks, "ROW_GROUP_BYTES", 1)  # a group per non-empty spill
     data = ds.read(files[:3], tmp_path / "scratch")
     for name, df in whole.items():
         assert_frame_equal(data.scan(name).collect(), df, check_exact=True), name
