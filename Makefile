@@ -28,8 +28,10 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy dalog
 	$(DALOG) schemas --check
 
+# Two workers, a test file each at a time (module fixtures stay shared): 8.5 min instead
+# of 13.5 on 2 cores; the fault tests' signal timing is tuned for a load of about 2-3.
 test: lint
-	$(VENV)/bin/pytest -q
+	$(VENV)/bin/pytest -q -n 2 --dist loadfile
 
 schemas: $(STAMP)
 	$(DALOG) schemas --write

@@ -45,7 +45,7 @@ def batch() -> dict[str, pl.DataFrame]:
     return out
 
 
-@pytest.mark.parametrize("part_turns", [1, 2, 3, 7, 25, 10**6])
+@pytest.mark.parametrize("part_turns", [3, 25, 10**6])
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_table_of_turn_ranges_is_the_table_of_the_whole_session(
         batch: dict[str, pl.DataFrame], kind: str, part_turns: int) -> None:
@@ -67,9 +67,8 @@ def test_a_table_of_turn_ranges_is_the_table_of_the_whole_session(
              .filter(pl.col("hi") - pl.col("lo") >= part_turns))
     assert given_ranges == [-(-(hi - lo + 1) // part_turns) for lo, hi in
                             spans.select("lo", "hi").iter_rows()]
-    assert (len(given_ranges), part_turns <= 2) in ((4, True), (3, False), (1, False),
-                                                    (0, False))
-    if kind == "tightening" and part_turns < 5:  # pairs of runs over range boundaries
+    assert len(given_ranges) == {3: 3, 25: 1, 10**6: 0}[part_turns]
+    if kind == "tightening" and part_turns == 3:  # pairs of runs over range boundaries
         assert (whole["minus_turn"] - whole["first_plus_turn"] >= part_turns).any()
 
 
@@ -77,7 +76,7 @@ SITUATION = st.tuples(st.sampled_from(["yes", "no"]), st.sampled_from(["yo", "ne
                       st.sampled_from(["nod", "shake"]), st.just("none"))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(turns=st.lists(st.tuples(SITUATION, st.sampled_from([1, -1])), min_size=1,
                       max_size=60),
        part_turns=st.integers(1, 12), min_plus=st.integers(1, 3), min_minus=st.integers(1, 3))

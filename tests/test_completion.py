@@ -31,8 +31,10 @@ def _complete(script: Path, words: str, home: Path) -> list[str]:
 
 
 def test_installed_bash_completion_completes_verbs_and_options(tmp_path: Path) -> None:
-    proc = subprocess.run(["dalog", "--install-completion", "bash"], capture_output=True,
-                          text=True, env=_env(tmp_path), timeout=60)
+    # From a bash that stays its parent, as a user's would: typer looks for the shell
+    # among the command's parents (a test runner started without a shell has none).
+    proc = subprocess.run(["bash", "-c", "dalog --install-completion; exit $?"],
+                          capture_output=True, text=True, env=_env(tmp_path), timeout=60)
     assert proc.returncode == 0, proc.stderr
     script = tmp_path / ".bash_completions" / "dalog.sh"
     assert f"source '{script}'" in (tmp_path / ".bashrc").read_text()

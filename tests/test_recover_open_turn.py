@@ -135,7 +135,9 @@ def test_recovering_a_closed_session_reports_no_open_turn(tmp_path: Path) -> Non
     assert proc.returncode == 0, proc.stderr
     recovered = _dalog("recover", str(path), "-o", str(tmp_path / "copy.mcap"))
     assert recovered.returncode == 0
-    assert "open" not in recovered.stdout and "no end" not in recovered.stdout
+    said = recovered.stdout.replace(str(tmp_path), "DIR")  # (a path may hold "open")
+    assert "was open" not in said and "no end" not in said
+    assert said.startswith("DIR/copy.mcap: 9 messages kept")
 
 
 def test_open_turn_follows_undo_and_a_turn_only_begun(tmp_path: Path) -> None:
