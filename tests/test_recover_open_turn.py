@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -119,7 +120,8 @@ def test_verify_replay_and_sweep_accept_a_cut_file_and_say_it_is_unfinished(
     recovered = _dalog("recover", str(path), "-o", str(tmp_path / "f.mcap"))
     assert recovered.returncode == 0, recovered.stderr
     if torn:
-        assert "0 trailing bytes" not in recovered.stdout
+        # some trailing bytes dropped (not "0"; "240 trailing bytes" holds "0 trailing")
+        assert re.search(r"\b[1-9][0-9]* trailing bytes", recovered.stdout), recovered.stdout
         # the utterance's group was torn: the turn stopped after its perception
         assert "turn 3 was open (cut after a perception, before its reward)" in recovered.stdout
     else:
