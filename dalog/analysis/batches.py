@@ -203,8 +203,9 @@ def _ranges(fn: Callable[[Tables], pl.DataFrame], tables: Tables, file: str,
         names = pl.DataFrame([dict(zip(then, key, strict=True)) for key in keys],
                              schema={c: schema[c] for c in then}, orient="row")
         ranked = names.with_row_index("_k").sort(*then, maintain_order=True)["_k"]
+        firsts = [row for _, row in keys.values()]
         for k in ranked:
-            first = list(keys.values())[k][1]
+            first = firsts[k]
             held: list[pl.DataFrame] = []
             size = 0
             for path in files[k]:

@@ -101,9 +101,10 @@ def _merged(runs: pl.LazyFrame) -> pl.DataFrame:
         return pl.any_horizontal([pl.col(c) != pl.col(c).shift() for c in cols]
                                  ).fill_null(True)
 
+    new_sit = new(_SITUATION)
     return collect(runs.sort(*_SITUATION, "start")
-                   .with_columns(_sit=new(_SITUATION).cum_sum(),
-                                 _run=(new(_SITUATION) | new(["reward"])).cum_sum())
+                   .with_columns(_sit=new_sit.cum_sum(),
+                                 _run=(new_sit | new(["reward"])).cum_sum())
                    .group_by("_run")
                    .agg(pl.col("_sit", "participant", "learner", *_SITUATION, "reward")
                         .first(), pl.col("start").min(), pl.col("end").max(),

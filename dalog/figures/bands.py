@@ -28,30 +28,29 @@ _STR = pl.String()
 _SERIES = ["group", "learner", "particle", "label"]
 
 
+def bin_width(tables: Tables) -> int:
+    """Turns per bin of the learning figure of ``tables``: by its longest session's last
+    rewarded turn (:func:`dalog.figures.data.bin_width`)."""
+    return data.bin_width(data.last_turn(tables))
+
+
 def learning_bands(tables: Tables, *, block: str, particles: Sequence[str],
-                   lo: float = 0.05, hi: float = 0.95) -> pl.DataFrame:
-    """:func:`bands` of :func:`correct_curves` of ``block`` for ``particles``; binned when
-    the longest session has more than :data:`~dalog.figures.data.EXACT_TURNS` turns
-    (module docstring), in memory bounded by a chunk of turns."""
-    last = _last_turn(tables)
-    width = data.bin_width(last)
+                   lo: float = 0.05, hi: float = 0.95, width: int | None = None
+                   ) -> pl.DataFrame:
+    """:func:`bands` of :func:`correct_curves` of ``block`` for ``particles``; binned by
+    ``width`` turns (default :func:`bin_width`, 1 unless the longest session has more
+    than :data:`~dalog.figures.data.EXACT_TURNS` turns; module docstring), in memory
+    bounded by a chunk of turns."""
+    if width is None:
+        width = bin_width(tables)
     if width <= 1:
         return bands(correct_curves(tables, block=block, particles=particles), lo=lo, hi=hi)
     parts = []
-    for first, end in data.chunks(width, last):
+    for first, end in data.chunks(width, data.last_turn(tables)):
         these = (pl.col("turn") >= first) & (pl.col("turn") < end)
         chunk = correct_curves(tables, block=block, particles=particles, snapshots=these)
         parts.append(_binned(bands(chunk, lo=lo, hi=hi), width))
     return pl.concat(parts).sort([*_SERIES, "turn"])
-
-
-def _last_turn(tables: Tables) -> int:
-    """The last rewarded turn of any session (0 when none): one scan of two columns."""
-    r = tables.get("reward")
-    if r is None:
-        return 0
-    row = collect(r.lazy().select(pl.col("turn").max(), pl.col("judged_turn").max())).row(0)
-    return max((int(v) for v in row if v is not None), default=0)
 
 
 def _binned(exact: pl.DataFrame, width: int) -> pl.DataFrame:

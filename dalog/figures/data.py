@@ -94,13 +94,14 @@ def chunks(width: int, last_turn: int) -> list[tuple[int, int]]:
     return [(lo, lo + step) for lo in range(0, max(last_turn, 0) + 1, step)]
 
 
-def last_turn(tables: Tables, file: str) -> int:
-    """The last turn of ``file`` with a reward (0 when none): a scan of two columns."""
+def last_turn(tables: Tables, file: str | None = None) -> int:
+    """The last turn of ``file`` (None: of any session) with a reward (0 when none): a
+    scan of two columns."""
     r = tables.get("reward")
     if r is None:
         return 0
-    t = collect(r.lazy().filter(pl.col("file") == file).select(
-        pl.col("turn").max(), pl.col("judged_turn").max()))
+    rows = r.lazy() if file is None else r.lazy().filter(pl.col("file") == file)
+    t = collect(rows.select(pl.col("turn").max(), pl.col("judged_turn").max()))
     return max((int(v) for v in t.row(0) if v is not None), default=0)
 
 

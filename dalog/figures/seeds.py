@@ -45,16 +45,20 @@ def learning_curves(tables: data.Tables, *, block: str | None = None,
                                   "block: give --block")
         block = str(blocks.pop())
     ps = list(particles) if particles else data.world_particles(tables)
-    lines = bands.learning_bands(tables, block=block, particles=ps, lo=lo, hi=hi)
+    width = bands.bin_width(tables)
+    lines = bands.learning_bands(tables, block=block, particles=ps, lo=lo, hi=hi,
+                                 width=width)
     if lines.height == 0:
         raise DalogError(f"no snapshots of block '{block}' with a correct response "
                               f"for {', '.join(ps)}")
-    return draw(lines, info, block=block, particles=ps, lo=lo, hi=hi)
+    return draw(lines, info, block=block, particles=ps, lo=lo, hi=hi, binned=width)
 
 
 def draw(bands: pl.DataFrame, info: pl.DataFrame, *, block: str,
-         particles: Sequence[str], lo: float = 0.05, hi: float = 0.95) -> Figure:
-    """The figure of :func:`learning_curves` from its bands."""
+         particles: Sequence[str], lo: float = 0.05, hi: float = 0.95, binned: int = 1
+         ) -> Figure:
+    """The figure of :func:`learning_curves` from its bands (``binned``: the turns per
+    bin they were binned by, said in the caption)."""
     groups = bands.select("group", "learner").unique(maintain_order=True).rows()
     width = DOUBLE
     with style():
@@ -80,8 +84,8 @@ def draw(bands: pl.DataFrame, info: pl.DataFrame, *, block: str,
                   f"turn, {_span(counts['last'].to_list())} at the last")
         add_caption(fig, many_caption(info, what=(
             f"learning curves of the {block} block: median and {_band(lo, hi)} band "
-            "over sessions per turn"), extra=_joined(n_text, data.binned_text(
-                data.bin_width(_most(info["turns"].to_list())), band=True))), width=width)
+            "over sessions per turn"), extra=_joined(n_text, data.binned_text(binned, band=True))),
+                    width=width)
     return fig
 
 
@@ -97,10 +101,6 @@ def _panel(ax: Axes, bands: pl.DataFrame, *, lo: float, hi: float) -> None:
         ax.plot(t, s["median"].to_list(), color=color, linewidth=1.1,
                 label=f"{_LABEL[label]}: median")
     ax.set_ylim(-0.02, 1.02)
-
-
-def _most(turns: Sequence[int | None]) -> int:
-    return max((t for t in turns if t is not None), default=0)
 
 
 def _joined(*parts: str) -> str:
