@@ -9,6 +9,9 @@
   derived from it" or "one record" inside one, so a signal never leaves half of a unit in
   a file. Sections nest; outside the main thread (where Python delivers no signals) they
   cost nothing.
+* :func:`read_ready` is ``os.read`` that a SIGINT or SIGTERM always ends, for every wait
+  on input (the operator's keys, the line protocol's stdin); :func:`idle` is a server's
+  wait for one.
 
 Only the main thread installs handlers; a handler that is not Python's default (a test
 harness, an embedding program) is left alone by :func:`deferred` when it is not one of
@@ -18,8 +21,11 @@ ours or the default.
 from __future__ import annotations
 
 import _signal  # type: ignore[import-not-found]  # the C module under signal
+import os
+import select
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
@@ -148,10 +154,43 @@ def _deliver(signum: int, handler: Callable[..., Any] | int | None) -> None:
     _raise_for(signum)
 
 
+#: How long :func:`read_ready` waits in one poll() before it lets the interpreter run a
+#: signal handler that is due (milliseconds): the longest a signal can go unanswered.
+POLL_MS: Final = 200
+
+
+def read_ready(fd: int, n: int) -> bytes:
+    """``os.read(fd, n)`` that a SIGINT or SIGTERM ends even when it does not interrupt
+    the wait.
+
+    A blocking read ends on a signal only if the signal lands while that read is in the
+    kernel, on the thread doing it. One that lands between the interpreter's last look for
+    signals and the read() call, or that the kernel gives to another thread (the zstd
+    worker), is taken by Python's C handler, which only marks it due; the read then waits
+    for input that may not come, and an idle session ignores SIGTERM until the next key
+    (CI saw a recording process so, 30 s after SIGTERM). So the wait is a poll() of at most
+    :data:`POLL_MS`, again and again: between two polls the interpreter runs the handler
+    that is due (dalog's raise). The read itself starts only when ``fd`` is readable (or
+    at end of input / hang-up, when it returns what there is)."""
+    poller = select.poll()
+    poller.register(fd, select.POLLIN | select.POLLPRI)  # (POLLHUP/POLLERR come anyway)
+    while not poller.poll(POLL_MS):
+        pass
+    return os.read(fd, n)
+
+
+def idle() -> None:
+    """Wait until a signal's handler raises (a server's foreground: Ctrl-C or SIGTERM ends
+    it). Sleeps :data:`POLL_MS` at a time, for the reason :func:`read_ready` polls: one
+    long sleep is not ended by a signal that lands just before it or on another thread."""
+    while True:
+        time.sleep(POLL_MS / 1000)
+
+
 def in_critical_section() -> bool:
     """True inside :func:`deferred` (for assertions in tests)."""
     return _State.depth > 0
 
 
 __all__ = ["SIGNALS", "Terminated", "deferrable_interrupts", "deferred", "forget_raised",
-           "in_critical_section", "raised", "terminate_like_interrupt"]
+           "idle", "in_critical_section", "raised", "read_ready", "terminate_like_interrupt"]

@@ -7,20 +7,19 @@ rerun is imported only when the command runs, so ``dalog --help`` stays fast.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
+from dalog import signals
 from dalog.commands._common import LenientOpt
 from dalog.errors import DalogError, ParameterError
 
 
 def _wait_for_ctrl_c() -> None:
     try:
-        while True:
-            time.sleep(3600)
+        signals.idle()
     except KeyboardInterrupt:
         sys.stderr.write("dalog: stopped serving\n")
 

@@ -41,7 +41,8 @@ instead of text to be parsed. End of input without an ``end`` line ends the sess
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import io
+from collections.abc import Callable, Iterable, Iterator
 from typing import IO, Any, Final
 
 import msgspec
@@ -49,6 +50,7 @@ import msgspec
 from dalog import events as ev
 from dalog.errors import DalogError, StorageError
 from dalog.session import EndReason, Session
+from dalog.signals import read_ready
 
 #: The longest line dalog reads (bytes, newline excluded); longer lines get an error and
 #: the rest of them is discarded. Every valid line is far shorter (a text is at most
@@ -148,11 +150,24 @@ def ready_message(session: Session) -> dict[str, Any]:
             "learner": start.learner, "seed": start.seed}
 
 
+def _reader(stream: IO[bytes]) -> Callable[[int], bytes]:
+    try:
+        fd = stream.fileno()
+    except (OSError, ValueError, io.UnsupportedOperation):
+        return getattr(stream, "read1", stream.read)
+    return lambda n: read_ready(fd, n)
+
+
 def read_lines(stream: IO[bytes], max_line: int = MAX_LINE) -> Iterator[bytes | None]:
     """The lines of ``stream`` without their newline, read :data:`CHUNK` bytes at a time
-    (as soon as they arrive: ``read1``); None for a line longer than ``max_line`` bytes,
-    whose rest is skipped up to its newline. Holds at most ``max_line + CHUNK`` bytes."""
-    read = getattr(stream, "read1", stream.read)
+    (as soon as they arrive); None for a line longer than ``max_line`` bytes, whose rest
+    is skipped up to its newline. Holds at most ``max_line + CHUNK`` bytes.
+
+    A stream with a file descriptor (standard input) is read through it, by
+    :func:`dalog.signals.read_ready`, so that SIGTERM ends a session waiting for the
+    robot's next line; its own buffer is bypassed (give one nothing has been read from).
+    Another stream (BytesIO) is read by its ``read1``."""
+    read = _reader(stream)
     buf = bytearray()
     overlong = False
     while True:

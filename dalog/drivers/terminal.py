@@ -18,7 +18,7 @@ is not a terminal, one line is read per key and its first character taken.
 
 from __future__ import annotations
 
-import os
+import io
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +27,7 @@ from typing import IO
 from dalog import events as ev
 from dalog.errors import DalogError
 from dalog.session import EndReason, Session
+from dalog.signals import read_ready
 from dalog.world import label
 
 
@@ -43,42 +44,80 @@ class TerminalIO:
     write: Callable[[str], None]
 
 
-def _stdin_key(prompt: str, stdin: IO[str], stdout: IO[str]) -> str:
-    stdout.write(prompt)
-    stdout.flush()
-    if stdin.isatty():
+class _Stdin:
+    """The operator's input read through its file descriptor (a real stdin), so that every
+    wait on it ends on Ctrl-C or SIGTERM (:func:`dalog.signals.read_ready`); a stream
+    without one (a test's StringIO) is read as it is. On a terminal a line comes by one
+    read (canonical mode) and a key by one read in cbreak mode; elsewhere the bytes are
+    split into lines here, and a key is a line's first character."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self.stream = stream
+        self.encoding = getattr(stream, "encoding", None) or "utf-8"
+        try:
+            self.fd: int | None = stream.fileno()
+        except (OSError, ValueError, io.UnsupportedOperation):
+            self.fd = None
+        self.tty = stream.isatty()
+        self._buf = bytearray()
+
+    def line(self) -> str:
+        """The next line with its newline ("" at end of input)."""
+        if self.fd is None:
+            return self.stream.readline()
+        while (nl := self._buf.find(b"\n")) < 0:
+            piece = read_ready(self.fd, 1 << 16)
+            if not piece:
+                nl = len(self._buf) - 1
+                break
+            self._buf += piece
+        raw = bytes(self._buf[:nl + 1])
+        del self._buf[:nl + 1]
+        return raw.decode(self.encoding, errors="replace")
+
+    def key(self) -> str:
+        """One key: at once on a terminal (cbreak mode), else a line's first character;
+        EOFError at end of input (Ctrl-D on a terminal)."""
+        if not (self.tty and self.fd is not None):
+            line = self.line()
+            if not line:
+                raise EOFError
+            return line.strip()[:1]
         import termios
         import tty
 
-        fd = stdin.fileno()
-        old = termios.tcgetattr(fd)
+        old = termios.tcgetattr(self.fd)
         try:
-            tty.setcbreak(fd)
-            ch = os.read(fd, 4).decode(errors="replace")[:1]
+            tty.setcbreak(self.fd)
+            ch = read_ready(self.fd, 4).decode(errors="replace")[:1]
         finally:
-            termios.tcsetattr(fd, termios.TCSADRAIN, old)
-        stdout.write(ch + "\n")
-        stdout.flush()
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, old)
         if ch == "\x04":
             raise EOFError
         return ch
-    line = stdin.readline()
-    if not line:
-        raise EOFError
-    return line.strip()[:1]
 
 
-def _stdin_line(prompt: str, stdin: IO[str], stdout: IO[str]) -> str:
+def _stdin_key(prompt: str, stdin: _Stdin, stdout: IO[str]) -> str:
     stdout.write(prompt)
     stdout.flush()
-    line = stdin.readline()
+    ch = stdin.key()
+    if stdin.tty and stdin.fd is not None:
+        stdout.write(ch + "\n")
+        stdout.flush()
+    return ch
+
+
+def _stdin_line(prompt: str, stdin: _Stdin, stdout: IO[str]) -> str:
+    stdout.write(prompt)
+    stdout.flush()
+    line = stdin.line()
     if not line:
         raise EOFError
     return line.strip()
 
 
 def stdio(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> TerminalIO:
-    i = stdin or sys.stdin
+    i = _Stdin(stdin or sys.stdin)
     o = stdout or sys.stdout
 
     def write(text: str) -> None:
