@@ -33,6 +33,7 @@ from distributed.client import FutureCancelledError
 from distributed.scheduler import KilledWorker
 
 from dalog.errors import ClusterError
+from dalog.signals import result_of
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -73,7 +74,7 @@ class DaskExecutor:
 
     def _result(self, future: Future) -> Any:
         try:
-            return future.result()
+            return result_of(future)
         except KilledWorker as exc:
             raise ClusterError(f"a task killed the Dask workers that ran it: {exc}") from None
         except FutureCancelledError:

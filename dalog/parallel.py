@@ -28,7 +28,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Protocol, TypeVar
 
 from dalog.errors import ParameterError, one_line_warning
-from dalog.signals import deferred
+from dalog.signals import deferred, result_of
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -106,9 +106,9 @@ class Processes:
                 with deferred():
                     window.append(pool.submit(fn, task))
                 if len(window) >= limit:
-                    yield window.popleft().result()
+                    yield result_of(window.popleft())
             while window:
-                yield window.popleft().result()
+                yield result_of(window.popleft())
         finally:
             for f in window:
                 f.cancel()

@@ -11,7 +11,7 @@
   cost nothing.
 * :func:`read_ready` is ``os.read`` that a SIGINT or SIGTERM always ends, for every wait
   on input (the operator's keys, the line protocol's stdin); :func:`idle` is a server's
-  wait for one.
+  wait for one, :func:`result_of` the wait for a worker's result.
 
 Only the main thread installs handlers; a handler that is not Python's default (a test
 harness, an embedding program) is left alone by :func:`deferred` when it is not one of
@@ -29,9 +29,10 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
-from typing import Any, ClassVar, Final
+from typing import Any, ClassVar, Final, Protocol, TypeVar
 
 SIGNALS: Final = (signal.SIGINT, signal.SIGTERM)
+T_co = TypeVar("T_co", covariant=True)
 
 
 class Terminated(KeyboardInterrupt):
@@ -187,10 +188,27 @@ def idle() -> None:
         time.sleep(POLL_MS / 1000)
 
 
+class _Waitable(Protocol[T_co]):
+    def result(self, timeout: float | None = None) -> T_co: ...
+
+
+def result_of(future: _Waitable[T_co]) -> T_co:
+    """``future.result()`` (a local or a Dask future) waited for :data:`POLL_MS` at a time,
+    for the reason :func:`read_ready` polls: a signal that lands just before the wait, or
+    on the executor's own thread, does not end a wait without a timeout, and a long task
+    would keep Ctrl-C or SIGTERM waiting until it ends."""
+    while True:
+        try:
+            return future.result(timeout=POLL_MS / 1000)
+        except TimeoutError:  # (concurrent.futures' and Dask's are this one since 3.11)
+            continue
+
+
 def in_critical_section() -> bool:
     """True inside :func:`deferred` (for assertions in tests)."""
     return _State.depth > 0
 
 
-__all__ = ["SIGNALS", "Terminated", "deferrable_interrupts", "deferred", "forget_raised",
-           "idle", "in_critical_section", "raised", "read_ready", "terminate_like_interrupt"]
+__all__ = ["POLL_MS", "SIGNALS", "Terminated", "deferrable_interrupts", "deferred",
+           "forget_raised", "idle", "in_critical_section", "raised", "read_ready",
+           "result_of", "terminate_like_interrupt"]

@@ -5,10 +5,10 @@ was taken by Python's C handler (marked due) without ending the read() the main 
 was blocked in, which happens when it lands just before the read() call or is given by the
 kernel to another thread. These tests make the second case happen every time: the child
 blocks SIGTERM on its main thread and runs a second thread, so the kernel must hand the
-signal to that thread, and the main thread's read() is never interrupted. The control
-shows that a plain ``os.read`` or ``time.sleep`` then waits on (the premise of the test);
-every wait dalog makes on input, and a server's idle wait, must end with the handler's
-exception instead.
+signal to that thread, and the main thread's wait is never interrupted. The controls show
+that a plain ``os.read``, ``time.sleep`` or ``Future.result`` then waits on (the premise
+of the test); every wait dalog makes on input, a server's idle wait and the wait for a
+worker's result must end with the handler's exception instead.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # The child: SIGTERM raises Terminated (as in every dalog command), a second thread takes
 # signals, the main thread blocks SIGTERM, then says "waiting" and waits on its stdin.
 _CHILD = """
-import os, signal, sys, threading, time
+import concurrent.futures, os, signal, sys, threading, time
 from dalog import signals
 from dalog.drivers import jsonl, terminal
 
@@ -56,6 +56,10 @@ with signals.terminate_like_interrupt():
             time.sleep(3600)
         elif how == "idle":
             signals.idle()
+        elif how == "future.result":
+            concurrent.futures.Future().result()
+        elif how == "result_of":
+            signals.result_of(concurrent.futures.Future())
     except signals.Terminated:
         print("terminated", flush=True)
         sys.exit(143)
@@ -73,7 +77,7 @@ def _start(how: str) -> subprocess.Popen[str]:
     return proc
 
 
-@pytest.mark.parametrize("how", ["os.read", "time.sleep"])
+@pytest.mark.parametrize("how", ["os.read", "time.sleep", "future.result"])
 def test_control_a_plain_wait_is_not_ended_by_a_sigterm_another_thread_takes(how: str
                                                                             ) -> None:
     proc = _start(how)
@@ -87,12 +91,12 @@ def test_control_a_plain_wait_is_not_ended_by_a_sigterm_another_thread_takes(how
 
 
 @pytest.mark.parametrize("how", ["read_ready", "terminal-key-tty", "terminal-key-pipe",
-                                 "terminal-line", "jsonl", "idle"])
+                                 "terminal-line", "jsonl", "idle", "result_of"])
 def test_every_wait_on_input_ends_on_a_sigterm_another_thread_takes(how: str) -> None:
     """The operator's key (on a terminal and from a pipe), the operator's utterance line,
-    the line protocol's stdin and a server's idle wait (``dalog view --serve``) all end
-    with Terminated, though no input comes (the parent holds the child's stdin open and
-    writes nothing)."""
+    the line protocol's stdin, a server's idle wait (``dalog view --serve``) and the wait
+    for a worker's result (``--jobs``, ``--cluster``) all end with Terminated, though
+    nothing comes (the parent holds the child's stdin open and writes nothing)."""
     proc = _start(how)
     try:
         # (wait, not communicate: that would close the child's stdin, an end of input)
