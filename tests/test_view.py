@@ -596,17 +596,32 @@ def test_streaming_many_files_sends_one_recording_each(tmp_path: Path) -> None:
         srcs.append(p)
     received = tmp_path / "received.rrd"
     sink = RerunProcess(["--save", str(received)], bind="127.0.0.1", port=_free_port())
+    def logs() -> list[str] | None:
+        """The text logs of each recording the sink has saved so far (None: not both yet,
+        or the file not readable yet)."""
+        try:
+            reader = RrdReader(received)
+            recs = reader.recordings()
+            if len(recs) != 2 or not reader.blueprints():
+                return None
+            return [" ".join(t for _, _, t in read_series(received, store=r)[1])
+                    for r in recs]
+        except Exception:  # (a file the sink is still writing)
+            return None
+
     try:
         sink.wait_ready()
         assert view.stream_into(sink.url, srcs, jobs=2) == 2
-        time.sleep(1.0)
+        # (the sink saves what it receives a little later: wait for it, not a fixed time)
+        deadline = time.monotonic() + 30
+        while ((got := logs()) is None or not any("banana desu ka" in t for t in got)) \
+                and time.monotonic() < deadline:
+            time.sleep(0.2)
     finally:
         sink.stop()
-    reader = RrdReader(received)
-    recs = reader.recordings()
-    assert len(recs) == 2 and reader.blueprints()
-    logs = [" ".join(t for _, _, t in read_series(received, store=r)[1]) for r in recs]
-    assert sorted("banana desu ka" in text for text in logs) == [False, True]
+    got = logs()
+    assert got is not None, "the sink saved fewer than two recordings"
+    assert sorted("banana desu ka" in text for text in got) == [False, True]
 
 
 def test_view_serve_binds_loopback_and_stops_on_ctrl_c(tmp_path: Path) -> None:
