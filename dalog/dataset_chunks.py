@@ -11,7 +11,6 @@ workers. A recording is read as a stream, its rows spilled every
 from __future__ import annotations
 
 import gc
-import hashlib
 import io
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -26,6 +25,7 @@ import pyarrow.parquet as pq
 from dalog import events as ev
 from dalog import export as ex
 from dalog.errors import DatasetError, FileFormatError
+from dalog.fsio import sha256_of
 from dalog.mcap import RawMessage, Recording
 from dalog.parallel import Executor, Processes, Serial
 from dalog.tasks import run
@@ -63,11 +63,6 @@ class Chunk(NamedTuple):
 
 
 # --------------------------------------------------------------------------- reading
-
-
-def sha256_of(path: Path) -> str:
-    with path.open("rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def source_of(path: Path, file: str | None = None, *, hashed: bool = True) -> Source:

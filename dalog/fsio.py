@@ -18,6 +18,7 @@
   ``/proc/locks``); ``--force`` onto a closed recording replaces it atomically once the
   new one's first group is written (the old file is never emptied in place). The lock
   dies with its process, so a crash leaves no stale lock.
+* :func:`sha256_of`: a file's SHA-256 (a replay's and a dataset's record of its sources).
 
 Every failure is one line (:class:`~dalog.errors.OutputError`,
 :class:`~dalog.errors.OutputExistsError`, :class:`~dalog.errors.LockedError`): a missing
@@ -29,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import os
 import secrets
 import stat
@@ -267,6 +269,12 @@ def _temporary(out: Path) -> tuple[Path, int]:
         except OSError as exc:
             raise output_error(out, exc) from None
     raise OutputError(f"{out}: cannot create a temporary file beside it")  # pragma: no cover
+
+
+def sha256_of(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes (hex), read a block at a time."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def _sync_folder(folder: Path) -> None:

@@ -39,7 +39,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import gc
-import hashlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -65,6 +64,7 @@ from dalog.compare import (
     verify_stream,
 )
 from dalog.errors import DalogError, ParameterError
+from dalog.fsio import sha256_of
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
 from dalog.protocol import kept_rewards
@@ -99,14 +99,6 @@ class ReplaySummary(msgspec.Struct, frozen=True):
 
 
 # ---------------------------------------------------------------------------- pure
-
-
-def sha256_of(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def changed_parameters(old: ev.SessionStart, new: ev.SessionStart) -> dict[str, dict[str, Any]]:

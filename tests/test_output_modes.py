@@ -39,3 +39,17 @@ def test_an_output_has_the_umasks_permissions(tmp_path: Path, args: tuple[str, .
                                              made: str) -> None:
     _dalog(*args, cwd=tmp_path)
     assert stat.S_IMODE((tmp_path / made).stat().st_mode) == 0o644
+
+
+def test_sha256_of_is_the_digest_of_every_byte_of_the_file(tmp_path: Path) -> None:
+    """A replay's and a dataset's source hash covers the whole file, past any block."""
+    import hashlib
+
+    from dalog.fsio import sha256_of
+
+    data = os.urandom(3 * (1 << 20) + 17)
+    f = tmp_path / "x.mcap"
+    f.write_bytes(data)
+    assert sha256_of(f) == sha256_of(str(f)) == hashlib.sha256(data).hexdigest()
+    f.write_bytes(data[:-1] + bytes([data[-1] ^ 1]))  # the last byte only
+    assert sha256_of(f) != hashlib.sha256(data).hexdigest()
