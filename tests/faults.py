@@ -1,13 +1,14 @@
 """Faults at seeded random points of live sessions (shared by the fault tests and ``make soak``).
 
 A trial runs one live session in a real subprocess, either ``dalog record --jsonl`` fed a
-scripted robot (turns, corrections, undos, bad lines) or a Python program driving
-:class:`dalog.Session` (``python tests/faults.py api OUT SEED``), and sends it SIGKILL,
+scripted robot (turns, corrections, undos, bad lines), a Python program driving
+:class:`dalog.Session` (``python tests/faults.py api OUT SEED``), or ``dalog record`` on
+a terminal (a pty) answered key by key by a scripted operator, and sends it SIGKILL,
 SIGINT or SIGTERM after a seeded random delay once it is ready. Then it checks what a
 researcher relies on:
 
 * no answered turn lost: every decision the session printed (the robot acted on it) is
-  in the file, the same event;
+  in the file, the same event (on the terminal: the same turn, motion and speech);
 * no traceback on stderr, and no hang (the process ends within :data:`TIMEOUT_S`);
 * the file verifies (``dalog.replay.verify_file``); after SIGINT/SIGTERM it is finished
   (footer and a SessionEnd), after SIGKILL it is unfinished and ``recover`` makes a copy
@@ -19,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -35,7 +37,10 @@ ENV: Final = {**os.environ, "CI": "1", "COLUMNS": "200", "PYTHONWARNINGS": "igno
 TIMEOUT_S: Final = 30.0
 FAULTS: Final = {"SIGKILL": signal.SIGKILL, "SIGINT": signal.SIGINT,
                  "SIGTERM": signal.SIGTERM}
-MODES: Final = ("jsonl", "api")
+MODES: Final = ("jsonl", "api", "terminal")
+#: The longest wait before the fault on the terminal (seconds): its operator is slower
+#: than a robot's pipe, and most of its time is spent at a prompt, waiting for a key.
+TERMINAL_DELAY_S: Final = 1.0
 
 
 @dataclass
@@ -97,6 +102,8 @@ def run_trial(mode: str, fault: str, seed: int, folder: Path) -> Outcome:
     rng = random.Random(f"{mode}/{fault}/{seed}")
     path = folder / f"{mode}-{fault}-{seed}.mcap"
     out = Outcome(mode=mode, fault=fault, seed=seed)
+    if mode == "terminal":
+        return _terminal_trial(out, rng, path, folder)
     proc = _start(mode, path, seed)
     assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
     replies: list[dict[str, object]] = []
@@ -168,10 +175,18 @@ def _check_file(out: Outcome, path: Path, replies: list[dict[str, object]],
         by_seq = {e.seq: e for e in events}
         decisions = [r for r in replies if r.get("type") == "decision"]
         out.decisions = len(decisions)
+        by_turn: dict[int, list[ev.Decision]] = {}
+        for e in events:
+            if isinstance(e, ev.Decision):
+                by_turn.setdefault(e.turn, []).append(e)
         for d in decisions:
-            e = by_seq.get(d["seq"])  # type: ignore[arg-type]
-            if not (isinstance(e, ev.Decision) and e.turn == d["turn"]
-                    and e.motion == d["motion"] and e.speech == d["speech"]):
+            if "seq" in d:
+                found = [e] if isinstance(e := by_seq.get(d["seq"]),  # type: ignore[arg-type]
+                                          ev.Decision) else []
+            else:  # (the terminal prints no seq: any decision of that turn)
+                found = by_turn.get(d["turn"], [])  # type: ignore[arg-type]
+            if not any(e.turn == d["turn"] and e.motion == d["motion"]
+                       and e.speech == d["speech"] for e in found):
                 out.lost += 1
         if out.lost:
             out.problems.append(f"{out.lost} printed decisions not in the file")
@@ -201,6 +216,88 @@ def _check_file(out: Outcome, path: Path, replies: list[dict[str, object]],
                 replay_file(fixed, folder / f"{path.stem}-replayed.mcap", overwrite=True)
             except Exception as exc:
                 out.problems.append(f"recover/replay of the unfinished file: {exc}")
+
+
+_MOTIONS: Final = {"NOD": "nod", "HEAD SHAKE": "shake", "no motion": "none"}
+_TURN: Final = re.compile(r"── turn (\d+) ·")
+_ROBOT: Final = re.compile(r'robot: (NOD|HEAD SHAKE|no motion)(?:, says "([^"]*)")?')
+
+
+def _terminal_trial(out: Outcome, rng: random.Random, path: Path, folder: Path) -> Outcome:
+    """``dalog record`` on a pty, an operator answering every prompt at once (objects,
+    utterances and rewards drawn from ``rng``), the fault after up to
+    :data:`TERMINAL_DELAY_S`; the decisions are the ``robot:`` lines it printed, each
+    under its ``turn N`` header."""
+    import pexpect
+
+    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(path), "-p", "T",
+                                     "--seed", str(out.seed)],
+                          env=ENV, cwd=str(ROOT), encoding="utf-8", timeout=TIMEOUT_S,
+                          preexec_fn=_default_sigint)
+    child.delaybeforesend = None
+    texts = ("ringo da yo", "banana desu ka", "ringo da ne", "banana da yo")
+    answers = [(rng.choice("ab"), rng.choice(texts), rng.choice("+-")) for _ in range(400)]
+    shown: list[str] = []
+    ready = threading.Event()
+
+    def operate() -> None:
+        prompts = [r"object shown\?[^>]*> ", r"utterance \([^)]*\) > ",
+                   r"reward \[\+/-\][^>]*> ", pexpect.EOF]
+        turn = 0
+        try:
+            while True:
+                i = child.expect(prompts)
+                shown.append(child.before + (child.after if isinstance(child.after, str)
+                                             else ""))
+                ready.set()
+                key, text, reward = answers[turn % len(answers)]
+                if i == 0:
+                    turn += 1
+                    child.send(key)
+                elif i == 1:
+                    child.sendline(text)
+                elif i == 2:
+                    child.send(reward)
+                else:
+                    return
+        except (pexpect.TIMEOUT, OSError):
+            return
+        finally:
+            ready.set()
+
+    operator = threading.Thread(target=operate, daemon=True)
+    operator.start()
+    if not ready.wait(TIMEOUT_S):
+        out.hang = True
+    time.sleep(rng.uniform(0.0, TERMINAL_DELAY_S))
+    if child.isalive():
+        child.kill(FAULTS[out.fault])
+    operator.join(TIMEOUT_S)
+    if operator.is_alive() or child.isalive():
+        out.hang = True
+        child.kill(signal.SIGKILL)
+        operator.join(5)
+    child.close()
+    text = "".join(shown)
+    out.traceback = "Traceback" in text
+    if out.traceback:
+        out.problems.append(f"traceback: {text[-500:]}")
+    if out.hang:
+        out.problems.append("hang")
+    want = {"SIGINT": 130, "SIGTERM": 143}.get(out.fault)
+    if want is not None and child.exitstatus != want and not out.hang:
+        out.problems.append(f"exit status {child.exitstatus} (signal {child.signalstatus}), "
+                            f"not {want}")
+    replies: list[dict[str, object]] = []
+    turn = 0
+    for m in re.finditer(f"{_TURN.pattern}|{_ROBOT.pattern}", text):
+        if m.group(1) is not None:
+            turn = int(m.group(1))
+        else:
+            replies.append({"type": "decision", "turn": turn,
+                            "motion": _MOTIONS[m.group(2)], "speech": m.group(3) or "none"})
+    _check_file(out, path, replies, folder)
+    return out
 
 
 def api_child(path: str, seed: int) -> None:

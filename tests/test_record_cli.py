@@ -171,6 +171,32 @@ def test_interactive_session_through_a_pseudo_terminal(tmp_path: Path) -> None:
     assert isinstance(end, ev.SessionEnd) and end.reason == "operator_quit" and end.turns == 2
 
 
+def test_keys_typed_ahead_of_their_prompt_are_read_not_discarded(tmp_path: Path) -> None:
+    """An operator who presses a key before its prompt is shown (the robot still
+    answering, dalog still starting) has it count at that prompt: switching the terminal
+    to one-key mode must not flush what was typed (tty.setcbreak's default TCSAFLUSH
+    did: the session then waited for a key that had been pressed)."""
+    f = tmp_path / "ahead.mcap"
+    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", "S2"],
+                          env=ENV, encoding="utf-8", timeout=30)
+    child.delaybeforesend = None
+    try:
+        child.send("b")  # before dalog has even started: typed ahead of the first prompt
+        child.expect("utterance")
+        child.sendline("banana desu ka")
+        child.expect(r"reward \[\+/-\]")
+        child.send("+")
+        child.expect("object shown")
+        child.send("q")
+        child.expect(pexpect.EOF)
+    finally:
+        child.close()
+    assert child.exitstatus == 0
+    events = list(read_events(f))
+    assert [e.object for e in events if isinstance(e, ev.Perception)] == ["banana"]
+    assert [r.value for r in events if isinstance(r, ev.Reward)] == [1]
+
+
 @pytest.mark.parametrize("sig, reason", [(signal.SIGINT, "interrupted"),
                                          (signal.SIGTERM, "interrupted")])
 def test_ctrl_c_in_the_terminal_ends_the_session_cleanly(

@@ -12,8 +12,11 @@ state before that reward, and the reward prompt of that turn comes again. ``q`` 
 session cleanly at any prompt; Ctrl-C too. A wrong key or an utterance the lexicon cannot
 parse gets a one-line message and the same prompt again; nothing wrong is recorded.
 
-On a real terminal keys are read in cbreak mode (no Enter needed); when standard input
-is not a terminal, one line is read per key and its first character taken.
+On a real terminal keys are read in cbreak mode (no Enter needed), and a key typed
+before its prompt counts at that prompt (the switch to cbreak mode does not flush the
+input); when standard input is not a terminal, one line is read per key and its first
+character taken. Every wait for input ends on Ctrl-C or SIGTERM
+(:func:`dalog.signals.read_ready`).
 """
 
 from __future__ import annotations
@@ -88,7 +91,7 @@ class _Stdin:
 
         old = termios.tcgetattr(self.fd)
         try:
-            tty.setcbreak(self.fd)
+            tty.setcbreak(self.fd, termios.TCSANOW)  # (not TCSAFLUSH: a key typed ahead counts)
             ch = read_ready(self.fd, 4).decode(errors="replace")[:1]
         finally:
             termios.tcsetattr(self.fd, termios.TCSADRAIN, old)
