@@ -329,7 +329,7 @@ def api_child(path: str, seed: int) -> None:
 
 def summarise(outcomes: list[Outcome]) -> str:
     """The soak table: trials per fault and mode, turns lost, failing files, tracebacks."""
-    rows = ["mode   fault    trials  cut  decisions  lost  finished-fail-verify  tracebacks  "
+    rows = ["mode     fault    trials  cut  decisions  lost  finished-fail-verify  tracebacks  "
             "hangs  problems"]
     for mode in MODES:
         for fault in FAULTS:
@@ -339,7 +339,7 @@ def summarise(outcomes: list[Outcome]) -> str:
             ffv = sum(1 for o in group if o.finished and any("verify" in p
                                                               for p in o.problems))
             rows.append(
-                f"{mode:6} {fault:8} {len(group):6}  {sum(o.cut for o in group):3}  "
+                f"{mode:8} {fault:8} {len(group):6}  {sum(o.cut for o in group):3}  "
                 f"{sum(o.decisions for o in group):9}  "
                 f"{sum(o.lost for o in group):4}  {ffv:20}  "
                 f"{sum(o.traceback for o in group):10}  {sum(o.hang for o in group):5}  "
@@ -358,8 +358,12 @@ def main(argv: list[str]) -> int:
                                  "sessions")
     ap.add_argument("--trials", type=int, default=1002)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(MODES),
+                    help="the sessions to fault (default: all)")
+    ap.add_argument("--faults", nargs="+", choices=list(FAULTS), default=list(FAULTS),
+                    help="the signals to send (default: all)")
     args = ap.parse_args(argv)
-    combos = [(m, f) for m in MODES for f in FAULTS]
+    combos = [(m, f) for m in args.modes for f in args.faults]
     outcomes: list[Outcome] = []
     t0 = time.time()
     with tempfile.TemporaryDirectory() as tmp:
