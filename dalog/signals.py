@@ -21,6 +21,7 @@ ours or the default.
 from __future__ import annotations
 
 import _signal  # type: ignore[import-not-found]  # the C module under signal
+import io
 import os
 import select
 import signal
@@ -160,6 +161,15 @@ def _deliver(signum: int, handler: Callable[..., Any] | int | None) -> None:
 POLL_MS: Final = 200
 
 
+def fd_of(stream: object) -> int | None:
+    """The file descriptor :func:`read_ready` can wait on for ``stream`` (None: it has
+    none, e.g. a BytesIO or StringIO, which is read as it is)."""
+    try:
+        return stream.fileno()  # type: ignore[attr-defined, no-any-return]
+    except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+        return None
+
+
 def read_ready(fd: int, n: int) -> bytes:
     """``os.read(fd, n)`` that a SIGINT or SIGTERM ends even when it does not interrupt
     the wait.
@@ -210,5 +220,5 @@ def in_critical_section() -> bool:
 
 
 __all__ = ["POLL_MS", "SIGNALS", "Terminated", "deferrable_interrupts", "deferred",
-           "forget_raised", "idle", "in_critical_section", "raised", "read_ready",
+           "fd_of", "forget_raised", "idle", "in_critical_section", "raised", "read_ready",
            "result_of", "terminate_like_interrupt"]

@@ -41,7 +41,6 @@ instead of text to be parsed. End of input without an ``end`` line ends the sess
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable, Iterable, Iterator
 from typing import IO, Any, Final
 
@@ -50,7 +49,7 @@ import msgspec
 from dalog import events as ev
 from dalog.errors import DalogError, StorageError
 from dalog.session import EndReason, Session
-from dalog.signals import read_ready
+from dalog.signals import fd_of, read_ready
 
 #: The longest line dalog reads (bytes, newline excluded); longer lines get an error and
 #: the rest of them is discarded. Every valid line is far shorter (a text is at most
@@ -151,9 +150,8 @@ def ready_message(session: Session) -> dict[str, Any]:
 
 
 def _reader(stream: IO[bytes]) -> Callable[[int], bytes]:
-    try:
-        fd = stream.fileno()
-    except (OSError, ValueError, io.UnsupportedOperation):
+    fd = fd_of(stream)
+    if fd is None:
         return getattr(stream, "read1", stream.read)
     return lambda n: read_ready(fd, n)
 

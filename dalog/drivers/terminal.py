@@ -21,7 +21,6 @@ character taken. Every wait for input ends on Ctrl-C or SIGTERM
 
 from __future__ import annotations
 
-import io
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,7 +29,7 @@ from typing import IO
 from dalog import events as ev
 from dalog.errors import DalogError
 from dalog.session import EndReason, Session
-from dalog.signals import read_ready
+from dalog.signals import fd_of, read_ready
 from dalog.world import label
 
 
@@ -57,11 +56,9 @@ class _Stdin:
     def __init__(self, stream: IO[str]) -> None:
         self.stream = stream
         self.encoding = getattr(stream, "encoding", None) or "utf-8"
-        try:
-            self.fd: int | None = stream.fileno()
-        except (OSError, ValueError, io.UnsupportedOperation):
-            self.fd = None
-        self.tty = stream.isatty()
+        self.fd = fd_of(stream)
+        #: keys come at once, in cbreak mode, and are echoed (a terminal we can read)
+        self.cbreak = self.fd is not None and stream.isatty()
         self._buf = bytearray()
 
     def line(self) -> str:
@@ -81,7 +78,7 @@ class _Stdin:
     def key(self) -> str:
         """One key: at once on a terminal (cbreak mode), else a line's first character;
         EOFError at end of input (Ctrl-D on a terminal)."""
-        if not (self.tty and self.fd is not None):
+        if not self.cbreak or self.fd is None:
             line = self.line()
             if not line:
                 raise EOFError
@@ -104,7 +101,7 @@ def _stdin_key(prompt: str, stdin: _Stdin, stdout: IO[str]) -> str:
     stdout.write(prompt)
     stdout.flush()
     ch = stdin.key()
-    if stdin.tty and stdin.fd is not None:
+    if stdin.cbreak:
         stdout.write(ch + "\n")
         stdout.flush()
     return ch
