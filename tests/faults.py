@@ -180,13 +180,12 @@ def _check_file(out: Outcome, path: Path, replies: list[dict[str, object]],
             if isinstance(e, ev.Decision):
                 by_turn.setdefault(e.turn, []).append(e)
         for d in decisions:
-            if "seq" in d:
-                found = [e] if isinstance(e := by_seq.get(d["seq"]),  # type: ignore[arg-type]
-                                          ev.Decision) else []
-            else:  # (the terminal prints no seq: any decision of that turn)
-                found = by_turn.get(d["turn"], [])  # type: ignore[arg-type]
-            if not any(e.turn == d["turn"] and e.motion == d["motion"]
-                       and e.speech == d["speech"] for e in found):
+            # (the terminal prints no seq: then any decision of that turn)
+            found = ([by_seq.get(d["seq"])] if "seq" in d  # type: ignore[call-overload]
+                     else by_turn.get(d["turn"], []))  # type: ignore[call-overload]
+            if not any(isinstance(e, ev.Decision) and e.turn == d["turn"]
+                       and e.motion == d["motion"] and e.speech == d["speech"]
+                       for e in found):
                 out.lost += 1
         if out.lost:
             out.problems.append(f"{out.lost} printed decisions not in the file")

@@ -322,3 +322,15 @@ def test_the_fault_harness_would_see_a_lost_decision(tmp_path: Path) -> None:
         _check_file(out, f, [{"type": "decision", "seq": d.seq + 50, "turn": 1,
                               "motion": d.motion, "speech": d.speech}], tmp_path)
     assert out.lost == 1 and out.problems
+    # the terminal's lines carry no seq: matched by turn, motion and speech
+    other = "shake" if d.motion != "shake" else "nod"
+    out = Outcome(mode="terminal", fault="SIGINT", seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _check_file(out, f, [{"type": "decision", "turn": 1, "motion": d.motion,
+                              "speech": d.speech},
+                             {"type": "decision", "turn": 1, "motion": other,
+                              "speech": d.speech},
+                             {"type": "decision", "turn": 2, "motion": d.motion,
+                              "speech": d.speech}], tmp_path)
+    assert out.decisions == 3 and out.lost == 2

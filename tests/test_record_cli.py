@@ -20,6 +20,13 @@ DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
 
 
+def _record_on_pty(f: Path, participant: str, *args: str) -> pexpect.spawn:
+    """``dalog record -o F -p PARTICIPANT ARGS`` on a pseudo-terminal, as an operator runs
+    it."""
+    return pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", participant,
+                                    *args], env=ENV, encoding="utf-8", timeout=30)
+
+
 def _lines(*objs: object) -> str:
     return "".join((o if isinstance(o, str) else json.dumps(o)) + "\n" for o in objs)
 
@@ -117,9 +124,7 @@ def test_record_rejects_an_unknown_parameter_listing_the_valid_ones(tmp_path: Pa
 
 def test_interactive_session_through_a_pseudo_terminal(tmp_path: Path) -> None:
     f = tmp_path / "op.mcap"
-    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", "S13",
-                                     "--seed", "11"],
-                          env=ENV, encoding="utf-8", timeout=30)
+    child = _record_on_pty(f, "S13", "--seed", "11")
     try:
         # turn 1: a bad key, then apple; a bad word, then a good utterance; reward +
         child.expect("object shown")
@@ -177,8 +182,7 @@ def test_keys_typed_ahead_of_their_prompt_are_read_not_discarded(tmp_path: Path)
     to one-key mode must not flush what was typed (tty.setcbreak's default TCSAFLUSH
     did: the session then waited for a key that had been pressed)."""
     f = tmp_path / "ahead.mcap"
-    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", "S2"],
-                          env=ENV, encoding="utf-8", timeout=30)
+    child = _record_on_pty(f, "S2")
     child.delaybeforesend = None
     try:
         child.send("b")  # before dalog has even started: typed ahead of the first prompt
@@ -202,8 +206,7 @@ def test_keys_typed_ahead_of_their_prompt_are_read_not_discarded(tmp_path: Path)
 def test_ctrl_c_in_the_terminal_ends_the_session_cleanly(
         tmp_path: Path, sig: signal.Signals, reason: str) -> None:
     f = tmp_path / "c.mcap"
-    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", "S2"],
-                          env=ENV, encoding="utf-8", timeout=30)
+    child = _record_on_pty(f, "S2")
     child.expect("object shown")
     child.send("a")
     child.expect("utterance")
@@ -256,8 +259,7 @@ def test_record_serve_streams_a_live_view_and_still_records(tmp_path: Path) -> N
 
 def test_the_terminal_echoes_the_parse_and_undoes_a_miskeyed_reward(tmp_path: Path) -> None:
     f = tmp_path / "undo.mcap"
-    child = pexpect.spawn(DALOG[0], [*DALOG[1:], "record", "-o", str(f), "-p", "S7",
-                                     "--seed", "3"], env=ENV, encoding="utf-8", timeout=30)
+    child = _record_on_pty(f, "S7", "--seed", "3")
     try:
         child.expect(r"object shown\? .*\(q quits\)")  # nothing to undo yet: no u offered
         child.send("a")
