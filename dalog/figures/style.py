@@ -197,11 +197,14 @@ def check_outputs(paths: Sequence[Path], *, overwrite: bool) -> None:
 
 
 #: Per format: the caption as title, no creation date (the same figure, the same bytes).
-_METADATA: Final = {
-    "pdf": lambda t: {"Title": t, "Creator": "dalog", "CreationDate": None},
-    "svg": lambda t: {"Title": t, "Creator": "dalog", "Date": None},
-    "png": lambda t: {"Title": t, "Software": "dalog"},
-}
+def _metadata(fmt: str, title: str) -> dict[str, str | None]:
+    """A saved figure's metadata in ``fmt`` (one of :data:`FORMATS`): its caption as the
+    title and no date, so that the same figure of the same data is the same file."""
+    by_format: dict[str, dict[str, str | None]] = {
+        "pdf": {"Title": title, "Creator": "dalog", "CreationDate": None},
+        "svg": {"Title": title, "Creator": "dalog", "Date": None},
+        "png": {"Title": title, "Software": "dalog"}}
+    return by_format[fmt]
 
 
 def save(fig: Figure, paths: Sequence[Path]) -> list[Path]:
@@ -213,6 +216,6 @@ def save(fig: Figure, paths: Sequence[Path]) -> list[Path]:
             fmt = path.suffix.lstrip(".")
             path.parent.mkdir(parents=True, exist_ok=True)
             with fsio.atomic_path(path, overwrite=True) as tmp:  # (refused before: check)
-                fig.savefig(tmp, format=fmt, metadata=_METADATA[fmt](meta_text))
+                fig.savefig(tmp, format=fmt, metadata=_metadata(fmt, meta_text))
             written.append(path)
     return written
