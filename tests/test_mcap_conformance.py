@@ -3,14 +3,14 @@
 (none is a dalog recording) in one line.
 
 The inputs are the ``tests/conformance/data`` folder of foxglove/mcap (416 files, each
-with a .json of its records in file order). They are looked for in
-``$DALOG_MCAP_CONFORMANCE``, else in ``shared/mcap-conformance`` beside the repository
-(``<repo>/../shared/mcap-conformance``) or beside a folder above it (a git worktree);
-the tests skip, saying where they looked, only when the folder is absent.
+with a .json of its records in file order), committed in ``tests/data/mcap-conformance``
+(its README says where they come from and how to make them again);
+``$DALOG_MCAP_CONFORMANCE`` points the tests at another copy.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -26,23 +26,9 @@ from dalog.mcap import iter_records, read_events
 from dalog.mcap import records as r
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _folder() -> Path:
-    if "DALOG_MCAP_CONFORMANCE" in os.environ:
-        return Path(os.environ["DALOG_MCAP_CONFORMANCE"])
-    for above in REPO.parents:
-        if (above / "shared" / "mcap-conformance").is_dir():
-            return above / "shared" / "mcap-conformance"
-    return REPO.parent / "shared" / "mcap-conformance"
-
-
-FOLDER = _folder()
-CASES = sorted(FOLDER.glob("*/*.json")) if FOLDER.is_dir() else []
-needs_suite = pytest.mark.skipif(
-    not CASES, reason=f"MCAP conformance inputs not found in {FOLDER} (set "
-                      "DALOG_MCAP_CONFORMANCE to the folder of foxglove/mcap's "
-                      "tests/conformance/data)")
+COMMITTED = REPO / "tests" / "data" / "mcap-conformance"
+FOLDER = Path(os.environ.get("DALOG_MCAP_CONFORMANCE", COMMITTED))
+CASES = sorted(FOLDER.glob("*/*.json"))
 
 
 def _value(v: Any) -> Any:
@@ -67,7 +53,21 @@ def _expected(case: Path) -> list[dict[str, Any]]:
     return records
 
 
-@needs_suite
+def test_the_copy_is_intact() -> None:
+    """The committed inputs are byte for byte the files their SHA256SUMS names, and no
+    file is missing or added (a line-ending conversion or an edit would fail here)."""
+    listed = {}
+    for line in (COMMITTED / "SHA256SUMS").read_text().splitlines():
+        digest, name = line.split(maxsplit=1)
+        listed[name.removeprefix("./")] = digest
+    present = {p.relative_to(COMMITTED).as_posix() for p in COMMITTED.rglob("*")
+               if p.is_file() and p.name not in ("SHA256SUMS", "README.md")}
+    assert present == set(listed)
+    changed = [n for n, d in listed.items()
+               if hashlib.sha256((COMMITTED / n).read_bytes()).hexdigest() != d]
+    assert changed == []
+
+
 def test_the_whole_suite_is_there() -> None:
     """416 cases, every variant feature among them (a partial copy would pass less)."""
     assert len(CASES) == 416
@@ -76,7 +76,6 @@ def test_the_whole_suite_is_there() -> None:
     assert features == {"ch", "mx", "st", "rsh", "rch", "ax", "mdx", "chx", "sum", "pad"}
 
 
-@needs_suite
 @pytest.mark.parametrize("case", CASES, ids=lambda p: p.stem)
 def test_records_field_by_field(case: Path) -> None:
     """Every record in file order (a chunk's records in its place; message indexes are
@@ -86,7 +85,6 @@ def test_records_field_by_field(case: Path) -> None:
     assert got == _expected(case)
 
 
-@needs_suite
 def test_chunks_and_message_indexes_agree_with_mcaps_stream_reader() -> None:
     """The records the .json leaves out (chunks, message indexes) equal those of mcap's
     StreamReader, field by field, in every file that has them."""
@@ -113,7 +111,6 @@ def test_chunks_and_message_indexes_agree_with_mcaps_stream_reader() -> None:
     assert compared > 100
 
 
-@needs_suite
 def test_chunks_emitted_and_expanded_together() -> None:
     """``chunks="both"`` gives each chunk and then its records, which are what
     ``"expand"`` gives in its place."""
@@ -126,7 +123,6 @@ def test_chunks_emitted_and_expanded_together() -> None:
         assert any(isinstance(x, r.Chunk) for x in both)
 
 
-@needs_suite
 @pytest.mark.parametrize("case", CASES, ids=lambda p: p.stem)
 def test_the_typed_layer_refuses_them_in_one_line(case: Path) -> None:
     """None is a dalog recording (no profile, schema 'Example', or no messages at all):
