@@ -29,8 +29,9 @@ from dalog import Session, codec
 from dalog import events as ev
 from dalog.mcap import RecordingWriter, read_events
 
+from node_packages import NODE_DIR, installed
+
 ROOT = Path(__file__).resolve().parent.parent
-NODE_DIR = ROOT / "tests" / "node_schemas"
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
 
 
@@ -39,17 +40,8 @@ ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
 
 @pytest.fixture(scope="module")
 def node_validator() -> Path:
-    """tests/node_schemas with its npm packages installed (into its ignored node_modules)."""
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None or npm is None:
-        pytest.skip("node and npm are needed to validate messages as Foxglove does "
-                    "(install Node 20)")
-    if not (NODE_DIR / "node_modules" / "ajv").exists() or not (
-            NODE_DIR / "node_modules" / "@mcap" / "support").exists():
-        proc = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--silent"],
-                              cwd=NODE_DIR, capture_output=True, text=True, timeout=600)
-        assert proc.returncode == 0, f"npm install failed: {proc.stderr[-2000:]}"
-    return NODE_DIR / "validate.mjs"
+    """tests/node's validate.mjs, its locked npm packages installed (node_packages)."""
+    return installed() / "validate.mjs"
 
 
 def _validate(script: Path, files: list[Path]) -> tuple[int, list[dict[str, Any]]]:

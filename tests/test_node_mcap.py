@@ -3,14 +3,14 @@ recording in recordings/, of a freshly closed live recording and of a recovered 
 count equals `dalog info`'s.
 
 The test installs tests/node/package.json (pinned by its package-lock.json) with `npm ci`
-into tests/node/node_modules (ignored by git) when it is missing or stale; it skips,
-saying so, only when `node` or `npm` is not installed.
+into tests/node/node_modules (ignored by git) when it is missing or stale
+(tests/node_packages.py); it skips, saying so, only when `node` or `npm` is not installed,
+and fails so under `--no-skips` (make test, CI).
 """
 
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import warnings
 from pathlib import Path
@@ -21,28 +21,17 @@ from dalog.mcap import RecordingWriter, UnfinishedRecordingWarning, recover
 from dalog.recording import summarize_file
 
 from mcap_live_writer import groups
+from node_packages import NODE, NODE_DIR, installed, needs_node
 
-NODE_DIR = Path(__file__).with_name("node")
 RECORDINGS = sorted((Path(__file__).parents[1] / "recordings").glob("*.mcap"))
-NODE, NPM = shutil.which("node"), shutil.which("npm")
 
-pytestmark = pytest.mark.skipif(NODE is None or NPM is None,
-                                reason="node/npm not installed: @mcap/core test not run")
+pytestmark = needs_node
 
 
 @pytest.fixture(scope="module")
 def node_modules() -> Path:
-    """tests/node's packages, installed (again) when the lock file is newer."""
-    modules = NODE_DIR / "node_modules"
-    stamp = modules / ".dalog-installed"
-    lock = NODE_DIR / "package-lock.json"
-    if not stamp.exists() or stamp.stat().st_mtime < lock.stat().st_mtime:
-        assert NPM is not None
-        proc = subprocess.run([NPM, "ci", "--no-audit", "--no-fund", "--loglevel=error"],
-                              cwd=NODE_DIR, capture_output=True, text=True, timeout=600)
-        assert proc.returncode == 0, proc.stderr
-        stamp.touch()
-    return modules
+    """tests/node's packages, installed with npm ci when missing or older than the lock."""
+    return installed() / "node_modules"
 
 
 def _indexed_counts(node_modules: Path, files: list[Path]) -> dict[str, int]:
