@@ -1,4 +1,5 @@
-"""Shared by every test process: the suite starts from Python's own SIGINT handling.
+"""Shared by every test process: ``--no-skips`` (tests/noskips.py), and the suite starts
+from Python's own SIGINT handling.
 
 A runner started in the background by a shell without job control (``pytest &`` in a
 script) inherits SIGINT ignored; so would every dalog process a test starts, and the
@@ -10,6 +11,10 @@ disposition a terminal gives a user's dalog.
 from __future__ import annotations
 
 import signal
+
+from noskips import pytest_addoption, pytest_runtest_makereport
+
+__all__ = ["pytest_addoption", "pytest_runtest_makereport"]  # --no-skips (tests/noskips.py)
 
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
