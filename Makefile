@@ -7,14 +7,24 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test lint typecheck schemas recordings analysis bench soak clean venv view-png
+.PHONY: demo test test-latest lock lint typecheck schemas recordings analysis bench soak clean venv view-png
+
+# Every Python dependency, of the package and of its dev extra, and the build backend,
+# at an exact version with its hashes (docs/DEPENDENCIES.md). pip refuses a file whose hash
+# is not in the lock, and a dependency that is not in it.
+LOCK    = requirements.lock
+LATEST  = .venv-latest
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
 
-$(STAMP): pyproject.toml | $(PY)
-	$(PY) -m pip install --quiet -e '.[dev]'
+# The lock first (hashes required, nothing resolved), then dalog itself without
+# dependencies and without a build environment of its own (its backend is in the lock),
+# then the numba kernels compiled into their on-disk cache, so no first command waits.
+$(STAMP): $(LOCK) pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet --require-hashes -r $(LOCK)
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m dalog.learners.batch.warm
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -30,8 +40,31 @@ lint: $(STAMP)
 
 # Two workers, a test file each at a time (module fixtures stay shared): 8.5 min instead
 # of 13.5 on 2 cores; the fault tests' signal timing is tuned for a load of about 2-3.
+# --no-skips: a test that skips fails (a fresh clone has all it needs; tests/conftest.py).
 test: lint
-	$(VENV)/bin/pytest -q -n 2 --dist loadfile
+	$(VENV)/bin/pytest -q -n 2 --dist loadfile --no-skips
+
+# The lock again from pyproject's ranges, keeping every pin that still satisfies them
+# (UPGRADE=1: the newest of everything); the Node tests' lock is refreshed by npm.
+lock: $(STAMP)
+	$(PY) -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires'], sep='\n')" \
+		| $(VENV)/bin/uv pip compile pyproject.toml - --all-extras --universal \
+			--python-version 3.11 --generate-hashes --quiet $(if $(UPGRADE),--upgrade) \
+			--custom-compile-command 'make lock' -o $(LOCK)
+	cd tests/node && npm install --package-lock-only --no-audit --no-fund --silent
+
+# Not in CI: a second virtual environment resolved from pyproject's ranges alone (the
+# newest releases today, as `pip install dalog[dev]` would get), then lint and the suite.
+# What it resolved: $(LATEST)/resolved.txt.
+test-latest:
+	rm -rf $(LATEST)
+	$(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LATEST)/bin/python -m pip install --quiet -e '.[dev]'
+	$(LATEST)/bin/python -m pip freeze --exclude-editable > $(LATEST)/resolved.txt
+	$(LATEST)/bin/python -m dalog.learners.batch.warm
+	touch $(LATEST)/.installed
+	$(MAKE) test VENV=$(LATEST)
 
 schemas: $(STAMP)
 	$(DALOG) schemas --write
@@ -57,4 +90,4 @@ soak: $(STAMP)
 	$(PY) tests/faults.py --trials $${TRIALS:-1002}
 
 clean:
-	rm -rf $(DEMO) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(DEMO) $(LATEST) .pytest_cache .mypy_cache .ruff_cache
