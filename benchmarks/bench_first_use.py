@@ -1,6 +1,6 @@
 """First use after a fresh set-up: make demo on a new clone, then the first sweep and replicate.
 
-Run: ``.venv/bin/python benchmarks/bench_first_use.py [--quick] [--keep DIR]``. Clones this
+Run: ``.venv/bin/python benchmarks/bench_first_use.py [--quick] [--keep DIR] [--no-pip-cache]``. Clones this
 repository's HEAD into a temporary folder with nothing beside it (no ``../shared``), runs
 ``make demo`` there (a new virtual environment from requirements.lock, the numba kernels
 compiled into their cache, the demo job), then times, in that clone:
@@ -43,6 +43,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="replicate with 10 seeds")
     ap.add_argument("--keep", type=Path, help="clone here and keep it (default: a temp dir)")
+    ap.add_argument("--no-pip-cache", action="store_true",
+                    help="pip downloads every file again (PIP_NO_CACHE_DIR=1), as a new "
+                         "machine would")
     args = ap.parse_args()
     seeds = "10" if args.quick else "100"
     base = args.keep or Path(tempfile.mkdtemp(prefix="dalog-first-use-"))
@@ -54,6 +57,8 @@ def main() -> None:
                           capture_output=True, text=True, check=True).stdout.strip()
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
     env.update(CI="1", RERUN_ANALYTICS="0")
+    if args.no_pip_cache:
+        env["PIP_NO_CACHE_DIR"] = "1"
     demo = timed(["make", "demo"], clone, env)
     dalog = str(clone / ".venv" / "bin" / "dalog")
     rec = clone / "first-use-100.mcap"
@@ -73,8 +78,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as empty:
         cold_sweep = sweep("s3.parquet", {**env, "NUMBA_CACHE_DIR": empty})
     print("## First use after a fresh set-up (make demo on a new clone, issue 19)\n")
-    print(f"Clone of {head} with nothing beside it; 2 cores; replicate --seeds {seeds}. "
-          "Ratios are to the second run of the same command in the same clone.\n")
+    cache = "no pip cache (every file downloaded)" if args.no_pip_cache else (
+        "pip's download cache as this machine has it")
+    print(f"Clone of {head} with nothing beside it; 2 cores; {cache}; replicate --seeds "
+          f"{seeds}. Ratios are to the second run of the same command in the same clone.\n")
     print("| step | seconds | / second run |")
     print("|---|---:|---:|")
     print(f"| `make demo` (venv from the lock, kernels compiled, demo job) | {demo:.1f} | |")
