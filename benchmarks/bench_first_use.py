@@ -1,7 +1,8 @@
 """First use after a fresh set-up: make demo on a new clone, then the first sweep and replicate.
 
-Run: ``.venv/bin/python benchmarks/bench_first_use.py [--quick] [--keep DIR] [--no-pip-cache]``. Clones this
-repository's HEAD into a temporary folder with nothing beside it (no ``../shared``), runs
+Run: ``.venv/bin/python benchmarks/bench_first_use.py [--quick] [--keep DIR]
+[--no-pip-cache]``. Clones this repository's HEAD into a temporary folder with nothing
+beside it (no ``../shared``), runs
 ``make demo`` there (a new virtual environment from requirements.lock, the numba kernels
 compiled into their cache, the demo job), then times, in that clone:
 
