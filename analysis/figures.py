@@ -46,8 +46,8 @@ SESSIONS: Mapping[str, tuple[str, dict[str, object]]] = {
 
 def simulated_sessions(seeds: int, turns: int) -> dict[str, pl.DataFrame]:
     """The export tables of ``seeds`` stepwise sessions of each learning-curve persona."""
-    from dalog.export import concat_tables, tables
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
+    from dalog.tables.export import concat_tables, tables
 
     return concat_tables(
         tables(simulate(persona, "stepwise", seed=seed, turns=turns,

@@ -33,8 +33,8 @@ import msgspec
 import numpy as np
 from _common import emit, run
 
-from dalog import stats
-from dalog.claims import CHECKPOINTS, measures
+from dalog.analysis import stats
+from dalog.replication.claims import CHECKPOINTS, measures
 from dalog.teachers import Persona, load_persona
 from dalog.teachers.batch import simulate_batch
 

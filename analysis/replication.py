@@ -25,10 +25,10 @@ from pathlib import Path
 
 from _common import run
 
-from dalog.fit import fit
-from dalog.parallel import Executor, make_executor
-from dalog.replicate import Replication, replicate
-from dalog.simulation_files import write_frame
+from dalog.replication.fit import fit
+from dalog.replication.replicate import Replication, replicate
+from dalog.replication.simulation_files import write_frame
+from dalog.run.parallel import Executor, make_executor
 
 QUICK_GRID = ("recall_threshold=0.3,0.4", "split_threshold=0.7,0.8")
 

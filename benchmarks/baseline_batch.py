@@ -15,9 +15,9 @@ import numpy as np
 import numpy.typing as npt
 
 from dalog.analysis import CORRECT_RESPONSES
+from dalog.learners.rng import V1, uniforms_array
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, state_keys
 from dalog.learners.switching import PROCESS, SPEECH
-from dalog.rng import V1, uniforms_array
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]

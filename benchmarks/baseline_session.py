@@ -1,9 +1,9 @@
 """The live session's previous write path, kept as the baseline of the live benchmarks.
 
-Before issue 12.2/13.4, :meth:`dalog.session.Session._emit` wrote an input and its derived
+Before issue 12.2/13.4, :meth:`dalog.record.session.Session._emit` wrote an input and its derived
 events one ``RecordingWriter.write`` at a time: one chunk, one flush and (``--fsync``)
 one sync per message, 7 per turn. :func:`per_message` puts that path back into
-:class:`dalog.session.Session` (the rest of the session, the learner and the writer are
+:class:`dalog.record.session.Session` (the rest of the session, the learner and the writer are
 today's), so a benchmark measures both in the same run.
 
 ``python benchmarks/baseline_session.py ARGS...`` runs ``dalog ARGS...`` with the
@@ -18,8 +18,8 @@ import sys
 from collections.abc import Iterator, Sequence
 
 from dalog import events as ev
-from dalog import signals
-from dalog.session import Session, _storage_error
+from dalog.record.session import Session, _storage_error
+from dalog.run import signals
 
 
 def _emit_per_message(self: Session, events: Sequence[ev.Event]) -> None:

@@ -1,7 +1,7 @@
 """Benchmark of dalog.analysis: every analysis table of many sessions vs a bare scan.
 
 Simulates ``--sessions`` sessions (default 1,000) of ``--turns`` turns (default 200) with
-:func:`dalog.simulate.simulate` (the five built-in personas in turn, both learners in
+:func:`dalog.replication.simulate.simulate` (the five built-in personas in turn, both learners in
 turn; ``--source synthetic``, or when the simulator cannot be imported, a hand-made
 stepwise-like generator), writes them as a session dataset (``dalog export --dataset``
 layout: chunks of 32 sessions, one parquet file per stored table and chunk), then times
@@ -37,8 +37,8 @@ from _timing import best
 import dalog
 from dalog import analysis as an
 from dalog import events as ev
-from dalog.dataset import CHUNK_FILES, FORMAT, MARKER, STORED, VERSION
-from dalog.export import TableBuilder
+from dalog.tables.dataset import CHUNK_FILES, FORMAT, MARKER, STORED, VERSION
+from dalog.tables.export import TableBuilder
 from dalog.world import default_world
 
 PERSONAS = ("yes-only", "no-from-start", "staged", "tightening", "patient")
@@ -54,7 +54,7 @@ def _softmax(q: list[float], tau: float = 0.16) -> list[float]:
 
 
 def synthetic(i: int, turns: int) -> list[tuple[ev.Event, int]]:
-    """A stepwise-like session written by hand (the fallback without dalog.simulate):
+    """A stepwise-like session written by hand (the fallback without dalog.replication.simulate):
     every event kind, eq. (1)/(2) on the chosen states, splits of ka under No-utterances."""
     rnd = random.Random(i)
     world = default_world()
@@ -137,7 +137,7 @@ def _chunk(args: tuple[int, int, int, str]) -> dict[str, bytes]:
     build = TableBuilder()
     for i in range(start, stop):
         if source == "simulate":
-            from dalog.simulate import simulate
+            from dalog.replication.simulate import simulate
 
             persona = PERSONAS[i % len(PERSONAS)]
             learner = LEARNERS[(i // len(PERSONAS)) % 2]
@@ -156,7 +156,7 @@ def _chunk(args: tuple[int, int, int, str]) -> dict[str, bytes]:
 
 def simulator_available() -> bool:
     try:
-        import dalog.simulate  # noqa: F401
+        import dalog.replication.simulate  # noqa: F401
     except ImportError:
         return False
     return True
@@ -181,7 +181,8 @@ def main() -> None:
     ap.add_argument("--turns", type=int, default=200)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--source", choices=("auto", "simulate", "synthetic"), default="auto",
-                    help="dalog.simulate, or the hand-made generator (auto: simulate if "
+                    help="dalog.replication.simulate, or the hand-made generator (auto: "
+                         "simulate if "
                          "importable)")
     ap.add_argument("--cache", type=Path, default=None,
                     help="keep the exported parquet here (re-used if present)")

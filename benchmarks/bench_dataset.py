@@ -1,7 +1,7 @@
 """Benchmark of dalog table over many files (--jobs 1 vs 2) and over a 10,000-session dataset.
 
 Simulates ``--files`` recordings (default 1,000) of ``--turns`` turns (default 200) with
-:func:`dalog.simulate.simulate` (the five built-in personas in turn, both learners in
+:func:`dalog.replication.simulate.simulate` (the five built-in personas in turn, both learners in
 turn), then, in the same run:
 
 * **files**: ``dalog table utterances|outcomes FILES -f csv`` with ``--jobs 1`` and
@@ -38,7 +38,7 @@ DALOG = [sys.executable, "-m", "dalog"]
 
 def _simulate(args: tuple[Path, int, int]) -> None:
     from dalog.mcap import write_recording
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     folder, i, turns = args
     persona, learner = PERSONAS[i % len(PERSONAS)], LEARNERS[(i // len(PERSONAS)) % 2]

@@ -32,7 +32,7 @@ from baseline_session import PerMessageSession
 from dalog import events as ev
 from dalog.learners import make_start
 from dalog.mcap import RecordingWriter
-from dalog.session import SessionCore
+from dalog.record.session import SessionCore
 from dalog.world import default_world
 
 TARGET_MS = 10.0

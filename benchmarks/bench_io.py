@@ -49,8 +49,8 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
-from dalog import codec
 from dalog import events as ev
+from dalog.events import codec
 from dalog.mcap import BULK_CHUNK_SIZE, LIBRARY, PROFILE, RecordingWriter, read_events
 from dalog.mcap.decode import fast_decoder
 from dalog.mcap.validate import fast_validator
@@ -219,8 +219,8 @@ def count(events: Iterator[ev.Event]) -> int:
 
 def table_work(events: Iterator[ev.Event], path: Path) -> int:
     """``dalog table``'s per-file work: the export tables, then the outcomes table."""
-    from dalog import export
     from dalog.commands.table import What, compute
+    from dalog.tables import export
 
     with_times = ((e, 0) for e in events)
     return compute(What.outcomes, export.tables(with_times, file=path.name)).height
@@ -229,7 +229,7 @@ def table_work(events: Iterator[ev.Event], path: Path) -> int:
 def sweep_work(events: Iterator[ev.Event], path: Path) -> int:
     """``dalog sweep``'s per-file work: compile the recording, run 100 parameter sets."""
     from dalog.learners.batch import compile_recording, run
-    from dalog.sweep import grid_block
+    from dalog.replay.sweep import grid_block
 
     program = compile_recording(events)
     grid = {"alpha": [0.05 * i for i in range(1, 11)], "tau": [0.1 * i for i in range(1, 11)]}
@@ -325,7 +325,7 @@ def main() -> None:
                          lambda: count(read_events(path)), cpu=True)  # noqa: B023
             rows.append((f"read+decode, {label}", [n / t for t in times], "ev/s"))
         from dalog.mcap import write_recording
-        from dalog.simulate import simulate
+        from dalog.replication.simulate import simulate
 
         session = d / "session.mcap"
         write_recording(session, simulate("patient", "stepwise", seed=1, turns=turns))

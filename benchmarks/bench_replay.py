@@ -6,7 +6,7 @@ bulk recording. Then, alternately and best of several:
 * **raw copy**: mcap's own reader (``iter_messages(log_time_order=False)``) and writer
   copy every message's bytes into a new file with the same schemas, channels and chunking
   (no decoding, no dalog types): the floor for reading and writing the file once;
-* **replay**: ``dalog.replay.replay_file`` with a changed parameter (read, decode, forced
+* **replay**: ``dalog.replay.files.replay_file`` with a changed parameter (read, decode, forced
   re-reduction, encode, validate, write).
 
 Target: replay time <= 1.5x the raw copy.
@@ -48,8 +48,8 @@ def raw_copy(src: Path, dst: Path) -> int:
 
 def main() -> None:
     from dalog.mcap import write_recording
-    from dalog.replay import replay_file
-    from dalog.simulate import simulate
+    from dalog.replay.files import replay_file
+    from dalog.replication.simulate import simulate
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")

@@ -1,7 +1,7 @@
 """Replication of the paper: batch closed loop vs scalar simulate, replicate and fit times.
 
 1. The batch closed loop (:func:`dalog.teachers.batch.simulate_batch`) against the scalar
-   :func:`dalog.simulate.simulate`, both in this process, same persona and parameters:
+   :func:`dalog.replication.simulate.simulate`, both in this process, same persona and parameters:
    sessions/s at 10,000 sessions with distinct seeds (the scalar's rate from
    ``--scalar-runs`` sessions, the batch best of 3, caches cleared each time). Target:
    >= 100x.
@@ -30,7 +30,7 @@ FIT_GRID = ("recall_threshold=0.1:0.7:25", "memory_update=always,memorize_only",
 
 
 def batch_vs_scalar(name: str, sessions: int, scalar_runs: int) -> tuple[float, float]:
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
     from dalog.teachers import batch, load_persona
 
     persona = load_persona(name)

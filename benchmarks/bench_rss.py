@@ -28,7 +28,7 @@ from pathlib import Path
 
 from dalog.learners import make_start
 from dalog.mcap import RecordingWriter
-from dalog.session import SessionCore
+from dalog.record.session import SessionCore
 from dalog.world import default_world
 
 LIMIT_MB = 300

@@ -86,8 +86,8 @@ def line_protocol_latency(turns: int, fsync: bool) -> dict[str, tuple[float, flo
 
 
 def simulated_rate(runs: int, learner: str) -> tuple[float, float]:
-    from dalog.simulate import simulate
-    from dalog.simulation_files import simulate_files
+    from dalog.replication.simulate import simulate
+    from dalog.replication.simulation_files import simulate_files
 
     t0 = time.perf_counter()
     for s in range(runs):

@@ -30,7 +30,7 @@ import numpy as np
 from baseline_batch import run_baseline
 
 from dalog.learners.batch import ParamSets, compile_recording, run
-from dalog.simulate import events_of, simulate
+from dalog.replication.simulate import events_of, simulate
 
 PERSONAS = {"stepwise": "patient", "switching": "staged"}
 TARGET_RATIO = 3.0
@@ -78,7 +78,7 @@ def throughput(turns: int, sizes: tuple[int, ...], repeat: int) -> list[str]:
 
 _CHILD = """
 import json, sys, time
-from dalog.sweep import sweep_files
+from dalog.replay.sweep import sweep_files
 path, grid, out = sys.argv[1], sys.argv[2:-1], sys.argv[-1]
 t0 = time.perf_counter()
 s = sweep_files([path], grid, out, progress=False, jobs=1, overwrite=True)

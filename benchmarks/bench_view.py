@@ -1,6 +1,6 @@
 """Benchmark of dalog view: one long session (.rrd vs reading it) and many sessions (one .rrd each).
 
-Part 1, one session: a simulated 10,000-turn stepwise session (``dalog.simulate``,
+Part 1, one session: a simulated 10,000-turn stepwise session (``dalog.replication.simulate``,
 persona ``tightening``, the real learner) is written once with ``dalog.mcap``; then,
 in the same run:
 
@@ -50,7 +50,7 @@ from _timing import best
 
 from dalog import view
 from dalog.mcap import read_messages, write_recording
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
 from dalog.view.files import RECYCLE
 
 HERE = Path(__file__).resolve()

@@ -64,7 +64,7 @@ if variant in ("no exp, no division", "no softmax"):
     S.soft3 = soft3
 from bench_sweep import PERSONAS, param_sets
 from dalog.learners.batch import compile_recording, run
-from dalog.simulate import events_of, simulate
+from dalog.replication.simulate import events_of, simulate
 prog = compile_recording(events_of(simulate(PERSONAS[learner], learner, seed=1, turns=turns)))
 ps = param_sets(learner, dict(prog.params), sets)
 run(prog, ps.slice(0, 2), decisions=False)

@@ -5,7 +5,7 @@ Every verb only parses arguments and calls library functions. Every user error i
 as one line on stderr, ``dalog: error: ...``, and exits non-zero, without a traceback.
 
 Signals (decided here): every command runs under
-:func:`dalog.signals.terminate_like_interrupt`, so SIGTERM (``kill``, systemd, a container
+:func:`dalog.run.signals.terminate_like_interrupt`, so SIGTERM (``kill``, systemd, a container
 stop) unwinds a command exactly as Ctrl-C does: every writer's clean-up runs (a temporary
 output is removed, an old output being replaced with ``--force`` stays as it was, a live
 session is closed as ``interrupted``). The process then prints one line,
@@ -33,9 +33,10 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from dalog import __version__, signals
+from dalog import __version__
 from dalog.commands import VERBS
 from dalog.errors import DalogError, one_line_warning
+from dalog.run import signals
 from dalog.terminal import terminal_text
 
 app = typer.Typer(

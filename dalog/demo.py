@@ -31,7 +31,7 @@ from pathlib import Path
 from rich.console import Console
 
 from dalog.cli import app
-from dalog.dataset import is_dataset
+from dalog.tables.dataset import is_dataset
 
 console = Console()
 ROOT = Path(__file__).resolve().parent.parent

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from dalog.learners import names as learner_names
-from dalog.simulation_files import simulate_files
+from dalog.replication.simulation_files import simulate_files
 from dalog.teachers import example_personas
 
 HERE = Path(__file__).resolve().parent

@@ -10,7 +10,7 @@ researcher relies on:
 * no answered turn lost: every decision the session printed (the robot acted on it) is
   in the file, the same event (on the terminal: the same turn, motion and speech);
 * no traceback on stderr, and no hang (the process ends within :data:`TIMEOUT_S`);
-* the file verifies (``dalog.replay.verify_file``); after SIGINT/SIGTERM it is finished
+* the file verifies (``dalog.replay.files.verify_file``); after SIGINT/SIGTERM it is finished
   (footer and a SessionEnd), after SIGKILL it is unfinished and ``recover`` makes a copy
   that verifies and replays (teacher-forced).
 """
@@ -162,7 +162,7 @@ def _check_file(out: Outcome, path: Path, replies: list[dict[str, object]],
                 folder: Path) -> None:
     from dalog import events as ev
     from dalog.mcap import open_recording, recover
-    from dalog.replay import replay_file, verify_file
+    from dalog.replay.files import replay_file, verify_file
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -17,7 +17,7 @@ import time
 
 from dalog import events as ev
 from dalog.mcap import RecordingWriter
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
 
 
 def groups(seed: int, turns: int) -> list[list[tuple[ev.Event, int]]]:

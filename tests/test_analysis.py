@@ -16,7 +16,7 @@ from polars.testing import assert_frame_equal
 
 from dalog import analysis as an
 from dalog import events as ev
-from dalog.export import concat_tables, tables
+from dalog.tables.export import concat_tables, tables
 from dalog.world import default_world
 
 ALPHA, TAU = 0.1, 0.16

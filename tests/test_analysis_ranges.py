@@ -22,8 +22,8 @@ from test_analysis import (
 from dalog import analysis as an
 from dalog.analysis import batches as by
 from dalog.errors import ParameterError
-from dalog.export import concat_tables, tables
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
+from dalog.tables.export import concat_tables, tables
 
 Fn = Callable[..., pl.DataFrame]
 KINDS: dict[str, tuple[Fn, Fn]] = {

@@ -34,8 +34,8 @@ from dalog.learners.batch import (
     run,
 )
 from dalog.mcap import read_events
-from dalog.reduce import derive, derive_with_report
-from dalog.simulate import events_of, simulate
+from dalog.reduce.fold import derive, derive_with_report
+from dalog.replication.simulate import events_of, simulate
 from dalog.world import default_world, label
 
 from sessions import record_session

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from dalog import analysis as an
 from dalog.events import Decision, PolicyChange, QSnapshot, Reward, StateSplit
-from dalog.export import tables
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
+from dalog.tables.export import tables
 from dalog.teachers import batch as batch_mod
 from dalog.teachers import judge, load_persona, participant_names, schedule
 from dalog.teachers.batch import ClosedLoopResult, ParamSets, grid, simulate_batch

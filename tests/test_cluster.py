@@ -1,4 +1,4 @@
-"""dalog.cluster: dalog's tasks on a Dask LocalCluster give the single-process result bit for
+"""dalog.run.cluster: dalog's tasks on a Dask LocalCluster give the single-process result bit for
 bit, also when a worker is killed mid-task; an unreachable scheduler is one line."""
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from pathlib import Path
 import psutil
 import pytest
 
-from dalog import dataset as ds
-from dalog.cluster import DaskExecutor, connect
 from dalog.mcap import write_recording
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
+from dalog.run.cluster import DaskExecutor, connect
+from dalog.tables import dataset as ds
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

@@ -17,12 +17,12 @@ import pytest
 from polars.testing import assert_frame_equal
 
 import dalog
-from dalog import dataset as ds
-from dalog import dataset_chunks
-from dalog import export as ex
 from dalog.errors import DatasetError
 from dalog.mcap import session_start, write_recording
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
+from dalog.tables import dataset as ds
+from dalog.tables import dataset_chunks
+from dalog.tables import export as ex
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
@@ -233,7 +233,7 @@ def test_tables_batch_by_batch_are_the_tables_of_all_sessions(
     # Two chunks in two batches of 32 sessions: the table of every batch, concatenated, is
     # the table of all the sessions at once (curves: in session order).
     from dalog import analysis as an
-    from dalog import tables_of
+    from dalog.tables import kinds as tables_of
 
     root = tmp_path / "ds"
     ds.append(root, files)

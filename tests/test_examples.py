@@ -207,7 +207,7 @@ def test_every_readme_python_block_runs(tmp_path: Path,
         exec(compile(block, "README.md", "exec"), {"robot": robot})
     assert len(acted) == 1  # the API block's one decision reached the robot
     from dalog.mcap import read_events
-    from dalog.replay import verify_file
+    from dalog.replay.files import verify_file
 
     assert any(type(e).__name__ == "Undo" for e in read_events("S13.mcap"))
     assert verify_file("S13.mcap").ok

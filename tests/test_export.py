@@ -13,10 +13,10 @@ import polars as pl
 import pytest
 
 from dalog import events as ev
-from dalog import export as ex
-from dalog.dataset import export_folder
 from dalog.errors import OutputExistsError
 from dalog.mcap import read_events, read_messages
+from dalog.tables import export as ex
+from dalog.tables.dataset import export_folder
 
 from sessions import record_session
 
@@ -115,7 +115,7 @@ def test_values_survive_the_flattening(known: tuple[Path, Path]) -> None:
 def test_docs_list_the_schema_as_the_code_defines_it() -> None:
     text = (ROOT / "docs" / "DATA.md").read_text()
     assert ex.schema_markdown() in text, (
-        "docs/DATA.md is out of date: paste dalog.export.schema_markdown() into it")
+        "docs/DATA.md is out of date: paste dalog.tables.export.schema_markdown() into it")
 
 
 @pytest.mark.parametrize("fmt", ["parquet", "csv", "ndjson"])
@@ -160,7 +160,7 @@ def test_export_refuses_to_overwrite_and_writes_nothing_on_a_bad_file(
 
 def test_export_on_two_cores_writes_the_same_bytes(tmp_path: Path) -> None:
     from dalog.mcap import write_recording
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     files = []
     for i in range(40):  # two chunks: the second worker has work
@@ -186,7 +186,7 @@ def test_parquet_of_many_small_parts_has_few_row_groups(tmp_path: Path) -> None:
     grew the memory of a million-turn export by 430 MB. Rows and order are kept."""
     import pyarrow.parquet as pq
 
-    from dalog import table_files as tf
+    from dalog.tables import files as tf
 
     parts = [pl.DataFrame({"i": list(range(k * 100, k * 100 + 100)), "s": ["x" * 50] * 100})
              for k in range(2000)]

@@ -21,9 +21,9 @@ from matplotlib.figure import Figure
 from dalog import events as ev
 from dalog import figures as fg
 from dalog.errors import DalogError, OutputExistsError
-from dalog.export import concat_tables, tables
 from dalog.figures import bands, data
 from dalog.figures.style import NEGATIVE, POSITIVE, PROCESS, VARIANT_STYLE
+from dalog.tables.export import concat_tables, tables
 
 from handmade import split_session
 
@@ -55,14 +55,14 @@ def hand() -> dict[str, pl.DataFrame]:
 
 @pytest.fixture(scope="module")
 def switching() -> dict[str, pl.DataFrame]:
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     return tables(simulate("staged", "switching", seed=2, turns=80), file="staged.mcap")
 
 
 @pytest.fixture(scope="module")
 def seeds() -> dict[str, pl.DataFrame]:
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     return concat_tables(tables(simulate(p, "stepwise", seed=s, turns=40),
                                 file=f"{p}-{s}.mcap")
@@ -343,7 +343,7 @@ def test_long_sessions_are_drawn_binned_short_ones_point_by_point(
     curves), each line keeping its first and last point and its extremes, computed a
     chunk of turns at a time (the walk carried across chunks); one within EXACT_TURNS
     keeps every point (the constants made small here: same rule)."""
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     long = tables(simulate("tightening", "stepwise", seed=3, turns=600), file="long.mcap")
     exact3, exactc = _line_points(fg.fig3(long)), _line_points(fg.fig_curves(long))
@@ -375,7 +375,7 @@ def test_learning_bands_of_long_sessions_are_binned_and_cover_the_exact_band(
     chunk of turns at a time and binned: per series and bin, the median keeps real points
     including the bin's first, last, lowest and highest; lo/hi are the bin's lowest lo
     and highest hi, n its fewest sessions. Within EXACT_TURNS: every turn, exactly."""
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     two = concat_tables([tables(simulate("tightening", "stepwise", seed=s, turns=n),
                                 file=f"s{s}.mcap") for s, n in ((3, 600), (4, 350))])

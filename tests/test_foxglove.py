@@ -25,8 +25,9 @@ from typing import Any
 
 import pytest
 
-from dalog import Session, codec
+from dalog import Session
 from dalog import events as ev
+from dalog.events import codec
 from dalog.mcap import RecordingWriter, read_events
 
 from node_packages import NODE_DIR, installed
@@ -222,7 +223,7 @@ def _plot_paths(node: Any) -> Any:
 
 def test_the_shipped_layout_is_the_generated_one_and_every_path_exists() -> None:
     pytest.importorskip("foxglove")
-    from dalog.foxglove import WALK_TOPIC, layout_json
+    from dalog.record.foxglove import WALK_TOPIC, layout_json
     from dalog.world import default_world
 
     text = (ROOT / "docs" / "foxglove-layout.json").read_text(encoding="utf-8")

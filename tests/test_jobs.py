@@ -13,7 +13,7 @@ import pexpect
 import pytest
 
 from dalog.mcap import write_recording
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

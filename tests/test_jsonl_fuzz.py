@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dalog import Session
-from dalog.drivers import jsonl
 from dalog.errors import DalogError
+from dalog.record.drivers import jsonl
 
 JSON = st.recursive(
     st.none() | st.booleans() | st.integers(-3, 3) | st.floats(allow_nan=False)
@@ -87,7 +87,7 @@ _HOSTILE = [b"\xff", b"\x00", b'{"type":"utterance","text":"\xff\xfe"}', b"[" * 
 def test_any_bytes_get_replies_and_error_objects_and_the_file_verifies(
         tmp_path: Path, lines: list[bytes]) -> None:
     from dalog.mcap import read_events
-    from dalog.replay import verify_file
+    from dalog.replay.files import verify_file
 
     out = io.StringIO()
     clock = itertools.count(0, 1_000_000)

@@ -2,8 +2,8 @@
 
 Protects the architecture the README's "Layout" section states: rerun only in
 ``dalog/view/``, matplotlib only in ``dalog/figures/``, mcap only in ``dalog/mcap/``,
-dask only in ``dalog/cluster.py``, foxglove-sdk only in ``dalog/foxglove.py``; no module
-of the package past 550 lines (the brief's "past ~500 lines a module is two modules",
+dask only in ``dalog/run/cluster.py``, foxglove-sdk only in ``dalog/record/foxglove.py``;
+no module of the package past 550 lines (the brief's "past ~500 lines a module is two modules",
 with a margin).
 """
 
@@ -21,9 +21,9 @@ ADAPTERS = {
     "rerun": ("view/",),
     "matplotlib": ("figures/",),
     "mcap": ("mcap/",),
-    "dask": ("cluster.py",),
-    "distributed": ("cluster.py",),
-    "foxglove": ("foxglove.py",),
+    "dask": ("run/cluster.py",),
+    "distributed": ("run/cluster.py",),
+    "foxglove": ("record/foxglove.py",),
 }
 MAX_LINES = 550
 

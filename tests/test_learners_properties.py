@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from dalog.events import Decision, Event, QSnapshot, SessionEnd, SessionStart, is_input
 from dalog.learners import get, make_start
-from dalog.reduce import derive, derive_with_report, fold
+from dalog.reduce.fold import derive, derive_with_report, fold
 from dalog.world import label
 
 from scripted import (

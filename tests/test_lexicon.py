@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dalog.errors import DalogError, ParseError, WorldError
-from dalog.lexicon import (
+from dalog.world import default_world
+from dalog.world.lexicon import (
     STYLES,
     Parse,
     ParseFailure,
@@ -23,7 +24,6 @@ from dalog.lexicon import (
     surfaces,
     try_parse,
 )
-from dalog.world import default_world
 
 LEX = default_lexicon()
 WORLD = default_world()

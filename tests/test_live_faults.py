@@ -30,8 +30,8 @@ from dalog import Session
 from dalog import events as ev
 from dalog.errors import StorageError
 from dalog.mcap import open_recording, read_events, recover
-from dalog.reduce import derive_groups
-from dalog.replay import replay_file, verify_file
+from dalog.reduce.fold import derive_groups
+from dalog.replay.files import replay_file, verify_file
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

@@ -3,7 +3,7 @@ never another exception, and recover() writes nothing for them.
 
 Every file here is a valid recording (it starts with a session start and follows the turn
 protocol) up to the framing error it is made for, so the error is the framing's, not the
-meaning check's (:mod:`dalog.validate_stream`); a framing error in the first event that
+meaning check's (:mod:`dalog.reduce.check`); a framing error in the first event that
 breaks the protocol wins over the protocol check."""
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.writer import CompressionType, Writer
 
-from dalog import codec
 from dalog import events as ev
 from dalog.errors import DalogError, FileFormatError, OutputExistsError, ProtocolError
+from dalog.events import codec
 from dalog.learners import make_start
 from dalog.mcap import (
     MAGIC,
@@ -33,7 +33,7 @@ from dalog.mcap import (
     session_start,
     write_recording,
 )
-from dalog.validate_stream import RULES
+from dalog.reduce.check import RULES
 
 PERCEPTION = b'{"kind":"perception","object":"apple","source":"camera","seq":%d,"turn":1}'
 BAD_PROBABILITY = (b'{"kind":"perception","object":"apple","source":"camera",'

@@ -28,8 +28,8 @@ from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
-from dalog import codec
 from dalog import events as ev
+from dalog.events import codec
 from dalog.mcap import (
     LIBRARY,
     PROFILE,

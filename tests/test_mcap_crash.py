@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from dalog import codec
+from dalog.events import codec
 from dalog.mcap import UnfinishedRecordingWarning, open_recording, read_events, recover
 
 from mcap_crash_writer import crash_event

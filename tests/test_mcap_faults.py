@@ -28,7 +28,7 @@ from dalog.mcap import (
     recover,
     write_recording,
 )
-from dalog.replay import verify_file
+from dalog.replay.files import verify_file
 
 from mcap_live_writer import groups
 
@@ -140,7 +140,7 @@ def test_a_second_writer_is_refused_naming_the_holder(tmp_path: Path) -> None:
 _SLOW_OVERWRITE = """
 import sys, time
 from dalog.mcap import write_recording
-from dalog.signals import terminate_like_interrupt
+from dalog.run.signals import terminate_like_interrupt
 from mcap_live_writer import groups
 
 def slow():

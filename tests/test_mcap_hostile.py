@@ -16,9 +16,9 @@ from pathlib import Path
 import pytest
 import zstandard
 
-from dalog import codec
 from dalog import events as ev
 from dalog.errors import FileFormatError, ProtocolError
+from dalog.events import codec
 from dalog.mcap import (
     MAGIC,
     EventValidationError,

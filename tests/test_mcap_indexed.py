@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from dalog import codec
+from dalog.events import codec
 from dalog.mcap import RecordingWriter, read_messages
 
 from mcap_live_writer import groups

@@ -19,8 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
-from dalog import codec
 from dalog import events as ev
+from dalog.events import codec
 from dalog.mcap import (
     LIBRARY,
     PROFILE,
@@ -283,7 +283,7 @@ def test_fast_decoder_returns_the_real_types(event: ev.Event) -> None:
 
     def walk(value: Any) -> None:
         if isinstance(value, msgspec.Struct):
-            assert type(value).__module__ == "dalog.events"
+            assert type(value).__module__ == "dalog.events.types"
             for name in value.__struct_fields__:
                 walk(getattr(value, name))
         elif isinstance(value, dict):

@@ -250,7 +250,7 @@ def _group(first_seq: int) -> list[tuple[ev.Event, int]]:
 def test_no_signal_cuts_a_group(signum: int) -> None:
     """A signal that lands while a group is being written (here: inside the stream's
     write) is held until the whole group is written and flushed, then raised."""
-    from dalog.signals import Terminated, terminate_like_interrupt
+    from dalog.run.signals import Terminated, terminate_like_interrupt
 
     stream = InterruptingStream(at_write=3)
     stream.signum = signum

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from dalog.mcap import RecordingWriter, UnfinishedRecordingWarning, recover
-from dalog.recording import summarize_file
+from dalog.present.info import summarize_file
 
 from mcap_live_writer import groups
 from node_packages import NODE, NODE_DIR, installed, needs_node

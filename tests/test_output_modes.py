@@ -1,7 +1,7 @@
 """Outputs get the permissions the user's umask gives a new file, like any other tool's.
 
 Protects: every writer that renames a temporary file into place creates it through
-:func:`dalog.fsio.temporary` (0666 minus the umask), not ``tempfile.mkstemp`` (0600,
+:func:`dalog.run.fsio.temporary` (0666 minus the umask), not ``tempfile.mkstemp`` (0600,
 which left figures, sweep tables, simulation tables and .rrd files unreadable to the rest
 of a lab's group).
 """
@@ -45,7 +45,7 @@ def test_sha256_of_is_the_digest_of_every_byte_of_the_file(tmp_path: Path) -> No
     """A replay's and a dataset's source hash covers the whole file, past any block."""
     import hashlib
 
-    from dalog.fsio import sha256_of
+    from dalog.run.fsio import sha256_of
 
     data = os.urandom(3 * (1 << 20) + 17)
     f = tmp_path / "x.mcap"

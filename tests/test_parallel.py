@@ -1,4 +1,4 @@
-"""dalog.parallel: every executor gives the same results in task order; dalog.progress."""
+"""dalog.run.parallel: every executor gives the same results in task order; dalog.run.progress."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from dalog.errors import ParameterError
-from dalog.parallel import Processes, Serial, available_cores, make_executor, run_all
-from dalog.progress import describe_files, progress
+from dalog.run.parallel import Processes, Serial, available_cores, make_executor, run_all
+from dalog.run.progress import describe_files, progress
 
 
 def _square_with_pid(x: int) -> tuple[int, int]:
@@ -89,7 +89,7 @@ def test_an_isolated_single_task_runs_in_a_worker_unless_jobs_1_was_asked(
     """executor_for(isolate=True): a lone task (reading a long recording) runs in a
     worker process, whose memory goes back to the system when it ends; --jobs 1 still
     means this process; small inputs are not isolated (tasks.isolate_reading)."""
-    from dalog import tasks
+    from dalog.tables import tasks
 
     with tasks.executor_for(1, None, isolate=True) as ex:
         pids = {pid for _, pid in ex.map(_square_with_pid, range(3))}
@@ -110,7 +110,7 @@ def test_an_isolated_single_task_runs_in_a_worker_unless_jobs_1_was_asked(
 _INTERRUPTED_POOL = """
 import os, sys, time
 from pathlib import Path
-from dalog import tasks
+from dalog.tables import tasks
 
 def forever(path):
     Path(path).write_text(str(os.getpid()))

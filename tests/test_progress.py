@@ -1,4 +1,4 @@
-"""dalog.progress: long file lists said in a few words; a progress bar only on a terminal."""
+"""dalog.run.progress: long file lists said in a few words; a progress bar only on a terminal."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import pexpect
 import pytest
 
-from dalog.progress import describe_files, progress, show_progress
+from dalog.run.progress import describe_files, progress, show_progress
 
 from handmade import split_session
 

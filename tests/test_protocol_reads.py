@@ -18,7 +18,7 @@ import violations
 
 from dalog.errors import ProtocolError
 from dalog.mcap import ProtocolViolationWarning, open_recording, read_events
-from dalog.validate_stream import RULES
+from dalog.reduce.check import RULES
 
 #: the rule each violation breaks (its text is in the one line)
 BROKEN = {
@@ -178,7 +178,7 @@ def test_after_a_gap_the_check_resumes_at_the_next_perception() -> None:
     import msgspec
 
     from dalog import events as ev
-    from dalog.validate_stream import StreamCheck
+    from dalog.reduce.check import StreamCheck
 
     events = [msgspec.structs.replace(e, seq=k) for k, e in enumerate(violations.base())]
     i = next(k for k, e in enumerate(events) if isinstance(e, ev.Utterance) and e.turn == 3)

@@ -295,8 +295,8 @@ def test_the_terminal_echoes_the_parse_and_undoes_a_miskeyed_reward(tmp_path: Pa
     assert [e.value for e in events if isinstance(e, ev.Reward)] == [1, -1, 1]
     undos = [e for e in events if isinstance(e, ev.Undo)]
     assert len(undos) == 1 and undos[0].turn == 1 and undos[0].reason == "operator"
-    from dalog.protocol import kept_rewards
-    from dalog.replay import verify_file
+    from dalog.replay.files import verify_file
+    from dalog.world.protocol import kept_rewards
 
     assert [r.value for r in kept_rewards(events)] == [-1, 1]
     end = events[-1]

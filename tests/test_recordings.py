@@ -9,8 +9,8 @@ import pytest
 from dalog import events as ev
 from dalog.learners import names as learner_names
 from dalog.mcap import open_recording, read_events
-from dalog.replay import verify_file
-from dalog.simulate import simulate
+from dalog.replay.files import verify_file
+from dalog.replication.simulate import simulate
 from dalog.teachers import example_personas
 
 RECORDINGS = Path(__file__).resolve().parent.parent / "recordings"

@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from dalog import events as ev
-from dalog.open_turn import open_turn
+from dalog.record.open_turn import open_turn
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "300"}

@@ -1,4 +1,4 @@
-"""dalog.reduce and the turn protocol: derive, fold, teacher-forced replay, errors."""
+"""dalog.reduce.fold and the turn protocol: derive, fold, teacher-forced replay, errors."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from dalog.events import (
     without_seq,
 )
 from dalog.learners import get
-from dalog.reduce import derive, derive_with_report, fold
+from dalog.reduce.fold import derive, derive_with_report, fold
 
 from scripted import (
     NoWithYoTeacher,

@@ -23,8 +23,8 @@ from dalog.errors import (
     ProtocolError,
 )
 from dalog.mcap import ProtocolViolationWarning, read_events, read_messages, write_recording
-from dalog.replay import diff_files, replay_file, verify_file
-from dalog.validate_stream import RULES, lenient_reads
+from dalog.reduce.check import RULES, lenient_reads
+from dalog.replay.files import diff_files, replay_file, verify_file
 
 from sessions import record_session
 
@@ -247,7 +247,7 @@ def test_replay_refuses_its_input_as_output_and_a_file_without_session_start(
 def test_replay_reads_the_source_without_decoding_its_q_snapshots_and_summarises_the_same(
         stepwise_file: Path, tmp_path: Path) -> None:
     from dalog.mcap import Message, RawMessage, open_recording
-    from dalog.replay import replay_stream, sha256_of
+    from dalog.replay.files import replay_stream, sha256_of
 
     raw = [m for m in open_recording(stepwise_file).messages_skipping(("/learner/q",))
            if isinstance(m, RawMessage)]
@@ -269,7 +269,7 @@ def _diff_reference(a: list[ev.Event], b: list[ev.Event]) -> tuple[object, ...]:
     """What a diff reports, computed the plain way: whole lists, one pass per item."""
     from dalog.learners import get
     from dalog.learners.params import params_of
-    from dalog.protocol import kept_rewards
+    from dalog.world.protocol import kept_rewards
 
     def divergent(events: list[ev.Event]) -> list[int]:
         start = events[0]
@@ -304,8 +304,8 @@ def test_diff_reads_each_side_once_and_reports_what_the_whole_lists_give(
     whole) and reports the same kept turns, first choice difference, divergences and
     splits as the plain list computation, for a session and its replay under another
     seed or parameters (same inputs, other choices)."""
-    from dalog.compare import diff_streams
-    from dalog.replay import replay_stream
+    from dalog.reduce.compare import diff_streams
+    from dalog.replay.files import replay_stream
 
     from scripted import YesOnlyNodTeacher, run_closed_loop
 

@@ -16,11 +16,11 @@ import pytest
 
 from dalog import events as ev
 from dalog.errors import DalogError
+from dalog.learners.rng import uniform, uniforms
 from dalog.mcap import write_recording
-from dalog.reduce import derive_groups, derive_with_report
-from dalog.replay import Timed, replay_file, replay_stream, summarize_replay
-from dalog.rng import uniform, uniforms
-from dalog.simulate import simulate
+from dalog.reduce.fold import derive_groups, derive_with_report
+from dalog.replay.files import Timed, replay_file, replay_stream, summarize_replay
+from dalog.replication.simulate import simulate
 
 CASES = [
     ("stepwise", {}, {"alpha": "0.2"}),

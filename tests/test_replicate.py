@@ -11,11 +11,11 @@ import numpy as np
 import polars as pl
 import pytest
 
-from dalog import claims as cl
 from dalog.errors import ParameterError
-from dalog.fit import BANDS, fit, plan
-from dalog.parallel import Serial, make_executor
-from dalog.replicate import half_of, learner_params, replicate, table2
+from dalog.replication import claims as cl
+from dalog.replication.fit import BANDS, fit, plan
+from dalog.replication.replicate import half_of, learner_params, replicate, table2
+from dalog.run.parallel import Serial, make_executor
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dalog import dataset as ds
 from dalog.mcap import write_recording
-from dalog.parallel import Serial
-from dalog.replicate import learner_params, run, table2
-from dalog.replicate_from import replicate_from
-from dalog.simulate import simulate
+from dalog.replication.from_dataset import replicate_from
+from dalog.replication.replicate import learner_params, run, table2
+from dalog.replication.simulate import simulate
+from dalog.run.parallel import Serial
+from dalog.tables import dataset as ds
 from dalog.teachers.batch import ParamSets
 
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

@@ -1,4 +1,4 @@
-"""dalog.rng: counter-based draws (common random numbers), versions v1 (BLAKE2b) and v2
+"""dalog.learners.rng: counter-based draws (common random numbers), versions v1 (BLAKE2b) and v2
 (Philox4x32-10), scalar and vectorised."""
 
 from __future__ import annotations
@@ -11,9 +11,18 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dalog import rng
 from dalog.errors import ParameterError
-from dalog.rng import LEARNER, V1, V2, Domain, philox4x32, philox4x32_array, uniform, uniforms
+from dalog.learners import rng
+from dalog.learners.rng import (
+    LEARNER,
+    V1,
+    V2,
+    Domain,
+    philox4x32,
+    philox4x32_array,
+    uniform,
+    uniforms,
+)
 
 #: Random123's own known-answer vectors (tests/kat_vectors, "philox4x32 10" lines):
 #: counter (4 words), key (2 words), expected output (4 words).

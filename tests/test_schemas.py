@@ -11,9 +11,10 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from dalog import codec, schemas_io
 from dalog import events as ev
-from dalog.codec import SchemaDriftError
+from dalog.events import codec
+from dalog.events import schemas as schemas_io
+from dalog.events.codec import SchemaDriftError
 
 SCHEMAS = Path(__file__).resolve().parent.parent / "schemas"
 

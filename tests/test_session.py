@@ -11,7 +11,7 @@ from dalog import Session
 from dalog import events as ev
 from dalog.errors import OutputExistsError, ParseError, ProtocolError, WorldError
 from dalog.mcap import read_events
-from dalog.reduce import derive
+from dalog.reduce.fold import derive
 
 
 def _clock() -> itertools.count[int]:

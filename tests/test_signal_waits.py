@@ -28,8 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # signals, the main thread blocks SIGTERM, then says "waiting" and waits on its stdin.
 _CHILD = """
 import concurrent.futures, os, signal, sys, threading, time
-from dalog import signals
-from dalog.drivers import jsonl, terminal
+from dalog.run import signals
+from dalog.record.drivers import jsonl, terminal
 
 how = sys.argv[1]
 threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
@@ -113,7 +113,7 @@ def test_read_ready_returns_what_arrives_and_empty_at_end_of_input() -> None:
     r, w = os.pipe()
     try:
         os.write(w, b"ringo da yo\n")
-        from dalog.signals import read_ready
+        from dalog.run.signals import read_ready
 
         assert read_ready(r, 100) == b"ringo da yo\n"
         os.close(w)

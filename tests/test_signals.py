@@ -1,4 +1,4 @@
-"""dalog.signals: SIGTERM ends a session like Ctrl-C; critical sections hold signals."""
+"""dalog.run.signals: SIGTERM ends a session like Ctrl-C; critical sections hold signals."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import textwrap
 
 import pytest
 
-from dalog.signals import Terminated, deferred, in_critical_section, terminate_like_interrupt
+from dalog.run.signals import Terminated, deferred, in_critical_section, terminate_like_interrupt
 
 
 def test_sigint_inside_a_critical_section_is_raised_when_it_ends() -> None:
@@ -61,7 +61,7 @@ def test_default_sigterm_held_in_a_section_still_ends_the_process() -> None:
     but only after the section wrote its unit."""
     code = textwrap.dedent("""
         import os, signal, sys
-        from dalog.signals import deferred
+        from dalog.run.signals import deferred
         with deferred():
             os.kill(os.getpid(), signal.SIGTERM)
             sys.stdout.write("unit complete\\n"); sys.stdout.flush()

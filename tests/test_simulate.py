@@ -21,11 +21,11 @@ from dalog.events import (
     Utterance,
     is_input,
 )
-from dalog.lexicon import Parse, parse
-from dalog.simulate import EPOCH_NS, TimedEvent, events_of, simulate
+from dalog.replication.simulate import EPOCH_NS, TimedEvent, events_of, simulate
 from dalog.teachers import example_personas, load_persona
 from dalog.teachers.batch import simulate_batch
 from dalog.world import default_world, label
+from dalog.world.lexicon import Parse, parse
 
 WORLD = default_world()
 LEARNERS = ("stepwise", "switching")
@@ -134,7 +134,7 @@ def test_learner_params_are_recorded() -> None:
 @pytest.mark.parametrize("learner", LEARNERS)
 @pytest.mark.parametrize("name", ["staged", "tightening"])
 def test_derived_events_equal_a_fold_of_the_inputs(learner: str, name: str) -> None:
-    reduce = pytest.importorskip("dalog.reduce")
+    reduce = pytest.importorskip("dalog.reduce.fold")
     start, inputs, derived = _split(simulate(name, learner, seed=5))
     assert reduce.fold(start, inputs) == derived
     assert list(reduce.derive(events_of(simulate(name, learner, seed=5)))) == events_of(

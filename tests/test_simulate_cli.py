@@ -12,7 +12,7 @@ import pytest
 
 from dalog import events as ev
 from dalog.mcap import open_recording, read_events
-from dalog.replay import verify_file
+from dalog.replay.files import verify_file
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

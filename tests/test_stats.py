@@ -1,11 +1,12 @@
-"""dalog.stats: censored times to criterion and paired bootstrap, on hand-worked examples."""
+"""dalog.analysis.stats: censored times to criterion and paired bootstrap, on hand-worked
+examples."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from dalog import stats
+from dalog.analysis import stats
 
 
 def test_kaplan_meier_by_hand() -> None:

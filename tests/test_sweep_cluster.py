@@ -16,12 +16,12 @@ import pytest
 
 pytest.importorskip("distributed", reason="dask.distributed is not installed (the "
                     "optional extra dalog[cluster], also in dalog[dev]): --cluster untested")
-pytest.importorskip("dalog.cluster", reason="dalog.cluster is not on this branch yet")
+pytest.importorskip("dalog.run.cluster", reason="dalog.run.cluster is not on this branch yet")
 
 import psutil
 
 from dalog.mcap import write_recording
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}

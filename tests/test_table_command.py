@@ -12,9 +12,9 @@ from typer.testing import CliRunner
 from dalog import analysis as an
 from dalog.commands import table
 from dalog.errors import DalogError, OutputExistsError, ParameterError
-from dalog.export import concat_tables, tables
 from dalog.mcap import write_recording
-from dalog.simulate import simulate
+from dalog.replication.simulate import simulate
+from dalog.tables.export import concat_tables, tables
 
 SESSIONS = [("tightening", "stepwise", 3, "zoe"), ("yes-only", "switching", 4, "amy"),
             ("no-from-start", "stepwise", 5, "max")]

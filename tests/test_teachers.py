@@ -13,7 +13,6 @@ import msgspec
 import pytest
 
 from dalog.errors import ParameterError
-from dalog.lexicon import Parse, parse
 from dalog.teachers import (
     RULES,
     Persona,
@@ -32,6 +31,7 @@ from dalog.teachers import (
     with_overrides,
 )
 from dalog.world import default_world, label
+from dalog.world.lexicon import Parse, parse
 
 WORLD = default_world()
 RESPONSES = [(m, s) for m in ("nod", "shake", "none") for s in ("nee", "none")]

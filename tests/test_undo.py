@@ -21,9 +21,9 @@ from dalog import events as ev
 from dalog.errors import ProtocolError
 from dalog.learners import get
 from dalog.mcap import read_events
-from dalog.protocol import kept_rewards, without_undone
-from dalog.reduce import derive, fold
-from dalog.replay import replay_file, verify_file
+from dalog.reduce.fold import derive, fold
+from dalog.replay.files import replay_file, verify_file
+from dalog.world.protocol import kept_rewards, without_undone
 
 from scripted import NoWithYoTeacher, YesOnlyNodTeacher, run_closed_loop
 
@@ -256,8 +256,8 @@ def test_the_sessions_index_counts_a_turn_whose_reward_was_undone_once(
     spills between a reward and its undo (``every`` events at a time)."""
     import polars as pl
 
-    from dalog.export import TableBuilder
     from dalog.mcap import read_messages
+    from dalog.tables.export import TableBuilder
 
     f = tmp_path / "u.mcap"
     _record_with_undo(f, "stepwise")
@@ -273,7 +273,7 @@ def test_the_sessions_index_counts_a_turn_whose_reward_was_undone_once(
 def test_diff_counts_the_kept_turns_of_a_recording_with_an_undone_reward(
         tmp_path: Path) -> None:
     """dalog diff's turns are rewards not undone (3 of 4 here), read as a stream."""
-    from dalog.replay import diff_files
+    from dalog.replay.files import diff_files
 
     f = tmp_path / "u.mcap"
     _record_with_undo(f, "stepwise")

@@ -12,7 +12,7 @@ from polars.testing import assert_frame_equal
 
 import dalog
 from dalog import analysis as an
-from dalog import dataset as ds
+from dalog.tables import dataset as ds
 
 # (object, utterance, reward kept, reward mis-keyed first and undone or None)
 TURNS = [("apple", "ringo da yo", 1, None), ("banana", "banana desu ka", 1, -1),

@@ -1,5 +1,5 @@
 """Schema v1 recordings (written by dalog 0.1.0, committed in tests/fixtures/) still read,
-verify and replay through the upcaster (dalog.upcast)."""
+verify and replay through the upcaster (dalog.events.upcast)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from dalog import events as ev
 from dalog.errors import ParameterError
 from dalog.mcap import read_events, read_messages
-from dalog.replay import replay_file, verify_file
+from dalog.replay.files import replay_file, verify_file
 
 FIXTURES = Path(__file__).parent / "fixtures"
 V1_FILES = sorted(FIXTURES.glob("v1-*.mcap"))

@@ -118,7 +118,7 @@ def walk_of(series: Series, particle: str) -> list[tuple[int, float]]:
 
 @pytest.fixture(scope="module")
 def simulated() -> list[tuple[ev.Event, int]]:
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     return simulate("tightening", "stepwise", seed=3, turns=150)
 
@@ -414,7 +414,7 @@ def test_kana_are_shown_as_recorded_with_romaji_beside() -> None:
 
 
 def test_romaji_mode_writes_no_kana(tmp_path: Path) -> None:
-    from dalog.lexicon import surface
+    from dalog.world.lexicon import surface
 
     msgs = split_session("りんごだか")
     romaji_text = surface("apple", "ka")

@@ -32,7 +32,7 @@ Msgs = list[tuple[ev.Event, int]]
 
 @pytest.fixture(scope="module")
 def simulated() -> Msgs:
-    from dalog.simulate import simulate
+    from dalog.replication.simulate import simulate
 
     return simulate("tightening", "stepwise", seed=3, turns=150)
 

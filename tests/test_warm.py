@@ -23,7 +23,7 @@ import json, sys
 from numba.core.registry import CPUDispatcher
 from dalog.learners.batch import jit, stepwise_loops, switching_loops, vexp
 from dalog.learners.batch.warm import warm
-from dalog.sweep import sweep_files
+from dalog.replay.sweep import sweep_files
 
 def signatures():
     # every dispatcher once, under the module that defines it (loops import jit's)

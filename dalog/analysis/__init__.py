@@ -1,6 +1,6 @@
 """Analysis of many sessions at once: the paper's tables and figures as tidy polars frames.
 
-Every function takes the per-kind tables of :mod:`dalog.export` (``tables`` /
+Every function takes the per-kind tables of :mod:`dalog.tables.export` (``tables`` /
 ``concat_tables``, or ``pl.scan_parquet`` of an export: eager or lazy frames) for any
 number of sessions, and returns a :class:`polars.DataFrame` keyed by ``file`` (one
 recording = one session) with ``participant`` and ``learner``. Pure: no I/O, no clock.

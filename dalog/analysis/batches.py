@@ -3,7 +3,7 @@
 Every table of :mod:`dalog.analysis` has rows of one session each (a test holds them to
 it), so the table of many sessions is the concatenation of those of its batches: memory
 is bounded by a batch, not by the number of sessions (``dalog table --from``). Pure: the
-batches are tables (lazy frames) like any other, from :meth:`dalog.dataset.Dataset.batches`.
+batches are tables (lazy frames) like any other, from :meth:`dalog.tables.dataset.Dataset.batches`.
 
 Give every batch the particles of all the sessions (``"_particles"``, see
 :func:`~dalog.analysis.with_turns`) so that columns and state order agree across batches.

@@ -61,7 +61,7 @@ def _latest(col: str) -> pl.Expr:
 
 def _turns_lazy(tables: Tables) -> pl.LazyFrame:
     key = ["file", "turn"]
-    # The turn protocol (dalog.protocol) allows one perception, one utterance and one
+    # The turn protocol (dalog.world.protocol) allows one perception, one utterance and one
     # reward per turn, so those join as they are; only decisions (one per correction)
     # and corrections need their latest per turn.
     rewards = (_frame(tables, "reward", _session_cols({"seq": INT, "judged_turn": INT,

@@ -39,7 +39,7 @@ QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar."
 def _lenient(value: bool) -> bool:
     """``--lenient``: readers (and worker processes) warn once on a protocol violation."""
     if value:
-        from dalog.validate_stream import LENIENT_ENV
+        from dalog.reduce.check import LENIENT_ENV
 
         os.environ[LENIENT_ENV] = "1"
     return value

@@ -32,8 +32,8 @@ def diff(
     turns and the final probability of every block, state and action in both.
     """
     from dalog.errors import DalogError
-    from dalog.render import print_diff
-    from dalog.replay import diff_files
+    from dalog.present.render import print_diff
+    from dalog.replay.files import diff_files
 
     if fmt not in ("table", "csv", "markdown"):
         raise DalogError(f"unknown format '{fmt}' (choose from table, csv, markdown)")

@@ -47,10 +47,10 @@ def export(
     A session dataset, appended to by every export (a file already there is skipped):
     [bold]dalog export recordings/*.mcap --dataset sessions.dataset[/bold]
     """
-    from dalog import dataset as ds
     from dalog.errors import ParameterError
-    from dalog.progress import describe_files, progress
-    from dalog.tasks import executor_for, isolate_reading
+    from dalog.run.progress import describe_files, progress
+    from dalog.tables import dataset as ds
+    from dalog.tables.tasks import executor_for, isolate_reading
 
     paths = [Path(f) for f in files]
     if (out is None) == (dataset is None):
@@ -60,7 +60,7 @@ def export(
                              "--force go with -o only")
     label = f"exporting {describe_files(paths)}"
     work = max(1, -(-len(paths) // ds.CHUNK_FILES))
-    with executor_for(work, jobs, cluster, ["dalog.dataset"],
+    with executor_for(work, jobs, cluster, ["dalog.tables.dataset"],
                       isolate=isolate_reading(paths)) as ex, progress(
             len(paths), label, quiet=quiet) as advance:
         if dataset is not None:

@@ -99,7 +99,7 @@ def figure(
     Every figure names file, participant, learner and parameters in its caption line.
     """
     from dalog import figures as fg
-    from dalog.progress import describe_files
+    from dalog.run.progress import describe_files
 
     _check_options(kind, {"particle": particle, "block": block, "action": action,
                           "process": process, "at_turn": at_turn, "note": note})
@@ -118,8 +118,8 @@ def figure(
                              note=note or "")
         written = fg.save(fig, targets)
     else:
-        from dalog.table_kinds import What
-        from dalog.tables_of import dataset_of
+        from dalog.tables import What
+        from dalog.tables.kinds import dataset_of
 
         if kind is Kind.curves and particle and len(particle) > 1:
             raise ParameterError("curves: one --particle per figure")

@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
 def fit(
     grid: Annotated[list[str] | None, typer.Option(
         "--grid", "-g", help="NAME=LO:HI:N or NAME=V1,V2,... (repeatable; default: the "
-                             "grids of dalog.fit.DEFAULT_GRIDS).")] = None,
+                             "grids of dalog.replication.fit.DEFAULT_GRIDS).")] = None,
     experiment: Annotated[list[int] | None, typer.Option(
         "--experiment", "-e", help="1 (switching, Table II) or 2 (stepwise, Sec. III-D); "
                                    "repeatable; default both.")] = None,
@@ -39,8 +39,8 @@ def fit(
     even-numbered (held-out) half beside it, with a sensitivity table. alpha and tau may
     only move within 20 % of the paper's values.
     """
-    from dalog.fit import fit as run
-    from dalog.simulation_files import check_target, write_text
+    from dalog.replication.fit import fit as run
+    from dalog.replication.simulation_files import check_target, write_text
 
     if out is not None:
         check_target(out, force)

@@ -11,7 +11,7 @@ from dalog.terminal import TerminalConsole
 
 console = TerminalConsole()
 #: Where the task function lives (imported once for all workers).
-TASK_MODULE = "dalog.recording"
+TASK_MODULE = "dalog.present.info"
 
 
 def register(app: typer.Typer) -> None:
@@ -26,10 +26,10 @@ def info(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False,
 
     Many files are read on every core ([bold]--jobs[/bold]); the output is the same.
     """
-    from dalog.progress import describe_files, progress
-    from dalog.recording import summarize_file
-    from dalog.render import print_info
-    from dalog.tasks import executor_for, run
+    from dalog.present.info import summarize_file
+    from dalog.present.render import print_info
+    from dalog.run.progress import describe_files, progress
+    from dalog.tables.tasks import executor_for, run
 
     paths = [Path(f) for f in files]
     with executor_for(len(paths), jobs, preload=[TASK_MODULE]) as ex, progress(

@@ -65,7 +65,7 @@ def record(
     read decisions on stdout. Ctrl-C and SIGTERM close the session as interrupted (exit
     status 130 and 143, after the session's end is written and reported).
     """
-    from dalog import signals
+    from dalog.run import signals
 
     with signals.terminate_like_interrupt():
         ok = _record(out, participant, learner, seed, set_, experiment, operator, world,
@@ -82,9 +82,9 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
     """The session; False when it ended on a failure of the recording itself."""
     from dalog.errors import DalogError
     from dalog.learners import parse_set
-    from dalog.lexicon import load_lexicon
-    from dalog.session import EndReason, Session
+    from dalog.record.session import EndReason, Session
     from dalog.world import load_world
+    from dalog.world.lexicon import load_lexicon
 
     params = parse_set(set_ or [])
     w = load_world(world)
@@ -109,11 +109,11 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
             sys.stderr.write(f"dalog: serving the live view; open it with: "
                              f"{live.open_command}\n")
         if jsonl:
-            from dalog.drivers import jsonl as proto
+            from dalog.record.drivers import jsonl as proto
 
             reason = proto.run(session, sys.stdin.buffer, sys.stdout)
         else:
-            from dalog.drivers.terminal import TerminalDriver, stdio
+            from dalog.record.drivers.terminal import TerminalDriver, stdio
 
             io = stdio()
             io.write(f"dalog record · {participant} · learner {learner} · seed "
@@ -139,7 +139,7 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
         reason = "interrupted"
     turns = max(session.core.answered, 0)
     if jsonl:
-        from dalog.drivers import jsonl as proto
+        from dalog.record.drivers import jsonl as proto
 
         with contextlib.suppress(OSError):  # the robot's end of the pipe went away
             proto.send_end(session, reason, sys.stdout)

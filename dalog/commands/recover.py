@@ -36,7 +36,7 @@ def recover(
     """
     from dalog.mcap import ProtocolViolationWarning, read_events
     from dalog.mcap import recover as recover_file
-    from dalog.open_turn import open_turn
+    from dalog.record.open_turn import open_turn
 
     report = recover_file(src, out, overwrite=force)
     with warnings.catch_warnings():  # (the source was checked: warned once, if lenient)

@@ -40,8 +40,8 @@ def replay(
     otherwise), the splits and the final probabilities old vs new.
     """
     from dalog.learners import parse_set
-    from dalog.render import print_replay_summary
-    from dalog.replay import replay_file
+    from dalog.present.render import print_replay_summary
+    from dalog.replay.files import replay_file
 
     summary = replay_file(src, out, overrides=parse_set(set_ or []), learner=learner,
                           seed=seed, cross_learner=cross_learner, overwrite=force)

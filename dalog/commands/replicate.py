@@ -53,15 +53,15 @@ def replicate(
     [bold]dalog replicate --from sessions.dataset[/bold]
     """
     from dalog.learners import parse_set
-    from dalog.replicate import replicate as run
-    from dalog.simulation_files import check_target, write_frame, write_text
+    from dalog.replication.replicate import replicate as run
+    from dalog.replication.simulation_files import check_target, write_frame, write_text
 
     for target in (out, table):
         if target is not None:
             check_target(target, force)
     if source is not None:
         from dalog.errors import ParameterError
-        from dalog.replicate_from import replicate_from
+        from dalog.replication.from_dataset import replicate_from
 
         if set_ or experiment not in (None, [1]):
             raise ParameterError("--from scores a dataset's Experiment 1 sessions as "

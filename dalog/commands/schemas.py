@@ -26,8 +26,8 @@ def schemas(
 
     Example: [bold]dalog schemas --check[/bold]
     """
-    from dalog import schemas_io
-    from dalog.codec import expected_schema_files
+    from dalog.events import schemas as schemas_io
+    from dalog.events.codec import expected_schema_files
 
     d = directory or schemas_io.default_schema_dir()
     if write:

@@ -51,7 +51,7 @@ def simulate(
     Many seeds as a table (the vectorised closed loop, one row per session): [bold]dalog
     simulate --teacher P2 --learner switching --runs 10000 -o P2.parquet[/bold]
     """
-    from dalog.simulation_files import simulate_files
+    from dalog.replication.simulation_files import simulate_files
 
     written = simulate_files(
         out, persona=teacher, learner=learner, turns=turns, seed=seed, runs=runs,

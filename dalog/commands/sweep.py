@@ -48,12 +48,12 @@ def sweep(
 
     Tidy rows: one per (file, parameter set, block, state, action) with the parameters,
     the set's divergences, policy change and memory pairs judged right, and the state's
-    final Q and probability, split turn and turns to criterion (columns: see dalog.sweep;
+    final Q and probability, split turn and turns to criterion (columns: see dalog.replay.sweep;
     --wide: one row per parameter set). Parameters not in the grid keep each file's
     recorded values. The output is the same byte for byte whatever --jobs or --cluster.
     Load the results with polars.read_parquet.
     """
-    from dalog.sweep import sweep_files
+    from dalog.replay.sweep import sweep_files
 
     summary = sweep_files(files, grid or [], out, overwrite=force, criterion=criterion,
                           layout="wide" if wide else "tidy", jobs=jobs, cluster=cluster,

@@ -1,6 +1,6 @@
 """``dalog table``: the paper's tables of many recordings (Table I, Table II, curves, ...).
 
-The tables are computed by :mod:`dalog.tables_of` (over a dataset or over recordings, a
+The tables are computed by :mod:`dalog.tables.kinds` (over a dataset or over recordings, a
 batch of sessions at a time) and shown as a rich table (default, one per learner for
 ``outcomes``) or written as markdown, csv or parquet (written under a temporary name,
 then renamed).
@@ -18,12 +18,12 @@ import typer
 
 from dalog.commands._common import JobsOpt, LenientOpt, QuietOpt, complete_files
 from dalog.errors import OutputExistsError, ParameterError
-from dalog.table_kinds import What
+from dalog.tables import What
 
 if TYPE_CHECKING:
     import polars as pl
 
-    from dalog.tables_of import Context
+    from dalog.tables.kinds import Context
 
 
 class Format(StrEnum):
@@ -57,7 +57,7 @@ def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path
         return
     if out.exists() and any(out.resolve() == f.resolve() for f in inputs):
         raise OutputExistsError(f"{out}: is one of the input recordings")
-    from dalog import fsio
+    from dalog.run import fsio
 
     fsio.check_output(out, overwrite=True, inputs=inputs)  # the same inode as an input
     if out.is_dir():
@@ -120,11 +120,11 @@ def _rich_tables(what: What, df: pl.DataFrame, ctx: Context | None = None,
 def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None,
            overwrite: bool) -> None:
     """Write a table part by part (csv, parquet), or whole (markdown), to stdout or to
-    ``out`` (:mod:`dalog.fsio`: it appears only when complete)."""
+    ``out`` (:mod:`dalog.run.fsio`: it appears only when complete)."""
     import polars as pl
 
-    from dalog import fsio
     from dalog.analysis import to_markdown
+    from dalog.run import fsio
     from dalog.terminal import terminal_text
 
     if fmt is Format.markdown:
@@ -138,7 +138,7 @@ def _write(parts: Iterator[pl.DataFrame], fmt: Format, out: Path | None,
             sys.stdout.write(terminal_text(part.write_csv(include_header=i == 0)))
         return
     if fmt is Format.parquet:
-        from dalog.table_files import write_parts
+        from dalog.tables.files import write_parts
 
         with fsio.atomic_path(out, overwrite=overwrite) as tmp:
             write_parts(parts, tmp, "parquet")
@@ -191,7 +191,7 @@ def table(
     """
     import polars as pl
 
-    from dalog.tables_of import Context, check_at_turn, compute, dataset_of, stage_limit
+    from dalog.tables.kinds import Context, check_at_turn, compute, dataset_of, stage_limit
 
     inputs = [Path(f) for f in files or []]
     check_at_turn(what, at_turn)

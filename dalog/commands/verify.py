@@ -11,7 +11,7 @@ from dalog.terminal import TerminalConsole
 
 console = TerminalConsole()
 #: Where the task function lives (imported once for all workers).
-TASK_MODULE = "dalog.replay"
+TASK_MODULE = "dalog.replay.files"
 
 
 def register(app: typer.Typer) -> None:
@@ -29,10 +29,10 @@ def verify(files: ManyFilesArg, jobs: JobsOpt = None, quiet: QuietOpt = False,
     checked up to their last complete event. Many files are verified on every core
     ([bold]--jobs[/bold]), one line each in the order given, then a summary.
     """
-    from dalog.progress import describe_files, progress
-    from dalog.render import print_verify
-    from dalog.replay import verify_file
-    from dalog.tasks import executor_for, run
+    from dalog.present.render import print_verify
+    from dalog.replay.files import verify_file
+    from dalog.run.progress import describe_files, progress
+    from dalog.tables.tasks import executor_for, run
 
     paths = [Path(f) for f in files]
     with executor_for(len(paths), jobs, preload=[TASK_MODULE]) as ex, progress(

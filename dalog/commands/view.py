@@ -12,9 +12,9 @@ from typing import Annotated
 
 import typer
 
-from dalog import signals
 from dalog.commands._common import LenientOpt
 from dalog.errors import DalogError, ParameterError
+from dalog.run import signals
 
 
 def _wait_for_ctrl_c() -> None:
@@ -87,7 +87,7 @@ def view(
     (Debian: fonts-noto-cjk).
     """
     from dalog import view as v
-    from dalog.progress import describe_files, progress
+    from dalog.run.progress import describe_files, progress
 
     if sum(x is not None and x is not False for x in (save, screenshot, serve or web)) > 1:
         raise ParameterError("--save, --screenshot and --serve/--web exclude each other")

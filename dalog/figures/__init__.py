@@ -2,7 +2,7 @@
 
 The only package of dalog that imports matplotlib (object-oriented API on the Agg canvas,
 no pyplot). One module per figure family, each with a builder that takes the export
-tables (:mod:`dalog.export`, as :mod:`dalog.analysis` does) and a ``draw`` that takes
+tables (:mod:`dalog.tables.export`, as :mod:`dalog.analysis` does) and a ``draw`` that takes
 the builder's data (:mod:`dalog.figures.data`, pure polars):
 
 * :func:`fig3` (:mod:`.walk`): the Yes-minus-No walk per particle with the rewards, and

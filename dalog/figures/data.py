@@ -1,7 +1,7 @@
 """What the figures plot, as polars frames: pure functions of the export tables.
 
 No matplotlib here (and no I/O, no clock): every function takes the per-kind tables of
-:mod:`dalog.export` (what :mod:`dalog.analysis` takes) and returns a tidy frame that one
+:mod:`dalog.tables.export` (what :mod:`dalog.analysis` takes) and returns a tidy frame that one
 drawing function of :mod:`dalog.figures` turns into a figure. Tests check these frames
 against the events; the drawing tests check the figures' structure.
 
@@ -156,7 +156,7 @@ def session_info(tables: Tables) -> pl.DataFrame:
                 .with_columns(seed=pl.lit(None, dtype=pl.Int64()),
                               teacher=pl.lit(None, dtype=_STR),
                               params=pl.lit("", dtype=_STR)))
-    # The export's fixed schema: params and metadata are JSON strings (dalog.export).
+    # The export's fixed schema: params and metadata are JSON strings (dalog.tables.export).
     info = (start.lazy().select("file", "seed", "params", "metadata")
             .unique(subset="file", keep="first").collect()
             .with_columns(

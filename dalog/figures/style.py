@@ -25,8 +25,8 @@ matplotlib.use("Agg")
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
+from dalog.run import fsio
 
 SINGLE: Final = 3.4  # in: one column of a two-column paper
 DOUBLE: Final = 7.0  # in: the full text width
@@ -127,7 +127,7 @@ def caption(info: Mapping[str, object], *, what: str = "", extra: str = "") -> s
 def many_caption(info: Any, *, what: str = "", extra: str = "") -> str:
     """The caption of a figure over many sessions (``info``: a ``session_info`` frame):
     their files, participants, learners, and parameters when they all share them."""
-    from dalog.progress import describe_files
+    from dalog.run.progress import describe_files
 
     files = info["file"].to_list()
     learners = sorted(set(info["learner"].to_list()))

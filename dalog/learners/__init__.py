@@ -14,9 +14,9 @@ from collections.abc import Mapping
 from typing import Any, Final
 
 import dalog
-from dalog import rng
 from dalog.errors import ParameterError
 from dalog.events import MAX_SAFE_INT, SessionStart, World
+from dalog.learners import rng
 from dalog.learners.base import Learner
 from dalog.learners.params import (
     CommonParams,

@@ -7,11 +7,11 @@ A learner is a pure reducer over events::
 
 ``step`` does no I/O, reads no clock and no global random state, and never mutates its
 input state (states are frozen msgspec Structs holding only tuples, so they are hashable
-and cannot be mutated in place). The only randomness is :func:`dalog.rng.uniform`.
+and cannot be mutated in place). The only randomness is :func:`dalog.learners.rng.uniform`.
 
 Shared decisions (where docs/MODEL.md is silent):
 
-* Turn protocol (CONTRACTS.md) enforced by ``step`` through :func:`dalog.protocol.advance`,
+* Turn protocol (CONTRACTS.md) enforced by ``step`` through :func:`dalog.world.protocol.advance`,
   the one implementation every consumer of inputs shares: a refused input raises
   :class:`ProtocolError` (with turn and seq), a name the world does not know
   :class:`WorldError`. A Correction of the perception before the utterance only replaces
@@ -56,7 +56,16 @@ from dalog.events import (
     World,
 )
 from dalog.learners.params import CommonParams
-from dalog.protocol import DECIDE, OPEN, REWARD, START, UNDO, TurnCursor, advance, protocol_error
+from dalog.world.protocol import (
+    DECIDE,
+    OPEN,
+    REWARD,
+    START,
+    UNDO,
+    TurnCursor,
+    advance,
+    protocol_error,
+)
 
 Row = tuple[float, ...]
 Table = tuple[Row, ...]
@@ -203,12 +212,12 @@ def forced_action(event: Event, block: str, actions: tuple[str, ...], action: st
 
 class TurnState(msgspec.Struct, frozen=True, kw_only=True):
     """What every learner state holds besides its tables: seed, world, and where the
-    session is in the turn protocol (its :class:`~dalog.protocol.TurnCursor`)."""
+    session is in the turn protocol (its :class:`~dalog.world.protocol.TurnCursor`)."""
 
     seed: int
     world: World
     cursor: TurnCursor = START
-    #: The version of the draws (``SessionStart.rng``; :mod:`dalog.rng`).
+    #: The version of the draws (``SessionStart.rng``; :mod:`dalog.learners.rng`).
     rng: str = "dalog.rng.v2"
     #: The state before the last reward, while that reward may be undone (None: none).
     before_reward: TurnState | None = None
@@ -220,7 +229,7 @@ S = TypeVar("S", bound=TurnState)
 class Learner(ABC, Generic[S]):
     """A learner: a name, a parameter type, and a pure reducer over events.
 
-    ``step`` enforces the turn protocol (:func:`dalog.protocol.advance`) for every
+    ``step`` enforces the turn protocol (:func:`dalog.world.protocol.advance`) for every
     learner; a learner supplies ``init``, ``_decide`` (a Decision for the open turn's
     input) and ``_reward``.
     """

@@ -75,8 +75,8 @@ from dalog.learners.base import (
     update,
 )
 from dalog.learners.params import CommonParams, StepwiseParams, params_of
-from dalog.protocol import TurnCursor
-from dalog.rng import uniforms
+from dalog.learners.rng import uniforms
+from dalog.world.protocol import TurnCursor
 
 NAME: Final = "stepwise"
 CONSISTENCY: Final = ("consistent", "inconsistent")

@@ -54,8 +54,8 @@ from dalog.learners.base import (
     sample,
 )
 from dalog.learners.params import CommonParams, SwitchingParams, params_of
-from dalog.protocol import TurnCursor
-from dalog.rng import uniforms
+from dalog.learners.rng import uniforms
+from dalog.world.protocol import TurnCursor
 
 NAME: Final = "switching"
 PROCESS: Final = ("memorize", "recall")

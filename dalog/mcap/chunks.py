@@ -44,7 +44,7 @@ from typing import IO, Final, NamedTuple
 import zstandard
 
 from dalog.mcap import records as r
-from dalog.signals import deferred
+from dalog.run.signals import deferred
 
 _ZSTD: Final = r.mcap_string("zstd")
 _NONE: Final = r.mcap_string("")

@@ -23,8 +23,8 @@ from typing import Annotated, Any, Final, NamedTuple, get_args, get_origin
 
 import msgspec
 
-from dalog import codec
 from dalog import events as ev
+from dalog.events import codec
 
 Conv = Callable[[Any], Any]
 
@@ -322,7 +322,7 @@ MIRROR: Final = _Mirror()
 @functools.cache
 def fast_decoder(cls: type[ev.Event]) -> Callable[[bytes], ev.Event]:
     """A decoder of one event type that accepts and returns exactly what
-    :func:`dalog.codec.decoder_for` does (same errors too), about 2.5x faster on events
+    :func:`dalog.events.codec.decoder_for` does (same errors too), about 2.5x faster on events
     with name-keyed maps."""
     real = codec.decoder_for(cls).decode
     mirror, conv, _, _, _, _ = MIRROR.struct(cls)
@@ -343,7 +343,7 @@ def fast_decoder(cls: type[ev.Event]) -> Callable[[bytes], ev.Event]:
 @functools.cache
 def pattern_validator(cls: type[ev.Event]) -> Callable[[bytes], object]:
     """A check of one event type's message: raises exactly when (and as)
-    :func:`dalog.codec.decoder_for` does, like :func:`fast_decoder`, but builds nothing
+    :func:`dalog.events.codec.decoder_for` does, like :func:`fast_decoder`, but builds nothing
     (the mirror's values are checked and dropped); learns the names that match."""
     real = codec.decoder_for(cls).decode
     plan = MIRROR.struct(cls)

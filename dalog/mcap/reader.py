@@ -5,7 +5,7 @@ generic record layer of :mod:`dalog.mcap.stream`; the checks of a pass are in
 :mod:`dalog.mcap.typed`), this reader accepts only dalog's
 conventions and refuses anything else in one line: the header profile ``dalog`` (or
 none), schemas ``dalog.<Type>`` with encoding ``jsonschema`` on their own topic (v1's
-``/session`` through :mod:`dalog.upcast`), messages ``json`` that decode into the type of
+``/session`` through :mod:`dalog.events.upcast`), messages ``json`` that decode into the type of
 their channel's schema (:func:`dalog.mcap.decode.fast_decoder`), ``seq`` strictly
 increasing in file order (= write order; log times are not sorted). A foreign file says
 ``not a dalog recording: profile X`` or ``schema Y on topic Z``.
@@ -17,7 +17,7 @@ appended after the footer. An unfinished file (no footer) gives every message of
 complete records (groups), then one :class:`UnfinishedRecordingWarning` naming the
 trailing bytes dropped and any damaged bytes skipped.
 
-Every typed pass also checks what the events mean (:mod:`dalog.validate_stream`: session
+Every typed pass also checks what the events mean (:mod:`dalog.reduce.check`: session
 start first and once, the turn protocol, names in the world, parameters in range) before
 its consumer sees them; a reader opened ``lenient`` warns once
 (:class:`ProtocolViolationWarning`) instead and reads on.
@@ -45,7 +45,7 @@ from dalog.mcap.typed import (
     RawMessage,
     Reading,
 )
-from dalog.validate_stream import DERIVED_TOPICS, StreamCheck, lenient_default
+from dalog.reduce.check import DERIVED_TOPICS, StreamCheck, lenient_default
 
 __all__ = ["MESSAGE_ENCODING", "PROFILE", "SCHEMA_ENCODING", "DalogWarning", "Message",
            "ProtocolViolationWarning", "RawMessage", "Recording",
@@ -87,7 +87,7 @@ class Recording:
     Both are known once the file was read to its end (else the framing is read for them).
     A stream source is read from where it was when opened (seekable streams can be
     read again). ``lenient``: a violation of the protocol is a warning, not an error
-    (default: :func:`dalog.validate_stream.lenient_default`).
+    (default: :func:`dalog.reduce.check.lenient_default`).
     """
 
     def __init__(self, source: Source, *, lenient: bool | None = None) -> None:
@@ -242,7 +242,7 @@ class Recording:
 
     def _checked(self, items: Iterator[Message | ev.Event | RawMessage], scanner: Scanner
                  ) -> Iterator[Message | ev.Event | RawMessage]:
-        """``items`` with the meaning of each checked (:mod:`dalog.validate_stream`); the
+        """``items`` with the meaning of each checked (:mod:`dalog.reduce.check`); the
         check is told where the scanner skipped damaged bytes (the warning names them)."""
         check = StreamCheck(self.name)
         event, derived_topic = check.event, check.derived_topic

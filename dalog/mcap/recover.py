@@ -1,7 +1,7 @@
 """``dalog recover``: a finished, indexed copy of every complete message of a recording.
 
 The source is read as a stream (bounded memory); the copy is a bulk file written through
-:class:`dalog.fsio.AtomicFile` (nothing appears at the output unless it is complete, and
+:class:`dalog.run.fsio.AtomicFile` (nothing appears at the output unless it is complete, and
 never over the source, by inode). The report says what was not copied: the trailing bytes
 of the incomplete group a crash left, and the byte ranges of damaged records the reader
 skipped (it resynchronised on the next whole chunk), so a loss is never silent.

@@ -10,20 +10,17 @@ messages the data holds. :class:`dalog.mcap.reader.Recording` runs a pass per it
 from __future__ import annotations
 
 from collections.abc import Callable, Container, Iterator
-from typing import TYPE_CHECKING, Any, Final, NamedTuple
+from typing import Any, Final, NamedTuple, Protocol
 
 import msgspec
 
-from dalog import codec, upcast
 from dalog import events as ev
 from dalog.errors import FileFormatError
+from dalog.events import codec, upcast
 from dalog.mcap import limits
 from dalog.mcap import records as r
 from dalog.mcap.decode import fast_decoder
 from dalog.mcap.scan import Scanner
-
-if TYPE_CHECKING:
-    from dalog.mcap.reader import Recording
 
 PROFILE: Final = "dalog"
 SCHEMA_ENCODING: Final = "jsonschema"
@@ -40,7 +37,8 @@ class Message(NamedTuple):
 
 
 class RawMessage(NamedTuple):
-    """A message read but not decoded (see :meth:`Recording.messages_skipping`)."""
+    """A message read but not decoded (see
+    :meth:`dalog.mcap.reader.Recording.messages_skipping`)."""
 
     topic: str
     log_time_ns: int
@@ -89,10 +87,22 @@ class _Channel(NamedTuple):
     schema: str
 
 
+class Owner(Protocol):
+    """What a pass needs of the recording that runs it (:class:`dalog.mcap.reader.Recording`):
+    its strictness, the header it reads, and its one-line errors."""
+
+    lenient: bool
+    profile: str | None
+    library: str
+
+    def _error(self, what: str, offset: int | None = None, topic: str | None = None,
+               chunk: int | None = None) -> FileFormatError: ...
+
+
 class Reading:
     """One pass over a recording: schemas, channels, messages, the summary's count."""
 
-    def __init__(self, rec: Recording, scanner: Scanner, full: bool,
+    def __init__(self, rec: Owner, scanner: Scanner, full: bool,
                  skip: Container[str]) -> None:
         self.rec, self.scanner, self.full, self.skip = rec, scanner, full, skip
         self.schemas: dict[int, tuple[str, str]] = {}  # id -> name, encoding

@@ -1,5 +1,5 @@
 """The writer's check of each message: raises exactly when (and as) the validating decoder
-(:func:`dalog.codec.decoder_for`) does, builds nothing, and costs about a third of it.
+(:func:`dalog.events.codec.decoder_for`) does, builds nothing, and costs about a third of it.
 
 The check of :func:`dalog.mcap.decode.pattern_validator` still calls Python per map and
 per name; a *known-names* decoder does it all in msgspec: each pattern-constrained string
@@ -129,7 +129,7 @@ def _names_known() -> int:
 
 class _Validator:
     """The writer's check of one event type's messages (see the comment above): calling it
-    raises exactly when (and as) :func:`dalog.codec.decoder_for` does, and builds nothing.
+    raises exactly when (and as) :func:`dalog.events.codec.decoder_for` does, and builds nothing.
     ``known`` is the known-names decoder (None until built); whatever it accepts is valid."""
 
     def __init__(self, cls: type[ev.Event]) -> None:
@@ -157,6 +157,6 @@ class _Validator:
 @functools.cache
 def fast_validator(cls: type[ev.Event]) -> _Validator:
     """What the writer checks each message of type ``cls`` with: raises exactly when (and
-    as) :func:`dalog.codec.decoder_for` does, builds nothing, and costs about a third of
+    as) :func:`dalog.events.codec.decoder_for` does, builds nothing, and costs about a third of
     the validating decoder."""
     return _Validator(cls)

@@ -12,16 +12,16 @@ Two modes:
 * ``durable`` (live sessions): one chunk per **group** (:meth:`RecordingWriter.write_group`:
   an input event and the events derived from it; :meth:`~RecordingWriter.write` is a group
   of one), written in one ``write``, flushed at once (``fsync=True``: synced, once per
-  group). A signal never cuts a group (it is written inside :func:`dalog.signals.deferred`);
+  group). A signal never cuts a group (it is written inside :func:`dalog.run.signals.deferred`);
   SIGKILL can leave only a torn last chunk, which readers drop (its CRC or its length
   tells) and report. The summary is written on close. A path is locked for the writer's
-  life (:class:`dalog.fsio.LiveFile`): a second writer is refused, even with
+  life (:class:`dalog.run.fsio.LiveFile`): a second writer is refused, even with
   ``overwrite``; ``overwrite`` of a closed file replaces it atomically once the first
   group is written (the old file is never emptied in place). A failed write (no space
   left, file too large) is undone (the file is cut back to its last whole group) and
   raised: as one line (``OutputError``) for a path, as the OSError for a caller's stream.
 * ``bulk`` (replays, simulations, recoveries): chunks of :data:`BULK_CHUNK_SIZE`,
-  compressed on a worker thread. A path is written through :class:`dalog.fsio.AtomicFile`:
+  compressed on a worker thread. A path is written through :class:`dalog.run.fsio.AtomicFile`:
   it appears only when :meth:`~RecordingWriter.close` completes; an exception or a signal
   in the ``with`` block (or :meth:`~RecordingWriter.abort`) leaves the old file as it was.
 
@@ -43,20 +43,22 @@ from typing import IO, Final, Literal, Self, cast
 
 import msgspec
 
-from dalog import __version__, codec, fsio
+from dalog import __version__
 from dalog import events as ev
 from dalog.errors import (
     DalogError,
     ParameterError,
     ProtocolError,
 )
+from dalog.events import codec
 from dalog.mcap import limits
 from dalog.mcap import records as r
 from dalog.mcap.chunks import ChunkWriter
 from dalog.mcap.reader import MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING
 from dalog.mcap.source import name_of
 from dalog.mcap.validate import fast_validator
-from dalog.signals import deferred
+from dalog.run import fsio
+from dalog.run.signals import deferred
 
 Mode = Literal["durable", "bulk"]
 Target = str | os.PathLike[str] | IO[bytes]

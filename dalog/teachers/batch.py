@@ -4,10 +4,10 @@
 seed) in one vectorised numpy pass per turn, the teacher included: its schedule
 (:mod:`dalog.teachers.schedule`) is computed for all seeds at once, its rule and
 tightenings are array look-ups (:class:`~dalog.teachers.tightening.BatchJudge`), and the
-learner's draws are :data:`dalog.rng.LEARNER`'s counter-based numbers for every (seed,
+learner's draws are :data:`dalog.learners.rng.LEARNER`'s counter-based numbers for every (seed,
 turn), computed once per seed chunk and shared by every parameter set (and, through a
 small cache, by every persona run on the same seeds). For every session the result is
-what the scalar :func:`dalog.simulate.simulate` gives for the same seed and parameters:
+what the scalar :func:`dalog.replication.simulate.simulate` gives for the same seed and parameters:
 the same decisions and rewards, the same Q values (tests hold them equal).
 
 Results are arrays with the parameter sets and the seeds first (``(P, S, ...)``,
@@ -26,10 +26,10 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from dalog import rng
 from dalog.errors import ParameterError
 from dalog.events import MAX_SAFE_INT, ParamValue, World
 from dalog.learners import get as get_learner
+from dalog.learners import rng
 from dalog.learners.batch.params import ParamSets
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, state_keys
 from dalog.learners.switching import PROCESS, SPEECH

@@ -32,9 +32,9 @@ import msgspec
 
 from dalog.errors import ParameterError
 from dalog.events import Label, Name, World
-from dalog.lexicon import Style
 from dalog.teachers.rules import RuleName, rule_reward
 from dalog.world import default_world, label
+from dalog.world.lexicon import Style
 
 #: The longest session a persona may ask for (a bound checked before any work).
 MAX_TURNS: Final = 1_000_000

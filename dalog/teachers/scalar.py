@@ -4,7 +4,7 @@ A :class:`Teacher` is a persona with a seed (and the world and lexicon it speaks
 
 * :meth:`Teacher.plan` ``(turn) -> TurnPlan``: what is shown and said (from the
   session's :func:`~dalog.teachers.schedule.schedule`), the text (written by
-  :func:`dalog.lexicon.surface`), whether the system first mis-recognises the object or
+  :func:`dalog.world.lexicon.surface`), whether the system first mis-recognises the object or
   the utterance (the operator then corrects it before the reward), the reward latency and
   the turn's duration.
 * :meth:`Teacher.reward` ``(plan, motion, speech, state) -> (+1 | -1, state)``: the
@@ -29,7 +29,6 @@ import msgspec
 
 from dalog.errors import ParameterError
 from dalog.events import Label, Name, World
-from dalog.lexicon import STYLES, Lexicon, default_lexicon, surface, surfaces
 from dalog.teachers.persona import (
     MAX_TURNS,
     Persona,
@@ -41,6 +40,7 @@ from dalog.teachers.rules import RewardValue
 from dalog.teachers.schedule import Schedule, draw, schedule
 from dalog.teachers.tightening import TeacherState, initial_state, judge
 from dalog.world import default_world, label
+from dalog.world.lexicon import STYLES, Lexicon, default_lexicon, surface, surfaces
 
 
 def _pick(u: float, weights: Mapping[Any, float], order: tuple[str, ...]) -> str:

@@ -19,7 +19,7 @@ seed), computed for an array of seeds at once (the scalar teacher asks for one s
    label (``dalog/data/world.json``: a No-utterance with an apple says "banana").
 
 So a session has exactly the persona's counts, whatever the seed. The draws are
-:data:`TEACHER_DRAWS` (:mod:`dalog.rng` v2, the teacher's own domain, so they never
+:data:`TEACHER_DRAWS` (:mod:`dalog.learners.rng` v2, the teacher's own domain, so they never
 coincide with the learner's); the four the schedule needs share one Philox call per
 (seed, turn).
 """
@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dalog.events import World
-from dalog.rng import Domain
+from dalog.learners.rng import Domain
 from dalog.teachers.persona import Persona
 from dalog.world import label
 

@@ -29,10 +29,10 @@ from pathlib import Path
 import rerun as rr
 
 from dalog import events as ev
-from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
-from dalog.parallel import Executor, make_executor
-from dalog.progress import describe_files
+from dalog.run import fsio
+from dalog.run.parallel import Executor, make_executor
+from dalog.run.progress import describe_files
 from dalog.view.blueprint import blueprint
 from dalog.view.layout import Layout, of_messages
 from dalog.view.recording import Message, log_session, new_recording, recording_name
@@ -224,7 +224,7 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
               advance: Callable[[int], None] | None = None, jobs: int | None = 1
               ) -> list[Path]:
     """One .rrd per recording into ``folder`` (``<stem>.rrd``); every target is checked
-    first. ``jobs`` worker processes (:func:`dalog.parallel.make_executor`; None: every
+    first. ``jobs`` worker processes (:func:`dalog.run.parallel.make_executor`; None: every
     core) each hold one session at a time."""
 
     folder = Path(folder)

@@ -8,7 +8,6 @@ entity paths under the prefix, paler and thinner, names suffixed with the role.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import rerun as rr
@@ -33,6 +32,7 @@ from dalog.view.style import (
     state_variant,
     variant_color,
 )
+from dalog.view.text import Turn
 
 
 class Sink(Protocol):
@@ -42,21 +42,6 @@ class Sink(Protocol):
     def scalar(self, path: str, turn: int, t: int, value: float) -> None: ...
     def text(self, turn: int, t: int, text: str, level: str, path: str = "/log") -> None: ...
     def retract(self, points: list[tuple[str, int]]) -> None: ...
-
-
-@dataclass
-class Turn:
-    """What is known of the open turn."""
-
-    turn: int
-    object: str | None = None
-    text: str = ""
-    word: str | None = None
-    particle: str | None = None
-    label: str | None = None
-    decision: ev.Decision | None = None
-    corrections: int = 0
-    t: int = 0
 
 
 class Fold:

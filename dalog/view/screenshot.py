@@ -16,8 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from dalog import fsio
 from dalog.errors import DalogError, OutputExistsError
+from dalog.run import fsio
 from dalog.view.files import read_session, write_rrd
 from dalog.view.serve import RerunProcess
 from dalog.view.style import TextMode

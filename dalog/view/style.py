@@ -139,7 +139,7 @@ def _romaji(word: str | None, particle: str | None) -> str | None:
     if not (word and particle):
         return None
     from dalog.errors import DalogError
-    from dalog.lexicon import surface
+    from dalog.world.lexicon import surface
 
     try:
         return surface(word, particle)

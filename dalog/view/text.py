@@ -1,4 +1,6 @@
-"""The turn log's lines and the session document (markdown), as text (no rerun here).
+"""The turn log's lines and the session document (markdown), as text (no rerun here),
+and the :class:`Turn` they are written from (what :mod:`dalog.view.fold` knows of the open
+turn).
 
 Every log line begins with the full turn number (``#123``): the log view hides its own
 turn column, which truncates numbers past 99.
@@ -7,16 +9,29 @@ turn column, which truncates numbers past 99.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 from dalog import events as ev
 from dalog.view.style import TextMode, shown_text, utterance_text
 
-if TYPE_CHECKING:
-    from dalog.view.fold import Turn
+__all__ = ["Turn", "document", "policy_line", "shown", "split_line", "start_line",
+           "turn_line", "utterance_text"]
 
-__all__ = ["document", "policy_line", "shown", "split_line", "start_line", "turn_line",
-           "utterance_text"]
+
+@dataclass
+class Turn:
+    """What is known of the open turn."""
+
+    turn: int
+    object: str | None = None
+    text: str = ""
+    word: str | None = None
+    particle: str | None = None
+    label: str | None = None
+    decision: ev.Decision | None = None
+    corrections: int = 0
+    t: int = 0
+
 
 shown = shown_text
 

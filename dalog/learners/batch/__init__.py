@@ -7,9 +7,9 @@ results are returned as ``(P, rows, actions)``), split flags and the memorizatio
 are per parameter set. It is **teacher-forced** exactly as the scalar learners' forced
 mode (docs/MODEL.md, "Re-reduction"): the recording's choices are kept (stepwise: belief,
 motion, speech; switching: process, speech, motion) and the draws are the recording's
-seed's :func:`dalog.rng.uniform` draws, the same for every parameter set unless a seed
+seed's :func:`dalog.learners.rng.uniform` draws, the same for every parameter set unless a seed
 override is given. For every parameter set the derived numbers equal those of
-``dalog.reduce.derive_with_report(events, params=..., forced=True)``: Q values and
+``dalog.reduce.fold.derive_with_report(events, params=..., forced=True)``: Q values and
 probabilities (of every decision and after every reward), splits (turn, block, parent,
 probability), the policy-change turn, divergences (turn, attempt, blocks) and the
 switching recall check (recall probability, verified).

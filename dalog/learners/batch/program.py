@@ -1,6 +1,6 @@
 """A recording compiled for the batch reducer: its inputs and its kept choices.
 
-:func:`compile_events` follows the turn protocol (:func:`dalog.protocol.advance`) over a
+:func:`compile_events` follows the turn protocol (:func:`dalog.world.protocol.advance`) over a
 recorded stream and keeps, per decision, what the parameter sets share (turn, attempt,
 object/word/particle, the recorded hidden choice, motion and speech); a learner's kernel
 module says how its hidden choices are read (:data:`ReadChoices`). :func:`draws` gives the
@@ -31,7 +31,8 @@ from dalog.events import (
 from dalog.learners import get as get_learner
 from dalog.learners.base import check_forced, missing_forced
 from dalog.learners.params import CommonParams, params_of
-from dalog.protocol import (
+from dalog.learners.rng import V1, uniforms_array
+from dalog.world.protocol import (
     DECIDE,
     REWARD,
     START,
@@ -40,7 +41,6 @@ from dalog.protocol import (
     protocol_error,
     require_start,
 )
-from dalog.rng import V1, uniforms_array
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -117,7 +117,7 @@ class Program:
 
 
 class _Compiler:
-    """Follows the turn protocol (:func:`dalog.protocol.advance`), recording the work."""
+    """Follows the turn protocol (:func:`dalog.world.protocol.advance`), recording the work."""
 
     def __init__(self, start: SessionStart, read: ReadChoices) -> None:
         self.world = start.world

@@ -24,7 +24,7 @@ from dalog.learners.batch.program import Program, padded, segments
 from dalog.learners.batch.result import BatchHistory, BatchResult, to_p_first
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, recorded_belief, state_keys
 from dalog.learners.switching import SPEECH
-from dalog.protocol import protocol_error
+from dalog.world.protocol import protocol_error
 
 F64 = npt.NDArray[np.float64]
 

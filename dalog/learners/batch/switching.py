@@ -23,7 +23,7 @@ from dalog.learners.batch.params import ParamSets
 from dalog.learners.batch.program import Program, padded, segments
 from dalog.learners.batch.result import BatchHistory, BatchResult, to_p_first
 from dalog.learners.switching import PROCESS, SPEECH
-from dalog.protocol import protocol_error
+from dalog.world.protocol import protocol_error
 
 F64 = npt.NDArray[np.float64]
 
