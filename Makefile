@@ -36,6 +36,7 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check dalog tests benchmarks analysis
 	$(VENV)/bin/mypy dalog
+	$(VENV)/bin/lint-imports --no-cache
 	$(DALOG) schemas --check
 
 # Two workers, a test file each at a time (module fixtures stay shared): 8.5 min instead
