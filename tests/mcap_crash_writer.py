@@ -1,4 +1,4 @@
-"""A live-session stand-in for tests/test_mcap_crash.py, run as a subprocess.
+"""A live-session stand-in for tests/mcap/test_mcap_crash.py, run as a subprocess.
 
 ``python tests/mcap_crash_writer.py OUT.mcap [--fsync] [--stop-at N]`` writes
 :func:`crash_event` ``i`` for i = 0, 1, 2, ... to a durable recording, printing ``i + 1``

@@ -1,8 +1,8 @@
 """Bounds hold before any work starts, each a one-line error (real subprocesses): an
 integer over 2**53 - 1 in a file (turn 2**63 must not crash ``table``), ``replay --seed``
 over 2**53 - 1, a persona file with ``"turns": 1e30``. (``simulate --turns 10**20``:
-tests/test_simulate_cli.py; ``sweep --grid alpha=0.01:1:1000000000``: tests/test_sweep.py;
-metadata nested 5,000 deep: tests/test_mcap_hostile.py.)"""
+tests/replication/test_simulate_cli.py; ``sweep --grid alpha=0.01:1:1000000000``:
+tests/replay/test_sweep.py; metadata nested 5,000 deep: tests/mcap/test_mcap_hostile.py.)"""
 
 from __future__ import annotations
 

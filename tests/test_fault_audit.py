@@ -1,7 +1,7 @@
 """Failures of issue 12 that had no CLI test of their own, through real subprocesses:
 metadata nested 5,000 deep refused by every read command (not only ``info``); a missing
 output folder is one line in every command that writes one file (``export``, ``view
---save`` and ``figure`` make their folder; replicate and fit: tests/test_replicate.py);
+--save`` and ``figure`` make their folder; replicate and fit: tests/replication/test_replicate.py);
 ``--force`` never writes onto an input reached through a hard link (``table``,
 ``replay``, not only ``sweep``)."""
 

@@ -3,7 +3,7 @@
 The bytes are those of mcap's ``Writer(stream, chunk_size=..., compression=ZSTD,
 index_types=IndexType.ALL, enable_data_crcs=True)`` for the same calls (``start``,
 ``register_schema``, ``register_channel``, ``add_message``, ``add_metadata``, ``flush``
-to end a chunk early, ``finish``): tests/test_mcap_bulk_writer.py compares them byte for
+to end a chunk early, ``finish``): tests/mcap/test_mcap_bulk_writer.py compares them byte for
 byte. They are built with :mod:`struct` into one bytearray per chunk instead of a record
 object and a BytesIO per field, which makes writing 2.2x faster (``benchmarks/bench_io.py``).
 

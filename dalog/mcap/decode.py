@@ -7,7 +7,7 @@ every constraint but the patterns, checks the patterns with the same regexes beh
 cache of the names already seen (a session uses a few dozen), and builds the real Structs.
 Whenever the fast path rejects a message, the real validating decoder decides (and gives
 msgspec's own error message), so the fast path can only be faster, never more lenient.
-tests/test_mcap_roundtrip.py checks that both agree on valid and on corrupted messages.
+tests/mcap/test_mcap_roundtrip.py checks that both agree on valid and on corrupted messages.
 """
 
 from __future__ import annotations

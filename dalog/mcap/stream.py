@@ -6,7 +6,7 @@ place of the chunk (or the chunk itself, or both), the message indexes, the data
 the summary (schemas, channels, statistics, chunk/attachment/metadata indexes, summary
 offsets) and the footer, each as a :mod:`dalog.mcap.records` tuple with the
 specification's fields. It passes the MCAP conformance suite
-(``tests/test_mcap_conformance.py``). dalog's typed reader (:mod:`dalog.mcap.reader`)
+(``tests/mcap/test_mcap_conformance.py``). dalog's typed reader (:mod:`dalog.mcap.reader`)
 reads the same framing (:class:`dalog.mcap.scan.Scanner`) without building these tuples.
 """
 

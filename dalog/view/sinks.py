@@ -8,7 +8,7 @@ flushed (rerun queues what is sent without bound until it is written: 20 blocks 
 million scalars sent to ``rr.save`` unflushed grew the process to 617 MB, flushed after
 each block it stayed at 180-214 MB). So a view of any length holds one block at a time;
 every point is kept (a block changes how the .rrd is chunked, not what a viewer shows:
-``tests/test_view_blocks.py``).
+``tests/view/test_view_blocks.py``).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ Method (Cody and Waite's reduction): ``x = k ln 2 + r`` with ``k`` the nearest i
 ``exp(r)`` by its Taylor polynomial to degree 13 in Horner form with fused multiply-adds
 (truncation below 2e-16 relative); ``2**k`` built from the exponent bits, in two factors
 so that results in the subnormal range round once more instead of flushing to zero.
-Accuracy: within one ulp of libm's ``exp`` (tests/test_batch_vexp.py: a million
+Accuracy: within one ulp of libm's ``exp`` (tests/learners/test_batch_vexp.py: a million
 arguments and a property test), exact at 0 (``vexp(0.0) == 1.0``, which the kernels'
 softmax relies on for the row maximum). Arguments are clamped to [-1080, 709]: below
 -745.2 the result is 0, as libm's; the kernels only pass ``(q - max) / tau <= 0``.

@@ -1,7 +1,7 @@
 """A live recording, once closed, is an ordinary indexed MCAP file: mcap's indexed reader
 (``make_reader``: summary, chunk indexes, message indexes) and ``rerun mcap convert`` see
 every message, in the chunk written for its group. (@mcap/core in Node:
-tests/test_node_mcap.py.)"""
+tests/mcap/test_node_mcap.py.)"""
 
 from __future__ import annotations
 

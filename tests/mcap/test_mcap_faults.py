@@ -32,7 +32,7 @@ from dalog.replay.files import verify_file
 
 from mcap_live_writer import groups
 
-LIVE = Path(__file__).with_name("mcap_live_writer.py")
+LIVE = Path(__file__).parents[1] / "mcap_live_writer.py"
 KILL_POINTS = 32
 TURNS = 60
 
@@ -166,8 +166,8 @@ def test_an_overwrite_killed_half_way_leaves_the_old_file(tmp_path: Path, sig: i
     before = out.read_bytes()
     proc = subprocess.Popen([sys.executable, "-c", _SLOW_OVERWRITE, str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=Path(__file__).parent,
-                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parent)})
+                            cwd=Path(__file__).parents[1],
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     assert proc.stdout is not None
     assert proc.stdout.readline() == "writing\n"
     proc.send_signal(sig)
@@ -217,8 +217,9 @@ def test_a_file_size_limit_is_one_line_and_loses_nothing_written(tmp_path: Path,
         out.write_bytes(b"the old output")
     proc = subprocess.run([sys.executable, "-c", _WRITE_UNDER_LIMIT, str(out), mode],
                           capture_output=True, text=True, timeout=120,
-                          cwd=Path(__file__).parent, preexec_fn=lambda: _limit_file_size(60_000),
-                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parent)})
+                          cwd=Path(__file__).parents[1],
+                          preexec_fn=lambda: _limit_file_size(60_000),
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     assert proc.returncode == 3, proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert "file too large" in proc.stderr and str(out) in proc.stderr

@@ -19,7 +19,7 @@ from dalog.mcap import UnfinishedRecordingWarning, open_recording, read_events, 
 
 from mcap_crash_writer import crash_event
 
-SCRIPT = Path(__file__).with_name("mcap_crash_writer.py")
+SCRIPT = Path(__file__).parents[1] / "mcap_crash_writer.py"
 RERUN = shutil.which("rerun") or (
     str(Path(sys.executable).with_name("rerun"))
     if Path(sys.executable).with_name("rerun").exists() else None)

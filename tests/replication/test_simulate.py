@@ -143,7 +143,7 @@ def test_derived_events_equal_a_fold_of_the_inputs(learner: str, name: str) -> N
 
 # --------------------------------------------------------------------------- paper behaviour
 # Statistical versions over 100 seeds, with the batch closed loop (equal to simulate
-# session by session: tests/test_batch_closed_loop.py).
+# session by session: tests/teachers/test_batch_closed_loop.py).
 
 
 def test_long_tightening_and_patient_sessions_learn_ka_eventually() -> None:

@@ -22,7 +22,7 @@ from sessions import record_session
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # The child: SIGTERM raises Terminated (as in every dalog command), a second thread takes
 # signals, the main thread blocks SIGTERM, then says "waiting" and waits on its stdin.

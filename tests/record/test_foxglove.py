@@ -32,7 +32,7 @@ from dalog.mcap import RecordingWriter, read_events
 
 from node_packages import NODE_DIR, installed
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
 
 

@@ -15,7 +15,7 @@ from dalog.errors import ParameterError
 from dalog.mcap import read_events, read_messages
 from dalog.replay.files import replay_file, verify_file
 
-FIXTURES = Path(__file__).parent / "fixtures"
+FIXTURES = Path(__file__).parents[1] / "fixtures"
 V1_FILES = sorted(FIXTURES.glob("v1-*.mcap"))
 
 

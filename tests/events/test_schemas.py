@@ -16,7 +16,7 @@ from dalog.events import codec
 from dalog.events import schemas as schemas_io
 from dalog.events.codec import SchemaDriftError
 
-SCHEMAS = Path(__file__).resolve().parent.parent / "schemas"
+SCHEMAS = Path(__file__).resolve().parents[2] / "schemas"
 
 
 def test_committed_schemas_match_the_structs() -> None:

@@ -23,7 +23,7 @@ from dalog.present.info import summarize_file
 from mcap_live_writer import groups
 from node_packages import NODE, NODE_DIR, installed, needs_node
 
-RECORDINGS = sorted((Path(__file__).parents[1] / "recordings").glob("*.mcap"))
+RECORDINGS = sorted((Path(__file__).parents[2] / "recordings").glob("*.mcap"))
 
 pytestmark = needs_node
 

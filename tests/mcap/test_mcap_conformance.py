@@ -25,7 +25,7 @@ from dalog.errors import FileFormatError
 from dalog.mcap import iter_records, read_events
 from dalog.mcap import records as r
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / "tests" / "data" / "mcap-conformance"
 FOLDER = Path(os.environ.get("DALOG_MCAP_CONFORMANCE", COMMITTED))
 CASES = sorted(FOLDER.glob("*/*.json"))

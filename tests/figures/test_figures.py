@@ -27,7 +27,7 @@ from dalog.tables.export import concat_tables, tables
 
 from handmade import split_session
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def lines_by_label(fig: Figure) -> dict[str, list[object]]:

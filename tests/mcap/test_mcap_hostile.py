@@ -37,7 +37,7 @@ from dalog.mcap import records as r
 
 from mcap_live_writer import groups
 
-PEAK_RSS = Path(__file__).resolve().parents[1] / "benchmarks" / "peak_rss.py"
+PEAK_RSS = Path(__file__).resolve().parents[2] / "benchmarks" / "peak_rss.py"
 
 
 def _head(profile: str = "dalog") -> bytes:
