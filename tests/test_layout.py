@@ -78,3 +78,50 @@ def test_the_command_line_starts_without_the_heavy_libraries() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == ""
+
+
+def _private_imports(path: Path, me: str) -> list[str]:
+    """The ``_`` names of other dalog modules that ``path`` (module ``me``) takes: by
+    ``from dalog.x import _name`` or as ``alias._name`` of a dalog module it imported."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found, modules = [], {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (
+                node.module or "").startswith("dalog"):
+            for alias in node.names:
+                if alias.name.startswith("_") and not alias.name.startswith("__"):
+                    if node.module != me:
+                        found.append(f"{node.module}.{alias.name}")
+                else:
+                    modules[alias.asname or alias.name] = f"{node.module}.{alias.name}"
+        elif isinstance(node, ast.Import):
+            modules.update({a.asname: a.name for a in node.names
+                            if a.asname and a.name.startswith("dalog")})
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id in modules and node.attr.startswith("_")
+                and not node.attr.startswith("__")):
+            found.append(f"{modules[node.value.id]}.{node.attr}")
+    return found
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def test_no_module_takes_another_modules_private_names() -> None:
+    """A ``_`` name is its module's own (docs/ARCHITECTURE.md): a helper several modules
+    use has a public name, inside a private module where it is internal (``analysis._base``)."""
+    taken = {str(p.relative_to(PACKAGE)): _private_imports(p, _module_name(p))
+             for p in _modules()}
+    assert {k: v for k, v in taken.items() if v} == {}
+
+
+def test_the_private_name_check_sees_both_forms(tmp_path: Path) -> None:
+    sample = tmp_path / "sample.py"
+    sample.write_text("from dalog.analysis._base import _frame, frame_of\n"
+                      "from dalog import analysis as an\n"
+                      "x = an._hidden\ny = an.public\n")
+    assert _private_imports(sample, "dalog.sample") == ["dalog.analysis._base._frame",
+                                                        "dalog.analysis._hidden"]

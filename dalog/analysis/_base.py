@@ -33,7 +33,7 @@ DEFAULT_LONG_FROM: Final = 90
 REWARD_KINDS: Final = ("reward", "q_snapshot", "q_values", "state_split", "policy_change")
 
 
-def _frame(tables: Tables, kind: str, cols: Mapping[str, pl.DataType]) -> pl.LazyFrame:
+def frame_of(tables: Tables, kind: str, cols: Mapping[str, pl.DataType]) -> pl.LazyFrame:
     """``tables[kind]`` as a lazy frame with exactly ``cols`` (missing ones null), without
     what an Undo took back (:func:`kept`)."""
     t = tables.get(kind)
@@ -45,7 +45,7 @@ def _frame(tables: Tables, kind: str, cols: Mapping[str, pl.DataType]) -> pl.Laz
                       for c, dt in cols.items()])
 
 
-def _session_cols(extra: Mapping[str, pl.DataType] | None = None) -> dict[str, pl.DataType]:
+def session_cols(extra: Mapping[str, pl.DataType] | None = None) -> dict[str, pl.DataType]:
     return {"file": STR, "participant": STR, "learner": STR, **(extra or {})}
 
 
@@ -61,11 +61,11 @@ def sessions(tables: Tables) -> pl.DataFrame:
     if "_sessions" in tables:
         return tables["_sessions"].lazy().collect()
     if "sessions" in tables:
-        return collect(_frame(tables, "sessions", _session_cols()).sort("file"))
+        return collect(frame_of(tables, "sessions", session_cols()).sort("file"))
     kinds = ("session_start", "perception", "utterance", "reward", "session_end")
-    parts = [_frame(tables, k, _session_cols()) for k in kinds if k in tables]
+    parts = [frame_of(tables, k, session_cols()) for k in kinds if k in tables]
     if not parts:
-        return pl.DataFrame(schema=_session_cols())
+        return pl.DataFrame(schema=session_cols())
     return collect(pl.concat(parts).unique(subset="file", keep="first", maintain_order=True)
                    .sort("file"))
 
@@ -76,7 +76,7 @@ def answered(tables: Tables) -> pl.LazyFrame:
     index = tables.get("sessions")
     if index is not None and "turns" in index.lazy().collect_schema().names():
         return index.lazy().select(pl.col("file").cast(STR), pl.col("turns").cast(INT))
-    return (_frame(tables, "reward", {"file": STR, "turn": INT}).group_by("file")
+    return (frame_of(tables, "reward", {"file": STR, "turn": INT}).group_by("file")
             .agg(pl.len().cast(INT).alias("turns")))
 
 
@@ -97,7 +97,7 @@ def particles_of(tables: Tables) -> list[str]:
         world = (start.lazy().select(pl.col("world.particles").explode().alias("p"))
                  .drop_nulls().unique(maintain_order=True))
         out.extend(collect(world).to_series().to_list())
-    heard = _frame(tables, "utterance", {"particle": STR}).drop_nulls().unique()
+    heard = frame_of(tables, "utterance", {"particle": STR}).drop_nulls().unique()
     for p in sorted(collect(heard).to_series().to_list()):
         if p not in out:
             out.append(p)
@@ -111,19 +111,19 @@ def state_sort_key(state: str, particles: Sequence[str]) -> tuple[int, int, str]
     return (i, {"": 0, "yes": 1, "no": 2}.get(tail, 3), state)
 
 
-def _session_order(df: pl.DataFrame, *rest: str) -> pl.DataFrame:
+def session_order(df: pl.DataFrame, *rest: str) -> pl.DataFrame:
     return df.sort(["participant", "file", *rest], nulls_last=True)
 
 
-def _splits(tables: Tables) -> pl.LazyFrame:
+def split_rows(tables: Tables) -> pl.LazyFrame:
     """Frozen parents: (file, block, state, split_turn)."""
-    return (_frame(tables, "state_split", {"file": STR, "block": STR, "parent": STR,
+    return (frame_of(tables, "state_split", {"file": STR, "block": STR, "parent": STR,
                                            "turn": INT})
             .group_by("file", "block", "parent").agg(pl.col("turn").min().alias("split_turn"))
             .rename({"parent": "state"}))
 
 
-def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.DataFrame:
+def sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.DataFrame:
     """Sort by participant, file, then ``keys`` where ``"_s"`` stands for state order."""
     if df.is_empty():
         return df
@@ -131,16 +131,16 @@ def _sort_states(df: pl.DataFrame, particles: Sequence[str], *keys: str) -> pl.D
                                                key=lambda s: state_sort_key(s, particles)))}
     return (df.with_columns(pl.col("state").replace_strict(order, return_dtype=INT)
                             .alias("_s"))
-            .pipe(_session_order, *keys).drop("_s"))
+            .pipe(session_order, *keys).drop("_s"))
 
 
-def _particle_order(df: pl.DataFrame, particles: Sequence[str], *rest: str) -> pl.DataFrame:
+def particle_order(df: pl.DataFrame, particles: Sequence[str], *rest: str) -> pl.DataFrame:
     order = {p: i for i, p in enumerate(particles)}
     extra = {p: len(order) + i for i, p in enumerate(sorted(
         set(df["particle"].drop_nulls().to_list()) - set(order)))}
     return (df.with_columns(pl.col("particle").replace_strict(order | extra, default=None,
                                                               return_dtype=INT).alias("_o"))
-            .pipe(_session_order, "_o", *rest).drop("_o"))
+            .pipe(session_order, "_o", *rest).drop("_o"))
 
 
 

@@ -14,12 +14,12 @@ from dalog.analysis._base import (
     SESSION_KEYS,
     STR,
     Tables,
-    _sort_states,
-    _splits,
     collect,
     particles_of,
+    sort_states,
+    split_rows,
 )
-from dalog.analysis.qtables import _q_values
+from dalog.analysis.qtables import q_values_lazy
 
 #: The correct response of each state: learner -> block -> state -> action; ``"*"`` is
 #: the block's default. Stepwise motion: nod to every unsplit particle and to Yes-states,
@@ -43,7 +43,7 @@ CURVE_SCHEMA: Final[dict[str, pl.DataType]] = {
 }
 
 
-def _curves_lazy(tables: Tables, blocks: Sequence[str] | None,
+def curves_lazy(tables: Tables, blocks: Sequence[str] | None,
                  rows: pl.Expr | None = None, snapshots: pl.Expr | None = None
                  ) -> pl.LazyFrame:
     """The curves' rows (only ``rows`` of ``snapshots``), a split parent's cut at its
@@ -51,10 +51,10 @@ def _curves_lazy(tables: Tables, blocks: Sequence[str] | None,
     if blocks is not None:
         only = pl.col("block").is_in(list(blocks))
         snapshots = only if snapshots is None else snapshots & only
-    q = _q_values(tables, snapshots=snapshots).select(list(CURVE_SCHEMA))
+    q = q_values_lazy(tables, snapshots=snapshots).select(list(CURVE_SCHEMA))
     if rows is not None:
         q = q.filter(rows)
-    splits = collect(_splits(tables))
+    splits = collect(split_rows(tables))
     if splits.is_empty():
         return q
     # Only rows of a state that split somewhere need the join (speed: most rows do not).
@@ -76,7 +76,7 @@ def curves(tables: Tables, *, blocks: Sequence[str] | None = None) -> pl.DataFra
     curve keep the input's order (an export's: turn order); curves come in no particular
     order (sorting millions of rows by strings would cost more than everything else).
     """
-    return collect(_curves_lazy(tables, blocks))
+    return collect(curves_lazy(tables, blocks))
 
 
 CRITERION_SCHEMA: Final[dict[str, pl.DataType]] = {
@@ -117,10 +117,10 @@ def turns_to_criterion(tables: Tables, *, threshold: float = DEFAULT_THRESHOLD,
     # and cut at their split as few rows (one per curve), then exploded and aggregated
     # by an integer key (row-level string work once, in the group_by).
     key = ["file", "block", "state", "action"]
-    curves_ = (_q_values(tables, snapshots=blocks).group_by(key)
+    curves_ = (q_values_lazy(tables, snapshots=blocks).group_by(key)
                .agg(pl.col("participant", "learner").first(), "turn", "p")
                .filter(is_correct)
-               .join(_splits(tables), on=["file", "block", "state"], how="left")
+               .join(split_rows(tables), on=["file", "block", "state"], how="left")
                .with_row_index("_c"))
     points = (curves_.select("_c", "split_turn", "turn", "p").explode("turn", "p")
               .filter(pl.col("split_turn").is_null() | (pl.col("turn") <= pl.col("split_turn"))))
@@ -132,5 +132,5 @@ def turns_to_criterion(tables: Tables, *, threshold: float = DEFAULT_THRESHOLD,
         pl.col("turn").filter(pl.col("turn") > last_bad).min().alias("criterion_turn"))
     out = collect(curves_.select("_c", *SESSION_KEYS, "block", "state", "action")
                   .join(stats, on="_c"))
-    return _sort_states(out.select([pl.col(c).cast(dt) for c, dt in CRITERION_SCHEMA.items()]),
+    return sort_states(out.select([pl.col(c).cast(dt) for c, dt in CRITERION_SCHEMA.items()]),
                         particles_of(tables), "block", "_s")

@@ -12,13 +12,13 @@ from dalog.analysis._base import (
     INT,
     STR,
     Tables,
-    _frame,
-    _session_cols,
     collect,
+    frame_of,
     kept,
+    session_cols,
 )
 
-TIDY_Q: Final[dict[str, pl.DataType]] = _session_cols(
+TIDY_Q: Final[dict[str, pl.DataType]] = session_cols(
     {"seq": INT, "turn": INT, "block": STR, "state": STR, "action": STR, "q": FLOAT,
      "p": FLOAT})
 
@@ -36,7 +36,7 @@ def _last(lf: pl.LazyFrame, at_turn: int | None, last: bool) -> pl.LazyFrame:
     return lf
 
 
-def _q_values(tables: Tables, *, at_turn: int | None = None, last: bool = False,
+def q_values_lazy(tables: Tables, *, at_turn: int | None = None, last: bool = False,
               snapshots: pl.Expr | None = None) -> pl.LazyFrame:
     """The tidy Q table (one row per snapshot, state and action), undone rewards' left
     out: exploded from ``q_snapshot``'s ``states``, else ``q_values`` (the same rows).
@@ -49,10 +49,10 @@ def _q_values(tables: Tables, *, at_turn: int | None = None, last: bool = False,
     if snap is None or "states" not in snap.lazy().collect_schema().names():
         if "q_values" not in tables:
             return pl.LazyFrame(schema=TIDY_Q)
-        lf = _frame(tables, "q_values", TIDY_Q)
+        lf = frame_of(tables, "q_values", TIDY_Q)
         return _last(lf if snapshots is None else lf.filter(snapshots), at_turn, last)
     lf = snap.lazy()
-    lf = kept(tables, "q_snapshot", lf).select(*_session_cols(), "seq", "turn", "block",
+    lf = kept(tables, "q_snapshot", lf).select(*session_cols(), "seq", "turn", "block",
                                                "states")
     if snapshots is not None:
         lf = lf.filter(snapshots)

@@ -12,11 +12,11 @@ from dalog.analysis._base import (
     SESSION_KEYS,
     STR,
     Tables,
-    _session_order,
     collect,
     particles_of,
+    session_order,
 )
-from dalog.analysis.turns import _turns_of
+from dalog.analysis.turns import turns_of
 
 WALK_SCHEMA: Final[dict[str, pl.DataType]] = {
     "file": STR, "participant": STR, "learner": STR, "particle": STR, "turn": INT,
@@ -31,7 +31,7 @@ def yes_no_walk(tables: Tables) -> pl.DataFrame:
     particle, ``step`` +1 (Yes) or -1 (No), ``cum`` the running sum, with the reward.
     """
     ps = particles_of(tables)
-    t = (_turns_of(tables)
+    t = (turns_of(tables)
          .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null())
          .with_columns(_o=pl.col("particle").replace_strict(
              {p: i for i, p in enumerate(ps)}, default=len(ps), return_dtype=INT))
@@ -80,7 +80,7 @@ def tightening_of_ranges(ranges: Iterable[Tables], *, min_plus: int = 1, min_min
     carry = pl.DataFrame(schema={c: TIGHTENING_SCHEMA.get(c, INT) for c in _RUN})
     pairs: list[pl.DataFrame] = []
     for tables in ranges:
-        turns = (_turns_of(tables)
+        turns = (turns_of(tables)
                  .drop_nulls(["label", "particle", "motion", "speech", "reward"])
                  .select("participant", "learner", *_SITUATION, "reward",
                          pl.col("turn").alias("start"), pl.col("turn").alias("end"),
@@ -91,7 +91,7 @@ def tightening_of_ranges(ranges: Iterable[Tables], *, min_plus: int = 1, min_min
                             .fill_null(True)).select(_RUN)
     pairs.append(_pairs(_merged(carry.lazy()), min_plus, min_minus, final=True))
     out = pl.concat(pairs).select([pl.col(c).cast(dt) for c, dt in TIGHTENING_SCHEMA.items()])
-    return _session_order(out, "minus_turn", "particle", "label")
+    return session_order(out, "minus_turn", "particle", "label")
 
 
 def _merged(runs: pl.LazyFrame) -> pl.DataFrame:

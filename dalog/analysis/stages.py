@@ -18,11 +18,11 @@ from dalog.analysis._base import (
     INT,
     STR,
     Tables,
-    _particle_order,
     collect,
+    particle_order,
     particles_of,
 )
-from dalog.analysis.turns import _turns_of
+from dalog.analysis.turns import turns_of
 from dalog.errors import ParameterError
 
 
@@ -170,7 +170,7 @@ def stages_of_ranges(ranges: Iterable[Tables], *, min_segment: int = DEFAULT_MIN
     for tables in ranges:
         if particles is None:
             particles = particles_of(tables)
-        part = collect(_turns_of(tables)
+        part = collect(turns_of(tables)
                        .filter(pl.col("particle").is_not_null() & pl.col("label").is_not_null())
                        .select("file", "participant", "learner", "particle", "turn",
                                (pl.col("label") == "no").cast(pl.Int8).alias("x")))
@@ -215,6 +215,6 @@ def _stages_of(t: pl.DataFrame, particles: Sequence[str], min_segment: int,
         pl.Series("n", end - seg, dtype=INT),
         pl.Series("n_no", k[end] - k[seg], dtype=INT),
     ).with_columns(no_ratio=pl.col("n_no") / pl.col("n")).select(list(STAGE_SCHEMA))
-    return _particle_order(long, particles, "stage")
+    return particle_order(long, particles, "stage")
 
 

@@ -16,17 +16,17 @@ from dalog.analysis._base import (
     SESSION_KEYS,
     STR,
     Tables,
-    _session_order,
-    _sort_states,
-    _splits,
     answered,
     collect,
     particles_of,
+    session_order,
     sessions,
+    sort_states,
+    split_rows,
     state_sort_key,
 )
-from dalog.analysis.qtables import _q_values
-from dalog.analysis.turns import _turns_of
+from dalog.analysis.qtables import q_values_lazy
+from dalog.analysis.turns import turns_of
 
 KEY_ACTIONS: Final[Mapping[str, tuple[tuple[str, str | None, str], ...]]] = {
     "switching": (("process", "yo", "memorize"), ("speech", "yo", "none"),
@@ -45,7 +45,7 @@ def utterance_table(tables: Tables, *, particles: Sequence[str] | None = None
     """
     ps = list(particles) if particles is not None else particles_of(tables)
     names = [f"{p}_{lab}" for p in ps for lab in ("yes", "no")]
-    counts = collect(_turns_of(tables)
+    counts = collect(turns_of(tables)
               .group_by("file")
               .agg(pl.len().cast(INT).alias("turns"),
                    *[((pl.col("particle") == p) & (pl.col("label") == lab)).sum()
@@ -53,7 +53,7 @@ def utterance_table(tables: Tables, *, particles: Sequence[str] | None = None
                      for p in ps for lab in ("yes", "no")]))
     out = (sessions(tables).join(counts, on="file", how="left")
            .with_columns(pl.col("turns", *names).fill_null(0)))
-    return _session_order(out)
+    return session_order(out)
 
 
 def utterance_table_of_ranges(ranges: Iterable[Tables]) -> pl.DataFrame:
@@ -66,7 +66,7 @@ def utterance_table_of_ranges(ranges: Iterable[Tables]) -> pl.DataFrame:
     counts = [c for c in parts[0].columns if c not in SESSION_KEYS]
     summed = (pl.concat(parts, how="diagonal").group_by(SESSION_KEYS, maintain_order=True)
               .agg(pl.col(counts).fill_null(0).sum().cast(INT)))
-    return _session_order(summed)
+    return session_order(summed)
 
 
 def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,
@@ -80,7 +80,7 @@ def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,
            .with_columns(group=pl.when(pl.col("turns") < short_below).then(pl.lit("short"))
                          .when(pl.col("turns") >= long_from).then(pl.lit("long"))
                          .otherwise(pl.lit("middle"))))
-    return _session_order(collect(out))
+    return session_order(collect(out))
 
 
 
@@ -108,16 +108,16 @@ def outcomes(tables: Tables, *, at_turn: int | None = None,
     session's answered turns). States frozen by a split are left out.
     """
     keys = _key_frame(key_actions)
-    q = _q_values(tables, at_turn=at_turn, last=True).select(
+    q = q_values_lazy(tables, at_turn=at_turn, last=True).select(
         *SESSION_KEYS, "seq", "turn", "block", "state", "action", "p")
     keyed = (q.join(keys, on=["learner", "block", "action"], how="inner")
              .filter(pl.col("key_state").is_null() | (pl.col("key_state") == pl.col("state")))
-             .join(_splits(tables), on=["file", "block", "state"], how="left")
+             .join(split_rows(tables), on=["file", "block", "state"], how="left")
              .filter(pl.col("split_turn").is_null() | (pl.col("split_turn") > pl.col("turn"))))
     out = collect(keyed.join(answered(tables), on="file", how="left")
                   .with_columns(pl.col("turns").fill_null(0), at_turn=pl.col("turn"))
                   .select(*OUTCOME_SCHEMA, "key_order"))
-    return _sort_states(out, particles_of(tables), "_s", "key_order").drop("key_order")
+    return sort_states(out, particles_of(tables), "_s", "key_order").drop("key_order")
 
 
 def _column_names(key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]
@@ -174,7 +174,7 @@ def pivot_outcomes(long: pl.DataFrame, base: pl.DataFrame, ps: Sequence[str], *,
         empty = base.with_columns(at_turn=pl.lit(None, dtype=INT))
         if by_state:
             empty = empty.with_columns(state=pl.lit(None, dtype=STR))
-        return _session_order(empty)
+        return session_order(empty)
     name_frame = pl.DataFrame(names, schema={"learner": STR, "block": STR, "state": STR,
                                              "action": STR, "column": STR}, orient="row")
     long = long.join(name_frame, on=["learner", "block", "state", "action"], how="left")
@@ -183,11 +183,11 @@ def pivot_outcomes(long: pl.DataFrame, base: pl.DataFrame, ps: Sequence[str], *,
         wide = long.pivot(on="column", index="file", values="p")
         out = (base.join(at, on="file", how="left").join(wide, on="file", how="left")
                .select(*SESSION_KEYS, "turns", "at_turn", *order))
-        return _session_order(out)
+        return session_order(out)
     wide = long.pivot(on="column", index=["file", "state"], values="p")
     out = (base.join(at, on="file", how="left").join(wide, on="file", how="left")
            .select(*SESSION_KEYS, "turns", "at_turn", "state", *order))
-    return _sort_states(out.filter(pl.col("state").is_not_null()), ps, "_s").vstack(
+    return sort_states(out.filter(pl.col("state").is_not_null()), ps, "_s").vstack(
         out.filter(pl.col("state").is_null()))
 
 

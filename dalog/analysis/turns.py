@@ -13,9 +13,9 @@ from dalog.analysis._base import (
     STR,
     Frame,
     Tables,
-    _frame,
-    _session_cols,
+    frame_of,
     particles_of,
+    session_cols,
     sessions,
 )
 
@@ -54,7 +54,7 @@ def with_turns(tables: Tables) -> dict[str, Frame]:
     return out
 
 
-def _latest(col: str) -> pl.Expr:
+def latest_of(col: str) -> pl.Expr:
     """In a group: ``col`` of the row with the largest ``seq`` among those that set it."""
     return pl.col(col).get(pl.when(pl.col(col).is_not_null()).then(pl.col("seq")).arg_max())
 
@@ -64,22 +64,22 @@ def _turns_lazy(tables: Tables) -> pl.LazyFrame:
     # The turn protocol (dalog.world.protocol) allows one perception, one utterance and one
     # reward per turn, so those join as they are; only decisions (one per correction)
     # and corrections need their latest per turn.
-    rewards = (_frame(tables, "reward", _session_cols({"seq": INT, "judged_turn": INT,
+    rewards = (frame_of(tables, "reward", session_cols({"seq": INT, "judged_turn": INT,
                                                        "value": INT}))
                .select("file", pl.col("judged_turn").alias("turn"), "participant", "learner",
                        pl.col("value").alias("reward")))
     cols = {"file": STR, "turn": INT, "seq": INT, "object": STR, "word": STR,
             "particle": STR, "label": STR}
-    perception = _frame(tables, "perception", cols).select(*key, "object")
-    utterance = (_frame(tables, "utterance", cols)
+    perception = frame_of(tables, "perception", cols).select(*key, "object")
+    utterance = (frame_of(tables, "utterance", cols)
                  .select(*key, "word", "particle", "label", pl.col("seq").alias("_useq")))
-    correction = (_frame(tables, "correction", cols).group_by(key)
-                  .agg(*[_latest(c).alias(f"_c{c}") for c in ("object", "word", "particle",
+    correction = (frame_of(tables, "correction", cols).group_by(key)
+                  .agg(*[latest_of(c).alias(f"_c{c}") for c in ("object", "word", "particle",
                                                              "label")],
                        pl.col("seq").filter(pl.col("label").is_not_null()).max()
                        .alias("_clseq"),
                        pl.lit(True).alias("corrected")))
-    decisions = (_frame(tables, "decision", {"file": STR, "turn": INT, "seq": INT,
+    decisions = (frame_of(tables, "decision", {"file": STR, "turn": INT, "seq": INT,
                                              "motion": STR, "speech": STR, "belief": STR})
                  .sort("seq").unique(subset=key, keep="last")
                  .select(*key, "motion", "speech", "belief"))
@@ -100,7 +100,7 @@ def _turns_lazy(tables: Tables) -> pl.LazyFrame:
             .sort("participant", "file", "turn"))
 
 
-def _turns_of(tables: Tables) -> pl.LazyFrame:
+def turns_of(tables: Tables) -> pl.LazyFrame:
     if "turns" in tables:
         return tables["turns"].lazy()
     return _turns_lazy(tables)

@@ -19,7 +19,7 @@ import polars as pl
 
 from dalog import analysis as an
 from dalog.analysis._base import collect
-from dalog.analysis.curves import _curves_lazy
+from dalog.analysis.curves import curves_lazy
 from dalog.errors import DalogError
 from dalog.figures import data
 
@@ -105,7 +105,7 @@ def correct_curves(tables: Tables, *, block: str, particles: Sequence[str] | Non
                    & (pl.col("turn") >= pl.col("split_turn"))))
     # One streaming query: the snapshots' states are exploded and filtered to the correct
     # actions a morsel at a time, never held all at once.
-    out = collect(_curves_lazy(tables, [block], snapshots=snapshots)
+    out = collect(curves_lazy(tables, [block], snapshots=snapshots)
                   .with_columns(data.particle_of(pl.col("state")).alias("particle"),
                                 data.variant_of(pl.col("state")).alias("variant"))
                   .filter(pl.col("particle").is_in(ps))

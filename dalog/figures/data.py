@@ -45,7 +45,7 @@ import polars as pl
 
 from dalog import analysis as an
 from dalog.analysis._base import collect
-from dalog.analysis.curves import _curves_lazy
+from dalog.analysis.curves import curves_lazy
 from dalog.errors import DalogError
 
 Tables = an.Tables
@@ -232,8 +232,8 @@ def walk_of(tables: Tables, file: str, *, turns: tuple[int, int] | None = None,
     (default 0): the walk of a session a chunk of turns at a time.
 
     Columns file, particle, turn, cum, reward, label; by particle (world order), turn."""
-    from dalog.analysis._base import _frame
-    from dalog.analysis.turns import _latest
+    from dalog.analysis._base import frame_of
+    from dalog.analysis.turns import latest_of
 
     here = pl.col("file") == file
     if turns is not None:
@@ -242,16 +242,16 @@ def walk_of(tables: Tables, file: str, *, turns: tuple[int, int] | None = None,
         here &= (pl.col("turn") >= lo) & (pl.col("turn") < hi)
     else:
         judged = here
-    rewards = (_frame(tables, "reward", _WALK_COLS).filter(judged)
+    rewards = (frame_of(tables, "reward", _WALK_COLS).filter(judged)
                .select(pl.col("judged_turn").alias("turn"),
                        pl.col("value").cast(pl.Int8()).alias("reward")))
-    utterance = (_frame(tables, "utterance", _WALK_COLS).filter(here)
+    utterance = (frame_of(tables, "utterance", _WALK_COLS).filter(here)
                  .select("turn", pl.col("particle").cast(pl.Categorical()),
                          pl.col("label").cast(pl.Categorical()),
                          pl.col("seq").alias("_useq")))
-    correction = (_frame(tables, "correction", _WALK_COLS).filter(here).group_by("turn")
-                  .agg(_latest("particle").alias("_cparticle"),
-                       _latest("label").alias("_clabel"),
+    correction = (frame_of(tables, "correction", _WALK_COLS).filter(here).group_by("turn")
+                  .agg(latest_of("particle").alias("_cparticle"),
+                       latest_of("label").alias("_clabel"),
                        pl.col("seq").filter(pl.col("label").is_not_null()).max()
                        .alias("_clseq")))
     later_label = pl.col("_clabel").is_not_null() & (
@@ -305,11 +305,11 @@ def _thin_curves(tables: Tables, block: str, rows: pl.Expr, cols: Sequence[str |
     """The curves' ``rows`` of ``block`` as ``cols``, thinned per ``by`` (:func:`thin`),
     a chunk of turns at a time (:func:`chunks`) for a long session's ``file``."""
     if width <= 1 or file is None:
-        return thin(_curves_lazy(tables, [block], rows=rows).select(*cols), by, width=width)
+        return thin(curves_lazy(tables, [block], rows=rows).select(*cols), by, width=width)
     parts = []
     for lo, hi in chunks(width, last_turn(tables, file)):
         these = (pl.col("file") == file) & (pl.col("turn") >= lo) & (pl.col("turn") < hi)
-        lf = _curves_lazy(tables, [block], rows=rows, snapshots=these).select(*cols)
+        lf = curves_lazy(tables, [block], rows=rows, snapshots=these).select(*cols)
         parts.append(thin(lf, by, width=width))
     return pl.concat(parts)
 
@@ -373,7 +373,7 @@ def block_actions(tables: Tables, block: str) -> list[str]:
         at = pl.col("turn") == first
     else:
         at = None
-    c = collect(_curves_lazy(tables, [block], snapshots=at).select("action"))
+    c = collect(curves_lazy(tables, [block], snapshots=at).select("action"))
     return c["action"].unique(maintain_order=True).to_list()
 
 
