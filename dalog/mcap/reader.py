@@ -288,8 +288,26 @@ def _tell(stream: IO[bytes]) -> int | None:
 
 
 def open_recording(source: Source, *, lenient: bool | None = None) -> Recording:
-    """Open a recording (a path or a binary stream): its header is read and checked.
-    ``lenient``: protocol violations warn instead of raising (:class:`Recording`)."""
+    """Open a recording: its header is read and checked, nothing else yet.
+
+    Parameters
+    ----------
+    source
+        A path, or a binary stream (a pipe is read once: its messages can be iterated
+        one time).
+    lenient
+        Protocol violations are one warning instead of a
+        :class:`~dalog.errors.ProtocolError` (default: ``DALOG_LENIENT=1`` in the
+        environment, else strict).
+
+    Returns
+    -------
+    Recording
+        Its ``messages()`` and ``events()`` stream the file in write order, checked as they
+        come (:mod:`dalog.reduce.check`); ``finished`` and ``trailing_bytes`` say how it
+        ended once it has been read. A file that is not a dalog recording is a
+        :class:`~dalog.errors.FileFormatError` naming the file and the offset.
+    """
     return Recording(source, lenient=lenient)
 
 

@@ -109,9 +109,26 @@ _Prepared = tuple[ev.Event, type[ev.Event], bytes, int, int]
 class RecordingWriter:
     """Writes events to a new MCAP recording (see the module doc for the modes).
 
-    ``target`` is a path (an existing file is an :class:`OutputExistsError` unless
-    ``overwrite``; ``inputs``: files it must not be, by inode) or a binary stream (left
-    open on close; a stream is finished on close whatever happened in the ``with`` block).
+    Parameters
+    ----------
+    target
+        A path (an existing file is an :class:`~dalog.errors.OutputExistsError` unless
+        ``overwrite``), or a binary stream (left open on close; a stream is finished on
+        close whatever happened in the ``with`` block).
+    mode
+        ``"durable"``: every group of an input and its derived events is one chunk with its
+        message index, flushed when written (a live session: a crash loses at most the
+        group being written); ``"bulk"``: large chunks, for files written at once
+        (replay, simulate).
+    fsync
+        Durable mode: sync each group to the disk before returning (a path target only).
+    overwrite
+        Replace an existing file at ``target``, atomically, once the new one is complete.
+    validate
+        Check every event against the turn protocol as it is written
+        (:mod:`dalog.reduce.check`); off only for events already checked.
+    inputs
+        Files ``target`` must not be (by inode): a command's own inputs.
     """
 
     def __init__(self, target: Target, *, mode: Mode, fsync: bool = False,

@@ -94,12 +94,38 @@ class Session:
     Every event is written to a durable MCAP file the moment it happens: an input and
     its derived events as one group (one chunk, flushed at once; synced once with
     ``fsync``), so a crash loses at most the group being written, never part of one.
-    ``listeners`` are called with each event and its log time after it is written (e.g.
-    a live view); a listener that fails is reported once on stderr and dropped, never
-    ending the session. ``foxglove``: a port (0: any free one) on which a
-    Foxglove WebSocket server publishes every event as it is recorded, bound to
-    ``foxglove_host`` (default 127.0.0.1); needs the ``dalog[foxglove]`` extra.
-    ``seed`` None draws a fresh seed (recorded in the file and in :attr:`seed`).
+
+    Parameters
+    ----------
+    path
+        The new recording (an existing file is refused unless ``overwrite``; a file
+        another session is writing is refused whatever ``overwrite`` says).
+    participant
+        Who teaches (an id, recorded in the session start).
+    learner
+        ``"stepwise"`` or ``"switching"`` (docs/MODEL.md).
+    params
+        The learner's parameters by name; the others take the defaults of docs/MODEL.md.
+    seed
+        The seed of the learner's draws; None draws a fresh one (recorded in the file and
+        in :attr:`seed`).
+    experiment, operator, metadata
+        Recorded as they are in the session start (metadata: JSON values).
+    world, lexicon, lexicon_name
+        The objects, words and particles (default: the paper's) and the lexicon that
+        parses what is said (default: the built-in romaji/kana/English one).
+    overwrite, fsync
+        Replace an existing ``path``; sync every group to the disk before returning.
+    clock
+        Nanoseconds for each event's log time (default: the wall clock).
+    listeners
+        Called with each event and its log time after it is written (e.g. a live view);
+        a listener that fails is reported once on stderr and dropped, never ending the
+        session.
+    foxglove, foxglove_host
+        A port (0: any free one) on which a Foxglove WebSocket server publishes every
+        event as it is recorded, bound to ``foxglove_host`` (default 127.0.0.1); needs
+        the ``dalog[foxglove]`` extra.
     """
 
     def __init__(

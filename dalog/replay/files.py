@@ -370,9 +370,37 @@ class _Source:
 def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str] | None = None,
                 learner: str | None = None, seed: int | None = None,
                 cross_learner: bool = False, overwrite: bool = False) -> ReplaySummary:
-    """Replay ``src`` into ``dst`` (bulk mode), reading and writing as streams (bounded
-    memory). ``dst`` appears only when complete; on any error or interruption nothing is
-    written (an old ``dst`` stays as it was), and never over ``src`` (by inode)."""
+    """Replay ``src`` into ``dst``: its inputs through a learner again, a new recording.
+
+    Reads and writes as streams (bounded memory). ``dst`` appears only when complete; on
+    any error or interruption nothing is written (an old ``dst`` stays as it was), and
+    never over ``src`` (by inode).
+
+    Parameters
+    ----------
+    src, dst
+        The recording to replay and the new one (bulk mode, indexed).
+    overrides
+        Learner parameters ``NAME -> VALUE`` (as ``--set``); the others keep the recorded
+        values.
+    learner
+        Another learner for the same inputs (with ``cross_learner``); default: the
+        recorded one.
+    seed
+        Another seed for the learner's draws; default: the recorded one.
+    cross_learner
+        Confirm that ``learner`` differs from the recorded one: only the observable
+        response (motion, speech) is kept, the new learner's hidden choices are its own.
+    overwrite
+        Replace an existing ``dst`` (atomically) instead of refusing it.
+
+    Returns
+    -------
+    ReplaySummary
+        What changed (parameters, learner, seed, with the old values), the divergences
+        from the recorded choices, the splits of both and the final probabilities of both;
+        the provenance is also in the new file's ``metadata["replay"]``.
+    """
     from dalog.mcap import RecordingWriter
 
     src_p, dst_p = Path(src), Path(dst)

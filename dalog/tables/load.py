@@ -81,9 +81,24 @@ def load(sources: Source | Sequence[Source], *, jobs: int | None = None,
          lenient: bool = False) -> Data:
     """The tables of a dataset folder, or of recordings (files and folders of them).
 
-    ``jobs``: worker processes reading recordings (default: every core; ignored for a
-    dataset, which polars scans itself). A recording that breaks the protocol is a
-    ProtocolError (:mod:`dalog.reduce.check`); ``lenient``: one warning, read anyway.
+    Parameters
+    ----------
+    sources
+        A dataset folder (``dalog export --dataset``), or recordings: ``.mcap`` files and
+        folders of them (searched recursively), one or a sequence.
+    jobs
+        Worker processes reading recordings (default: every core; ignored for a dataset,
+        which polars scans itself).
+    lenient
+        A recording that breaks the protocol is one warning and is read anyway, instead
+        of a :class:`~dalog.errors.ProtocolError` (:mod:`dalog.reduce.check`).
+
+    Returns
+    -------
+    Data
+        Every table of docs/DATA.md as a polars LazyFrame, by name
+        (``data.turns``, ``data["q_values"]``), with the same typed columns whatever the
+        learner.
     """
     if isinstance(sources, str | Path) and ds.is_dataset(Path(sources)):
         dataset = ds.open_dataset(sources)
