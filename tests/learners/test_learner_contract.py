@@ -22,7 +22,6 @@ from typing import Any
 
 import msgspec
 import pytest
-from test_batch import assert_matches_scalar
 
 from dalog.events import Decision, Event, is_input
 from dalog.learners import get, names
@@ -30,6 +29,7 @@ from dalog.learners.batch import KERNELS, ParamSets, reduce_batch
 from dalog.reduce import derive, derive_with_report
 
 from scripted import NoWithYoTeacher, run_closed_loop
+from test_batch import assert_matches_scalar
 
 #: Per learner, a few parameter sets for the batch check (the recorded one among them).
 GRIDS = {"stepwise": {"alpha": [0.05, 0.1, 0.3], "split_threshold": [0.6, 0.8]},
