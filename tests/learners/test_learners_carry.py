@@ -87,3 +87,24 @@ TURN = st.tuples(st.sampled_from(["apple", "banana"]),
 def test_every_snapshot_equals_a_tabular_model_of_all_rewards_so_far(
         learner: str, alpha: float, turns: list[tuple[str, str, str, int]]) -> None:
     _check_against_model(learner, alpha, turns)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_a_split_state_is_in_every_later_snapshot_of_its_block(seed: int) -> None:
+    """Stepwise: once a state has split, every later snapshot of that block shows both
+    children (the split rows carried in the state, not only in the splitting reward's
+    snapshot)."""
+    from dalog.events import StateSplit
+
+    from scripted import NoWithYoTeacher, run_closed_loop
+
+    events, _ = run_closed_loop("stepwise", NoWithYoTeacher(no_rate=0.5), seed, 80,
+                                {"split_threshold": 0.4})
+    splits = [e for e in events if isinstance(e, StateSplit)]
+    assert {s.block for s in splits} == {"motion", "speech"}  # both blocks split here
+    for split in splits:
+        later = [e for e in events if isinstance(e, QSnapshot) and e.block == split.block
+                 and e.turn > split.turn]
+        assert later, f"no snapshot after the {split.block} split at turn {split.turn}"
+        for snap in later:
+            assert set(split.children) <= set(snap.states), (split, snap.turn)
