@@ -102,3 +102,31 @@ def test_the_batch_kernel_equals_the_scalar_learner(learner: str) -> None:
     ps = ParamSets.from_grid(learner, start.params, GRIDS[learner])  # type: ignore[attr-defined]
     res = reduce_batch(events, ps, history=True)
     assert_matches_scalar(events, ps, res)
+
+
+@pytest.mark.parametrize("change", ["turn", "object", "word", "particle"])
+def test_a_forced_decision_that_does_not_answer_its_input_is_refused(learner: str,
+                                                                     change: str) -> None:
+    """Teacher-forced: the recorded decision must be of the same turn and name the same
+    (corrected) object, word and particle as the input it follows; any one of them
+    differing is a ProtocolError naming the input."""
+    from dalog.errors import ProtocolError
+
+    events = _session(learner)
+    i = next(i for i, e in enumerate(events) if isinstance(e, Decision) and e.turn > 3)
+    d = events[i]
+    assert isinstance(d, Decision)
+    other = {"turn": d.turn + 1,
+             "object": next(o for o in ("apple", "banana") if o != d.object),
+             "word": next(w for w in ("apple", "banana", "tasty") if w != d.word),
+             "particle": next(p for p in ("yo", "ne", "ka") if p != d.particle)}[change]
+    lrn = get(learner)
+    state: Any = lrn.init(events[0])
+    for event in events[1:i - 1]:
+        if is_input(event):
+            state, _ = lrn.step(state, event)
+    utterance = events[i - 1]
+    assert is_input(utterance)
+    with pytest.raises(ProtocolError, match="forced decision"):
+        lrn.step(state, utterance, forced=msgspec.structs.replace(d, **{change: other}))
+    lrn.step(state, utterance, forced=d)  # the decision itself is accepted

@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from dalog.events import Decision, DerivedEvent, PolicyChange, QSnapshot, StateSplit
+from dalog.events import Decision, DerivedEvent, PolicyChange, QSnapshot, StateSplit, is_input
 from dalog.learners import STEPWISE, StepwiseState
 from dalog.learners.base import softmax
 
@@ -263,3 +263,59 @@ def test_teacher_forced_keeps_belief_motion_speech_and_rederives_state_keys() ->
     assert (d.belief, d.motion, d.speech) == (recorded.belief, recorded.motion, recorded.speech)
     assert d.blocks["motion"].state == f"ka_{recorded.belief}"
     assert d.blocks["motion"].draw == recorded.blocks["motion"].draw
+
+
+def _forced_belief(forced_of: Any) -> tuple[Decision, Decision]:
+    """(recorded, re-derived) decision of a mid-session turn, forced with ``forced_of``
+    applied to the recorded decision."""
+    from scripted import NoWithYoTeacher, run_closed_loop
+
+    events, _ = run_closed_loop("stepwise", NoWithYoTeacher(no_rate=0.5), 11, 40)
+    i = next(i for i, e in enumerate(events) if isinstance(e, Decision) and e.turn > 20)
+    recorded = events[i]
+    assert isinstance(recorded, Decision)
+    state = LRN.init(events[0])  # type: ignore[arg-type]
+    for event in events[1:i - 1]:
+        if is_input(event):
+            state, _ = LRN.step(state, event)
+    _, (d,) = LRN.step(state, events[i - 1], forced=forced_of(recorded))
+    assert isinstance(d, Decision)
+    return recorded, d
+
+
+@pytest.mark.parametrize("belief", ["yes", "no"])
+def test_a_forced_belief_is_kept(belief: str) -> None:
+    """The recorded belief is the one replayed, whatever the learner would draw; it is
+    read before the memory block's action (here set to say the opposite)."""
+    import msgspec
+
+    _, d = _forced_belief(lambda r: msgspec.structs.replace(
+        r, belief=belief, blocks={**r.blocks, "memory": msgspec.structs.replace(
+            r.blocks["memory"], action="inconsistent" if belief == "yes" else "consistent")}))
+    assert d.belief == belief
+
+
+@pytest.mark.parametrize("action", ["consistent", "inconsistent"])
+def test_without_a_belief_the_memory_blocks_action_is_forced(action: str) -> None:
+    """A recorded decision without ``belief`` (an older file) still shows its hidden
+    choice in the memory block: that action is kept (consistent -> yes)."""
+    import msgspec
+
+    _, d = _forced_belief(lambda r: msgspec.structs.replace(
+        r, belief=None, blocks={**r.blocks, "memory": msgspec.structs.replace(
+            r.blocks["memory"], action=action)}))
+    assert d.belief == ("yes" if action == "consistent" else "no")
+    assert d.blocks["memory"].action == action
+
+
+def test_without_belief_or_memory_block_the_belief_is_the_learners_own_draw() -> None:
+    """A decision of another learner shows no hidden choice: the belief is sampled from
+    the learner's own draw, so it equals the unforced decision's, whichever way the
+    recording went."""
+    import msgspec
+
+    for flip in (False, True):
+        recorded, d = _forced_belief(lambda r: msgspec.structs.replace(
+            r, belief=None, blocks={k: v for k, v in r.blocks.items() if k != "memory"},
+            motion=r.motion if not flip else ("shake" if r.motion == "nod" else "nod")))
+        assert d.belief == recorded.belief  # the recording's own (unforced) draw
