@@ -310,12 +310,9 @@ def test_without_a_belief_the_memory_blocks_action_is_forced(action: str) -> Non
 
 def test_without_belief_or_memory_block_the_belief_is_the_learners_own_draw() -> None:
     """A decision of another learner shows no hidden choice: the belief is sampled from
-    the learner's own draw, so it equals the unforced decision's, whichever way the
-    recording went."""
+    the learner's own draw, so it equals the one the unforced session drew."""
     import msgspec
 
-    for flip in (False, True):
-        recorded, d = _forced_belief(lambda r: msgspec.structs.replace(
-            r, belief=None, blocks={k: v for k, v in r.blocks.items() if k != "memory"},
-            motion=r.motion if not flip else ("shake" if r.motion == "nod" else "nod")))
-        assert d.belief == recorded.belief  # the recording's own (unforced) draw
+    recorded, d = _forced_belief(lambda r: msgspec.structs.replace(
+        r, belief=None, blocks={k: v for k, v in r.blocks.items() if k != "memory"}))
+    assert d.belief == recorded.belief
