@@ -70,70 +70,109 @@ criterion), :mod:`~dalog.analysis.stages` (change points),
 
 from __future__ import annotations
 
-from dalog.analysis._base import (
-    BOOL,
-    DEFAULT_LONG_FROM,
-    DEFAULT_MIN_SEGMENT,
-    DEFAULT_PARTICLES,
-    DEFAULT_PENALTY_SCALE,
-    DEFAULT_SHORT_BELOW,
-    DEFAULT_THRESHOLD,
-    FLOAT,
-    INT,
-    SESSION_KEYS,
-    STR,
-    Frame,
-    Tables,
-    of_learner,
-    particles_of,
-    sessions,
-    state_sort_key,
-)
-from dalog.analysis.curves import (
-    CORRECT_RESPONSES,
-    CRITERION_SCHEMA,
-    CURVE_SCHEMA,
-    curves,
-    turns_to_criterion,
-)
-from dalog.analysis.report import all_tables, concat_frames, to_markdown
-from dalog.analysis.scaffolding import (
-    TIGHTENING_SCHEMA,
-    WALK_SCHEMA,
-    tightening,
-    tightening_of_ranges,
-    yes_no_walk,
-)
-from dalog.analysis.stages import (
-    MAX_STAGE_UTTERANCES,
-    STAGE_SCHEMA,
-    change_points,
-    change_points_batch,
-    segment_cost,
-    stages,
-    stages_of_ranges,
-)
-from dalog.analysis.tables import (
-    KEY_ACTIONS,
-    OUTCOME_SCHEMA,
-    durations,
-    outcome_table,
-    outcomes,
-    pivot_outcomes,
-    utterance_table,
-    utterance_table_of_ranges,
-)
-from dalog.analysis.turns import TURN_SCHEMA, turns, with_turns
+from dalog.analysis._base import BOOL as BOOL
+from dalog.analysis._base import DEFAULT_LONG_FROM as DEFAULT_LONG_FROM
+from dalog.analysis._base import DEFAULT_MIN_SEGMENT as DEFAULT_MIN_SEGMENT
+from dalog.analysis._base import DEFAULT_PARTICLES as DEFAULT_PARTICLES
+from dalog.analysis._base import DEFAULT_PENALTY_SCALE as DEFAULT_PENALTY_SCALE
+from dalog.analysis._base import DEFAULT_SHORT_BELOW as DEFAULT_SHORT_BELOW
+from dalog.analysis._base import DEFAULT_THRESHOLD as DEFAULT_THRESHOLD
+from dalog.analysis._base import FLOAT as FLOAT
+from dalog.analysis._base import INT as INT
+from dalog.analysis._base import SESSION_KEYS as SESSION_KEYS
+from dalog.analysis._base import STR as STR
+from dalog.analysis._base import Frame as Frame
+from dalog.analysis._base import Tables as Tables
+from dalog.analysis._base import of_learner as of_learner
+from dalog.analysis._base import particles_of as particles_of
+from dalog.analysis._base import sessions as sessions
+from dalog.analysis._base import state_sort_key as state_sort_key
+from dalog.analysis.curves import CORRECT_RESPONSES as CORRECT_RESPONSES
+from dalog.analysis.curves import CRITERION_SCHEMA as CRITERION_SCHEMA
+from dalog.analysis.curves import CURVE_SCHEMA as CURVE_SCHEMA
+from dalog.analysis.curves import curves as curves
+from dalog.analysis.curves import turns_to_criterion as turns_to_criterion
+from dalog.analysis.report import all_tables as all_tables
+from dalog.analysis.report import concat_frames as concat_frames
+from dalog.analysis.report import to_markdown as to_markdown
+from dalog.analysis.scaffolding import TIGHTENING_SCHEMA as TIGHTENING_SCHEMA
+from dalog.analysis.scaffolding import WALK_SCHEMA as WALK_SCHEMA
+from dalog.analysis.scaffolding import tightening as tightening
+from dalog.analysis.scaffolding import tightening_of_ranges as tightening_of_ranges
+from dalog.analysis.scaffolding import yes_no_walk as yes_no_walk
+from dalog.analysis.stages import MAX_STAGE_UTTERANCES as MAX_STAGE_UTTERANCES
+from dalog.analysis.stages import STAGE_SCHEMA as STAGE_SCHEMA
+from dalog.analysis.stages import change_points as change_points
+from dalog.analysis.stages import change_points_batch as change_points_batch
+from dalog.analysis.stages import segment_cost as segment_cost
+from dalog.analysis.stages import stages as stages
+from dalog.analysis.stages import stages_of_ranges as stages_of_ranges
+from dalog.analysis.tables import KEY_ACTIONS as KEY_ACTIONS
+from dalog.analysis.tables import OUTCOME_SCHEMA as OUTCOME_SCHEMA
+from dalog.analysis.tables import durations as durations
+from dalog.analysis.tables import outcome_table as outcome_table
+from dalog.analysis.tables import outcomes as outcomes
+from dalog.analysis.tables import pivot_outcomes as pivot_outcomes
+from dalog.analysis.tables import utterance_table as utterance_table
+from dalog.analysis.tables import utterance_table_of_ranges as utterance_table_of_ranges
+from dalog.analysis.turns import TURN_SCHEMA as TURN_SCHEMA
+from dalog.analysis.turns import turns as turns
+from dalog.analysis.turns import with_turns as with_turns
 
 __all__ = [
-    "BOOL", "CORRECT_RESPONSES", "CRITERION_SCHEMA", "CURVE_SCHEMA", "DEFAULT_LONG_FROM",
-    "DEFAULT_MIN_SEGMENT", "DEFAULT_PARTICLES", "DEFAULT_PENALTY_SCALE", "DEFAULT_SHORT_BELOW",
-    "DEFAULT_THRESHOLD", "FLOAT", "INT", "KEY_ACTIONS", "MAX_STAGE_UTTERANCES",
-    "OUTCOME_SCHEMA", "SESSION_KEYS", "STAGE_SCHEMA", "STR", "TIGHTENING_SCHEMA",
-    "TURN_SCHEMA", "WALK_SCHEMA", "Frame",
-    "Tables", "all_tables", "change_points", "change_points_batch", "concat_frames",
-    "curves", "durations", "of_learner", "outcome_table", "outcomes", "particles_of",
-    "pivot_outcomes", "segment_cost", "sessions", "stages", "stages_of_ranges", "state_sort_key",
-    "tightening", "tightening_of_ranges", "to_markdown", "turns", "turns_to_criterion",
-    "utterance_table", "utterance_table_of_ranges", "with_turns", "yes_no_walk",
+    # Shared pieces of the analysis (_base)
+    "BOOL",
+    "DEFAULT_LONG_FROM",
+    "DEFAULT_MIN_SEGMENT",
+    "DEFAULT_PARTICLES",
+    "DEFAULT_PENALTY_SCALE",
+    "DEFAULT_SHORT_BELOW",
+    "DEFAULT_THRESHOLD",
+    "FLOAT",
+    "INT",
+    "SESSION_KEYS",
+    "STR",
+    "Frame",
+    "Tables",
+    "of_learner",
+    "particles_of",
+    "sessions",
+    "state_sort_key",
+    # Learning curves (curves)
+    "CORRECT_RESPONSES",
+    "CRITERION_SCHEMA",
+    "CURVE_SCHEMA",
+    "curves",
+    "turns_to_criterion",
+    # every table at once, and markdown (report)
+    "all_tables",
+    "concat_frames",
+    "to_markdown",
+    # Fig. 3 walk and tightening (scaffolding)
+    "TIGHTENING_SCHEMA",
+    "WALK_SCHEMA",
+    "tightening",
+    "tightening_of_ranges",
+    "yes_no_walk",
+    # Stages of the No-ratio (stages)
+    "MAX_STAGE_UTTERANCES",
+    "STAGE_SCHEMA",
+    "change_points",
+    "change_points_batch",
+    "segment_cost",
+    "stages",
+    "stages_of_ranges",
+    # Table I, outcomes, durations (tables)
+    "KEY_ACTIONS",
+    "OUTCOME_SCHEMA",
+    "durations",
+    "outcome_table",
+    "outcomes",
+    "pivot_outcomes",
+    "utterance_table",
+    "utterance_table_of_ranges",
+    # The per-turn table every other analysis starts from (turns)
+    "TURN_SCHEMA",
+    "turns",
+    "with_turns",
 ]

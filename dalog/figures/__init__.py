@@ -23,32 +23,36 @@ the builder's data (:mod:`dalog.figures.data`, pure polars):
 
 from __future__ import annotations
 
-from dalog.figures.curves import fig_curves
-from dalog.figures.replication import replication
-from dalog.figures.seeds import learning_curves
-from dalog.figures.style import (
-    DOUBLE,
-    FORMATS,
-    SINGLE,
-    caption_of,
-    check_outputs,
-    outputs,
-    save,
-)
-from dalog.figures.table2 import table2
-from dalog.figures.walk import fig3
+from dalog.figures.curves import fig_curves as fig_curves
+from dalog.figures.replication import replication as replication
+from dalog.figures.seeds import learning_curves as learning_curves
+from dalog.figures.style import DOUBLE as DOUBLE
+from dalog.figures.style import FORMATS as FORMATS
+from dalog.figures.style import SINGLE as SINGLE
+from dalog.figures.style import caption_of as caption_of
+from dalog.figures.style import check_outputs as check_outputs
+from dalog.figures.style import outputs as outputs
+from dalog.figures.style import save as save
+from dalog.figures.table2 import table2 as table2
+from dalog.figures.walk import fig3 as fig3
 
 __all__ = [
+    # Figs. 8-10, learning curves (curves)
+    "fig_curves",
+    # How close the model comes to the paper (replication)
+    "replication",
+    # Learning curves across seeds (seeds)
+    "learning_curves",
+    # Publication defaults shared by every figure (style)
     "DOUBLE",
     "FORMATS",
     "SINGLE",
     "caption_of",
     "check_outputs",
-    "fig3",
-    "fig_curves",
-    "learning_curves",
     "outputs",
-    "replication",
     "save",
+    # Table II as a heat map across sessions (table2)
     "table2",
+    # Fig. 3, the Yes/No walk (walk)
+    "fig3",
 ]

@@ -17,18 +17,20 @@ import dalog
 from dalog.errors import ParameterError
 from dalog.events import MAX_SAFE_INT, SessionStart, World
 from dalog.learners import rng
-from dalog.learners.base import Learner
-from dalog.learners.params import (
-    CommonParams,
-    StepwiseParams,
-    SwitchingParams,
-    params_from_mapping,
-    params_of,
-    parse_set,
-    to_dict,
-)
-from dalog.learners.stepwise import STEPWISE, Stepwise, StepwiseState
-from dalog.learners.switching import SWITCHING, Switching, SwitchingState
+from dalog.learners.base import Learner as Learner
+from dalog.learners.params import CommonParams as CommonParams
+from dalog.learners.params import StepwiseParams as StepwiseParams
+from dalog.learners.params import SwitchingParams as SwitchingParams
+from dalog.learners.params import params_from_mapping as params_from_mapping
+from dalog.learners.params import params_of as params_of
+from dalog.learners.params import parse_set as parse_set
+from dalog.learners.params import to_dict as to_dict
+from dalog.learners.stepwise import STEPWISE as STEPWISE
+from dalog.learners.stepwise import Stepwise as Stepwise
+from dalog.learners.stepwise import StepwiseState as StepwiseState
+from dalog.learners.switching import SWITCHING as SWITCHING
+from dalog.learners.switching import Switching as Switching
+from dalog.learners.switching import SwitchingState as SwitchingState
 from dalog.world import default_world
 
 _REGISTRY: Final[dict[str, Learner[Any]]] = {
@@ -93,22 +95,27 @@ def make_start(learner: str, params: CommonParams | Mapping[str, object] | None,
 
 
 __all__ = [
-    "STEPWISE",
-    "SWITCHING",
-    "CommonParams",
-    "Learner",
-    "Stepwise",
-    "StepwiseParams",
-    "StepwiseState",
-    "Switching",
-    "SwitchingParams",
-    "SwitchingState",
+    # the registry (defined here)
     "check_seed",
     "get",
     "make_start",
     "names",
+    # what every learner is (base)
+    "Learner",
+    # Typed, frozen, validated parameters of the learners (params)
+    "CommonParams",
+    "StepwiseParams",
+    "SwitchingParams",
     "params_from_mapping",
     "params_of",
     "parse_set",
     "to_dict",
+    # Learner 2, ``stepwise`` (stepwise)
+    "STEPWISE",
+    "Stepwise",
+    "StepwiseState",
+    # Learner 1, ``switching`` (switching)
+    "SWITCHING",
+    "Switching",
+    "SwitchingState",
 ]

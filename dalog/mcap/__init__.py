@@ -16,67 +16,73 @@ The names below are the API the rest of dalog uses.
 
 from __future__ import annotations
 
-from dalog.mcap.indexed import indexed_message_count
-from dalog.mcap.limits import MAX_CHUNK_BYTES, MAX_JSON_DEPTH, MAX_MESSAGE_BYTES
-from dalog.mcap.reader import (
-    PROFILE,
-    DalogWarning,
-    Message,
-    ProtocolViolationWarning,
-    RawMessage,
-    Recording,
-    UnfinishedRecordingWarning,
-    iter_events,
-    iter_messages,
-    open_recording,
-    read_events,
-    read_messages,
-    session_start,
-)
-from dalog.mcap.records import MAGIC
-from dalog.mcap.recover import RecoverReport, recover
-from dalog.mcap.stream import iter_records
-from dalog.mcap.writer import (
-    BULK_CHUNK_SIZE,
-    LIBRARY,
-    SESSION_METADATA,
-    EventValidationError,
-    Mode,
-    RecordingWriter,
-    SeqOrderError,
-    WriterClosedError,
-    write_recording,
-)
+from dalog.mcap.indexed import indexed_message_count as indexed_message_count
+from dalog.mcap.limits import MAX_CHUNK_BYTES as MAX_CHUNK_BYTES
+from dalog.mcap.limits import MAX_JSON_DEPTH as MAX_JSON_DEPTH
+from dalog.mcap.limits import MAX_MESSAGE_BYTES as MAX_MESSAGE_BYTES
+from dalog.mcap.reader import PROFILE as PROFILE
+from dalog.mcap.reader import DalogWarning as DalogWarning
+from dalog.mcap.reader import Message as Message
+from dalog.mcap.reader import ProtocolViolationWarning as ProtocolViolationWarning
+from dalog.mcap.reader import RawMessage as RawMessage
+from dalog.mcap.reader import Recording as Recording
+from dalog.mcap.reader import UnfinishedRecordingWarning as UnfinishedRecordingWarning
+from dalog.mcap.reader import iter_events as iter_events
+from dalog.mcap.reader import iter_messages as iter_messages
+from dalog.mcap.reader import open_recording as open_recording
+from dalog.mcap.reader import read_events as read_events
+from dalog.mcap.reader import read_messages as read_messages
+from dalog.mcap.reader import session_start as session_start
+from dalog.mcap.records import MAGIC as MAGIC
+from dalog.mcap.recover import RecoverReport as RecoverReport
+from dalog.mcap.recover import recover as recover
+from dalog.mcap.stream import iter_records as iter_records
+from dalog.mcap.writer import BULK_CHUNK_SIZE as BULK_CHUNK_SIZE
+from dalog.mcap.writer import LIBRARY as LIBRARY
+from dalog.mcap.writer import SESSION_METADATA as SESSION_METADATA
+from dalog.mcap.writer import EventValidationError as EventValidationError
+from dalog.mcap.writer import Mode as Mode
+from dalog.mcap.writer import RecordingWriter as RecordingWriter
+from dalog.mcap.writer import SeqOrderError as SeqOrderError
+from dalog.mcap.writer import WriterClosedError as WriterClosedError
+from dalog.mcap.writer import write_recording as write_recording
 
 __all__ = [
-    "BULK_CHUNK_SIZE",
-    "LIBRARY",
-    "MAGIC",
+    # What indexed MCAP readers see in a file (indexed)
+    "indexed_message_count",
+    # the documented bounds of what dalog reads and writes (limits)
     "MAX_CHUNK_BYTES",
     "MAX_JSON_DEPTH",
     "MAX_MESSAGE_BYTES",
+    # The typed-event layer (reader)
     "PROFILE",
-    "SESSION_METADATA",
     "DalogWarning",
-    "EventValidationError",
     "Message",
-    "Mode",
     "ProtocolViolationWarning",
     "RawMessage",
     "Recording",
-    "RecordingWriter",
-    "RecoverReport",
-    "SeqOrderError",
     "UnfinishedRecordingWarning",
-    "WriterClosedError",
-    "indexed_message_count",
     "iter_events",
     "iter_messages",
-    "iter_records",
     "open_recording",
     "read_events",
     "read_messages",
-    "recover",
     "session_start",
+    # The MCAP format itself (records)
+    "MAGIC",
+    # dalog recover (recover)
+    "RecoverReport",
+    "recover",
+    # The generic record layer (stream)
+    "iter_records",
+    # Writing recordings (writer)
+    "BULK_CHUNK_SIZE",
+    "LIBRARY",
+    "SESSION_METADATA",
+    "EventValidationError",
+    "Mode",
+    "RecordingWriter",
+    "SeqOrderError",
+    "WriterClosedError",
     "write_recording",
 ]

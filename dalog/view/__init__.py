@@ -41,59 +41,70 @@ bound to 127.0.0.1), :mod:`.live` (the live stream), :mod:`.screenshot`.
 
 from __future__ import annotations
 
-from dalog.view.blueprint import blueprint
-from dalog.view.files import (
-    FileMessages,
-    SessionInput,
-    compare_role,
-    layout_of,
-    read_session,
-    save,
-    save_each,
-    stream_into,
-    targets_in,
-    write_rrd,
-)
-from dalog.view.layout import Layout
-from dalog.view.live import LiveView
-from dalog.view.recording import (
-    APPLICATION_ID,
-    Message,
-    log_session,
-    new_recording,
-    recording_name,
-)
-from dalog.view.serve import DEFAULT_BIND, has_display, start_server, start_viewer
-from dalog.view.sinks import TIMELINE_TIME, TIMELINE_TURN
-from dalog.view.style import TextMode, color_of, safe_text, utterance_text
+from dalog.view.blueprint import blueprint as blueprint
+from dalog.view.files import FileMessages as FileMessages
+from dalog.view.files import SessionInput as SessionInput
+from dalog.view.files import compare_role as compare_role
+from dalog.view.files import layout_of as layout_of
+from dalog.view.files import read_session as read_session
+from dalog.view.files import save as save
+from dalog.view.files import save_each as save_each
+from dalog.view.files import stream_into as stream_into
+from dalog.view.files import targets_in as targets_in
+from dalog.view.files import write_rrd as write_rrd
+from dalog.view.layout import Layout as Layout
+from dalog.view.live import LiveView as LiveView
+from dalog.view.recording import APPLICATION_ID as APPLICATION_ID
+from dalog.view.recording import Message as Message
+from dalog.view.recording import log_session as log_session
+from dalog.view.recording import new_recording as new_recording
+from dalog.view.recording import recording_name as recording_name
+from dalog.view.serve import DEFAULT_BIND as DEFAULT_BIND
+from dalog.view.serve import has_display as has_display
+from dalog.view.serve import start_server as start_server
+from dalog.view.serve import start_viewer as start_viewer
+from dalog.view.sinks import TIMELINE_TIME as TIMELINE_TIME
+from dalog.view.sinks import TIMELINE_TURN as TIMELINE_TURN
+from dalog.view.style import TextMode as TextMode
+from dalog.view.style import color_of as color_of
+from dalog.view.style import safe_text as safe_text
+from dalog.view.style import utterance_text as utterance_text
 
 __all__ = [
-    "APPLICATION_ID",
-    "DEFAULT_BIND",
-    "TIMELINE_TIME",
-    "TIMELINE_TURN",
-    "FileMessages",
-    "Layout",
-    "LiveView",
-    "Message",
-    "SessionInput",
-    "TextMode",
+    # The blueprint (blueprint)
     "blueprint",
-    "color_of",
+    # Recordings on disk into rerun (files)
+    "FileMessages",
+    "SessionInput",
     "compare_role",
-    "has_display",
     "layout_of",
-    "log_session",
-    "new_recording",
     "read_session",
-    "recording_name",
-    "safe_text",
     "save",
     "save_each",
-    "start_server",
-    "start_viewer",
     "stream_into",
     "targets_in",
-    "utterance_text",
     "write_rrd",
+    # What the blueprint needs to know of a session (layout)
+    "Layout",
+    # The live stream (live)
+    "LiveView",
+    # Rerun recordings of dalog sessions (recording)
+    "APPLICATION_ID",
+    "Message",
+    "log_session",
+    "new_recording",
+    "recording_name",
+    # servers and viewers, bound to 127.0.0.1 (serve)
+    "DEFAULT_BIND",
+    "has_display",
+    "start_server",
+    "start_viewer",
+    # where a Fold writes (sinks)
+    "TIMELINE_TIME",
+    "TIMELINE_TURN",
+    # Colours, names and text of the rerun view (style)
+    "TextMode",
+    "color_of",
+    "safe_text",
+    "utterance_text",
 ]
