@@ -199,19 +199,26 @@ def idle() -> None:
 
 
 class _Waitable(Protocol[T_co]):
-    def result(self, timeout: float | None = None) -> T_co: ...
+    def result(self) -> T_co: ...
+    def add_done_callback(self, fn: Callable[[Any], object], /) -> None: ...
 
 
 def result_of(future: _Waitable[T_co]) -> T_co:
-    """``future.result()`` (a local or a Dask future) waited for :data:`POLL_MS` at a time,
-    for the reason :func:`read_ready` polls: a signal that lands just before the wait, or
-    on the executor's own thread, does not end a wait without a timeout, and a long task
-    would keep Ctrl-C or SIGTERM waiting until it ends."""
-    while True:
-        try:
-            return future.result(timeout=POLL_MS / 1000)
-        except TimeoutError:  # (concurrent.futures' and Dask's are this one since 3.11)
-            continue
+    """``future.result()`` (a local or a Dask future) once it is done, waited for
+    :data:`POLL_MS` at a time, for the reason :func:`read_ready` polls: a signal that lands
+    just before the wait, or on the executor's own thread, does not end a wait without a
+    timeout, and a long task would keep Ctrl-C or SIGTERM waiting until it ends.
+
+    The wait is on an event the future sets when it is done, not ``result(timeout=...)``:
+    Dask's ``result`` with a timeout races its own ``wait_for`` (distributed 2026.11: when
+    the task ends as the timeout runs out, ``sync`` raises ``UnboundLocalError`` from its
+    own code; ``dalog fit --cluster`` failed so once in the suite). ``result()`` is then
+    called on a future that is done, so it returns (or raises the task's error) at once."""
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    while not done.wait(POLL_MS / 1000):
+        pass
+    return future.result()
 
 
 def in_critical_section() -> bool:

@@ -7,9 +7,11 @@ import signal
 import subprocess
 import sys
 import textwrap
+from typing import Any
 
 import pytest
 
+from dalog.run import signals
 from dalog.run.signals import Terminated, deferred, in_critical_section, terminate_like_interrupt
 
 
@@ -71,3 +73,44 @@ def test_default_sigterm_held_in_a_section_still_ends_the_process() -> None:
                           timeout=30, check=False)
     assert proc.stdout == "unit complete\n"
     assert proc.returncode == -signal.SIGTERM
+
+
+class _NoTimeoutFuture:
+    """A future whose ``result(timeout=...)`` fails as Dask's can (distributed 2026.11:
+    ``UnboundLocalError`` when the task ends as the timeout runs out); done from another
+    thread after a while."""
+
+    def __init__(self, value: object, after_s: float) -> None:
+        import threading
+
+        self._callbacks: list[Any] = []
+        self._done = False
+        self._value = value
+        self._timer = threading.Timer(after_s, self._finish)
+        self._timer.start()
+
+    def _finish(self) -> None:
+        self._done = True
+        for fn in self._callbacks:
+            fn(self)
+
+    def add_done_callback(self, fn: Any) -> None:
+        if self._done:
+            fn(self)
+        else:
+            self._callbacks.append(fn)
+
+    def result(self, timeout: float | None = None) -> object:
+        if timeout is not None:
+            raise UnboundLocalError("cannot access local variable 'result'")
+        assert self._done, "result() asked before the future was done"
+        return self._value
+
+
+def test_result_of_waits_for_done_and_never_asks_for_a_result_with_a_timeout() -> None:
+    """signals.result_of waits on the future's done callback, 200 ms at a time, then asks
+    for the result of a done future: Dask's result(timeout=...) race cannot reach it, and a
+    task longer than one poll is still waited for (here three polls)."""
+    future = _NoTimeoutFuture("value", after_s=3 * signals.POLL_MS / 1000)
+    assert signals.result_of(future) == "value"
+    assert signals.result_of(_NoTimeoutFuture(7, after_s=0.0)) == 7
