@@ -21,6 +21,7 @@ from dalog.events import (
     SessionStart,
     Utterance,
     World,
+    is_input,
 )
 from dalog.learners import get, make_start
 from dalog.world import default_world, label
@@ -142,3 +143,14 @@ def run_closed_loop(learner: str, teacher: Teacher, seed: int, turns: int,
         events.extend(derived)
         seq += 1 + len(derived)
     return events, state
+
+
+def state_before(events: list[Event], stop: int) -> Any:
+    """The recording's learner's state after the inputs of ``events[1:stop]`` (the state
+    in which ``events[stop]`` is stepped)."""
+    lrn = get(events[0].learner)  # type: ignore[attr-defined]
+    state = lrn.init(events[0])  # type: ignore[arg-type]
+    for event in events[1:stop]:
+        if is_input(event):
+            state, _ = lrn.step(state, event)
+    return state

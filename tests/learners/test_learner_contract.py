@@ -28,7 +28,7 @@ from dalog.learners import get, names
 from dalog.learners.batch import KERNELS, ParamSets, reduce_batch
 from dalog.reduce import derive, derive_with_report
 
-from scripted import NoWithYoTeacher, run_closed_loop
+from scripted import NoWithYoTeacher, run_closed_loop, state_before
 from test_batch import assert_matches_scalar
 
 #: Per learner, a few parameter sets for the batch check (the recorded one among them).
@@ -121,10 +121,7 @@ def test_a_forced_decision_that_does_not_answer_its_input_is_refused(learner: st
              "word": next(w for w in ("apple", "banana", "tasty") if w != d.word),
              "particle": next(p for p in ("yo", "ne", "ka") if p != d.particle)}[change]
     lrn = get(learner)
-    state: Any = lrn.init(events[0])
-    for event in events[1:i - 1]:
-        if is_input(event):
-            state, _ = lrn.step(state, event)
+    state = state_before(events, i - 1)
     utterance = events[i - 1]
     assert is_input(utterance)
     with pytest.raises(ProtocolError, match="forced decision"):

@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 
-from dalog.events import Decision, DerivedEvent, PolicyChange, QSnapshot, StateSplit, is_input
+from dalog.events import Decision, DerivedEvent, PolicyChange, QSnapshot, StateSplit
 from dalog.learners import STEPWISE, StepwiseState
 from dalog.learners.base import softmax
 
@@ -268,17 +268,13 @@ def test_teacher_forced_keeps_belief_motion_speech_and_rederives_state_keys() ->
 def _forced_belief(forced_of: Any) -> tuple[Decision, Decision]:
     """(recorded, re-derived) decision of a mid-session turn, forced with ``forced_of``
     applied to the recorded decision."""
-    from scripted import NoWithYoTeacher, run_closed_loop
+    from scripted import NoWithYoTeacher, run_closed_loop, state_before
 
     events, _ = run_closed_loop("stepwise", NoWithYoTeacher(no_rate=0.5), 11, 40)
     i = next(i for i, e in enumerate(events) if isinstance(e, Decision) and e.turn > 20)
     recorded = events[i]
     assert isinstance(recorded, Decision)
-    state = LRN.init(events[0])  # type: ignore[arg-type]
-    for event in events[1:i - 1]:
-        if is_input(event):
-            state, _ = LRN.step(state, event)
-    _, (d,) = LRN.step(state, events[i - 1], forced=forced_of(recorded))
+    _, (d,) = LRN.step(state_before(events, i - 1), events[i - 1], forced=forced_of(recorded))
     assert isinstance(d, Decision)
     return recorded, d
 
