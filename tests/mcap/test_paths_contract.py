@@ -9,6 +9,7 @@ and ``rerun mcap convert`` use) sees every message.
 
 from __future__ import annotations
 
+import contextlib
 import io
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -17,6 +18,7 @@ import pytest
 
 from dalog import events as ev
 from dalog.mcap import (
+    Mode,
     RecordingWriter,
     indexed_message_count,
     iter_events,
@@ -33,34 +35,22 @@ def _session() -> list[list[Timed]]:
     return groups(5, 30)
 
 
-def _durable_path(path: Path, session: list[list[Timed]]) -> None:
-    with RecordingWriter(path, mode="durable") as w:
-        for group in session:
-            w.write_group(group)
-
-
-def _durable_path_fsync(path: Path, session: list[list[Timed]]) -> None:
-    with RecordingWriter(path, mode="durable", fsync=True) as w:
-        for group in session:
-            w.write_group(group)
-
-
-def _durable_stream(path: Path, session: list[list[Timed]]) -> None:
-    with open(path, "wb") as f, RecordingWriter(f, mode="durable") as w:
-        for group in session:
-            w.write_group(group)
-
-
-def _bulk_path(path: Path, session: list[list[Timed]]) -> None:
-    with RecordingWriter(path, mode="bulk") as w:
-        for event, t in (x for g in session for x in g):
-            w.write(event, t)
-
-
-def _bulk_stream(path: Path, session: list[list[Timed]]) -> None:
-    with open(path, "wb") as f, RecordingWriter(f, mode="bulk") as w:
-        for event, t in (x for g in session for x in g):
-            w.write(event, t)
+def _writer(mode: Mode, *, fsync: bool = False, stream: bool = False
+            ) -> Callable[[Path, list[list[Timed]]], None]:
+    """A RecordingWriter of ``mode`` on the path or on a file opened on it: durable mode
+    writes the session a group at a time (as a live session does), bulk mode an event at
+    a time (as replay and simulate do)."""
+    def write(path: Path, session: list[list[Timed]]) -> None:
+        with contextlib.ExitStack() as stack:
+            target = stack.enter_context(open(path, "wb")) if stream else path
+            w = stack.enter_context(RecordingWriter(target, mode=mode, fsync=fsync))
+            if mode == "durable":
+                for group in session:
+                    w.write_group(group)
+            else:
+                for event, t in (x for g in session for x in g):
+                    w.write(event, t)
+    return write
 
 
 def _write_recording(path: Path, session: list[list[Timed]]) -> None:
@@ -69,11 +59,11 @@ def _write_recording(path: Path, session: list[list[Timed]]) -> None:
 
 #: name -> writes a session (its groups) to a path
 WRITERS: dict[str, Callable[[Path, list[list[Timed]]], None]] = {
-    "durable, path": _durable_path,
-    "durable, path, fsync": _durable_path_fsync,
-    "durable, stream": _durable_stream,
-    "bulk, path": _bulk_path,
-    "bulk, stream": _bulk_stream,
+    "durable, path": _writer("durable"),
+    "durable, path, fsync": _writer("durable", fsync=True),
+    "durable, stream": _writer("durable", stream=True),
+    "bulk, path": _writer("bulk"),
+    "bulk, stream": _writer("bulk", stream=True),
     "write_recording": _write_recording,
 }
 
