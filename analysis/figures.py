@@ -29,9 +29,9 @@ import polars as pl
 from _common import DEFAULT_FOLDER, recordings, run
 
 from dalog import figures as fg
-from dalog.commands.table import read_tables
 from dalog.errors import DalogError
 from dalog.figures.data import read_replication
+from dalog.tables.load import read_tables
 
 LEARNING_PERSONAS = ("tightening", "patient")
 LEARNING_SEEDS = 20  # the learning figure's seeds in run_all (at most its --seeds)

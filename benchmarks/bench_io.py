@@ -219,8 +219,8 @@ def count(events: Iterator[ev.Event]) -> int:
 
 def table_work(events: Iterator[ev.Event], path: Path) -> int:
     """``dalog table``'s per-file work: the export tables, then the outcomes table."""
-    from dalog.commands.table import What, compute
-    from dalog.tables import export
+    from dalog.tables import What, export
+    from dalog.tables.kinds import compute
 
     with_times = ((e, 0) for e in events)
     return compute(What.outcomes, export.tables(with_times, file=path.name)).height

@@ -38,7 +38,7 @@ variant, learner = sys.argv[2], sys.argv[3]
 turns, sets, repeat = int(sys.argv[4]), int(sys.argv[5]), int(sys.argv[6])
 import numba
 import numpy as np
-from dalog.learners.batch import jit, stepwise_loops as S, switching_loops as W
+from dalog.learners.batch import _jit as jit, _stepwise_loops as S, _switching_loops as W
 if variant != "kernel":
     @jit.inlined
     def cheap_exp(x):

@@ -83,7 +83,7 @@ MOVED: Final[dict[str, str]] = {
     "dalog.simulation_files": "dalog.replication.simulation_files",
     "dalog.stats": "dalog.analysis.stats",
     "dalog.sweep": "dalog.replay.sweep",
-    "dalog.sweep_output": "dalog.replay.sweep_output",
+    "dalog.sweep_output": "dalog.replay._sweep_output",
     "dalog.table_files": "dalog.tables.files",
     "dalog.table_kinds": "dalog.tables",
     "dalog.tables_of": "dalog.tables.kinds",

@@ -66,7 +66,7 @@ def _root(
 
 
 for _verb in VERBS:
-    importlib.import_module(f"dalog.commands.{_verb}").register(app)
+    importlib.import_module(f"dalog.commands._{_verb}").register(app)
 
 
 def _usage_line(exc: typer.TyperException) -> str:

@@ -144,7 +144,7 @@ def test_a_signal_as_the_temporary_file_appears_leaves_no_temporary_file(
     whatever removes the file owns it, then raised: no temporary file is left."""
     import pyarrow as pa
 
-    from dalog.replay.sweep_output import RowWriter
+    from dalog.replay._sweep_output import RowWriter
     from dalog.run import fsio
 
     made = fsio._temporary

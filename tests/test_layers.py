@@ -54,9 +54,9 @@ def test_the_package_keeps_its_contracts(copy: Path) -> None:
     # the bottom importing what it runs
     ("run/parallel.py", "import dalog.replay.sweep  # noqa", "flow of the data"),
     # two siblings of one layer that may not know each other
-    ("figures/style.py", "import dalog.view.style  # noqa", "flow of the data"),
+    ("figures/_style.py", "import dalog.view.style  # noqa", "flow of the data"),
     # a circle inside a package, even for a type only
-    ("view/text.py", "from dalog.view import fold  # noqa", "circle"),
+    ("view/_text.py", "from dalog.view import _fold as fold  # noqa", "circle"),
 ], ids=["learners->mcap", "run->replay", "figures->view", "view.text<->view.fold"])
 def test_one_wrong_import_breaks_a_contract(copy: Path, module: str, line: str,
                                             broken: str) -> None:

@@ -61,10 +61,10 @@ Scaffolding measures (Sec. II-C, III-C of the paper):
   separate the paper's Experiment 2 groups (short < 22, middle 32-68, long 94-105); use
   55 / 99 for Experiment 1's two groups.
 
-Modules: :mod:`~dalog.analysis.turns` (the per-turn table), :mod:`~dalog.analysis.tables`
+Modules: :mod:`~dalog.analysis.turns` (the per-turn table), :mod:`~dalog.analysis._tables`
 (Tables I and II, durations), :mod:`~dalog.analysis.curves` (learning curves, turns to
 criterion), :mod:`~dalog.analysis.stages` (change points),
-:mod:`~dalog.analysis.scaffolding` (Fig. 3 walk, tightening), :mod:`~dalog.analysis.report`
+:mod:`~dalog.analysis._scaffolding` (Fig. 3 walk, tightening), :mod:`~dalog.analysis._report`
 (all tables at once, markdown); every public name is importable from ``dalog.analysis``.
 """
 
@@ -87,19 +87,27 @@ from dalog.analysis._base import of_learner as of_learner
 from dalog.analysis._base import particles_of as particles_of
 from dalog.analysis._base import sessions as sessions
 from dalog.analysis._base import state_sort_key as state_sort_key
+from dalog.analysis._report import all_tables as all_tables
+from dalog.analysis._report import concat_frames as concat_frames
+from dalog.analysis._report import to_markdown as to_markdown
+from dalog.analysis._scaffolding import TIGHTENING_SCHEMA as TIGHTENING_SCHEMA
+from dalog.analysis._scaffolding import WALK_SCHEMA as WALK_SCHEMA
+from dalog.analysis._scaffolding import tightening as tightening
+from dalog.analysis._scaffolding import tightening_of_ranges as tightening_of_ranges
+from dalog.analysis._scaffolding import yes_no_walk as yes_no_walk
+from dalog.analysis._tables import KEY_ACTIONS as KEY_ACTIONS
+from dalog.analysis._tables import OUTCOME_SCHEMA as OUTCOME_SCHEMA
+from dalog.analysis._tables import durations as durations
+from dalog.analysis._tables import outcome_table as outcome_table
+from dalog.analysis._tables import outcomes as outcomes
+from dalog.analysis._tables import pivot_outcomes as pivot_outcomes
+from dalog.analysis._tables import utterance_table as utterance_table
+from dalog.analysis._tables import utterance_table_of_ranges as utterance_table_of_ranges
 from dalog.analysis.curves import CORRECT_RESPONSES as CORRECT_RESPONSES
 from dalog.analysis.curves import CRITERION_SCHEMA as CRITERION_SCHEMA
 from dalog.analysis.curves import CURVE_SCHEMA as CURVE_SCHEMA
 from dalog.analysis.curves import curves as curves
 from dalog.analysis.curves import turns_to_criterion as turns_to_criterion
-from dalog.analysis.report import all_tables as all_tables
-from dalog.analysis.report import concat_frames as concat_frames
-from dalog.analysis.report import to_markdown as to_markdown
-from dalog.analysis.scaffolding import TIGHTENING_SCHEMA as TIGHTENING_SCHEMA
-from dalog.analysis.scaffolding import WALK_SCHEMA as WALK_SCHEMA
-from dalog.analysis.scaffolding import tightening as tightening
-from dalog.analysis.scaffolding import tightening_of_ranges as tightening_of_ranges
-from dalog.analysis.scaffolding import yes_no_walk as yes_no_walk
 from dalog.analysis.stages import MAX_STAGE_UTTERANCES as MAX_STAGE_UTTERANCES
 from dalog.analysis.stages import STAGE_SCHEMA as STAGE_SCHEMA
 from dalog.analysis.stages import change_points as change_points
@@ -107,14 +115,6 @@ from dalog.analysis.stages import change_points_batch as change_points_batch
 from dalog.analysis.stages import segment_cost as segment_cost
 from dalog.analysis.stages import stages as stages
 from dalog.analysis.stages import stages_of_ranges as stages_of_ranges
-from dalog.analysis.tables import KEY_ACTIONS as KEY_ACTIONS
-from dalog.analysis.tables import OUTCOME_SCHEMA as OUTCOME_SCHEMA
-from dalog.analysis.tables import durations as durations
-from dalog.analysis.tables import outcome_table as outcome_table
-from dalog.analysis.tables import outcomes as outcomes
-from dalog.analysis.tables import pivot_outcomes as pivot_outcomes
-from dalog.analysis.tables import utterance_table as utterance_table
-from dalog.analysis.tables import utterance_table_of_ranges as utterance_table_of_ranges
 from dalog.analysis.turns import TURN_SCHEMA as TURN_SCHEMA
 from dalog.analysis.turns import turns as turns
 from dalog.analysis.turns import with_turns as with_turns

@@ -18,7 +18,7 @@ from typing import Final
 import polars as pl
 
 from dalog.analysis._base import Tables, collect, sessions
-from dalog.analysis.tables import KEY_ACTIONS, outcomes, pivot_outcomes
+from dalog.analysis._tables import KEY_ACTIONS, outcomes, pivot_outcomes
 
 
 def across(fn: Callable[[Tables], pl.DataFrame], batches: Iterable[Tables]) -> pl.DataFrame:

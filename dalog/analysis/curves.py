@@ -19,7 +19,7 @@ from dalog.analysis._base import (
     sort_states,
     split_rows,
 )
-from dalog.analysis.qtables import q_values_lazy
+from dalog.analysis._qtables import q_values_lazy
 
 #: The correct response of each state: learner -> block -> state -> action; ``"*"`` is
 #: the block's default. Stepwise motion: nod to every unsplit particle and to Yes-states,

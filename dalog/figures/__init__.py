@@ -23,18 +23,18 @@ the builder's data (:mod:`dalog.figures.data`, pure polars):
 
 from __future__ import annotations
 
-from dalog.figures.curves import fig_curves as fig_curves
-from dalog.figures.replication import replication as replication
-from dalog.figures.seeds import learning_curves as learning_curves
-from dalog.figures.style import DOUBLE as DOUBLE
-from dalog.figures.style import FORMATS as FORMATS
-from dalog.figures.style import SINGLE as SINGLE
-from dalog.figures.style import caption_of as caption_of
-from dalog.figures.style import check_outputs as check_outputs
-from dalog.figures.style import outputs as outputs
-from dalog.figures.style import save as save
-from dalog.figures.table2 import table2 as table2
-from dalog.figures.walk import fig3 as fig3
+from dalog.figures._curves import fig_curves as fig_curves
+from dalog.figures._replication import replication as replication
+from dalog.figures._seeds import learning_curves as learning_curves
+from dalog.figures._style import DOUBLE as DOUBLE
+from dalog.figures._style import FORMATS as FORMATS
+from dalog.figures._style import SINGLE as SINGLE
+from dalog.figures._style import caption_of as caption_of
+from dalog.figures._style import check_outputs as check_outputs
+from dalog.figures._style import outputs as outputs
+from dalog.figures._style import save as save
+from dalog.figures._table2 import table2 as table2
+from dalog.figures._walk import fig3 as fig3
 
 __all__ = [
     # Figs. 8-10, learning curves (curves)

@@ -13,8 +13,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from dalog.mcap.reader import open_recording
-from dalog.mcap.writer import RecordingWriter
+from dalog.mcap._reader import open_recording
+from dalog.mcap._writer import RecordingWriter
 
 
 @dataclass(frozen=True)

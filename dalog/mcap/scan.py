@@ -33,8 +33,8 @@ from typing import IO, Final
 
 import zstandard
 
+from dalog.mcap import _records as r
 from dalog.mcap import limits
-from dalog.mcap import records as r
 
 try:
     import lz4.frame as _lz4_frame  # type: ignore[import-untyped]

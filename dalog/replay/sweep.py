@@ -36,7 +36,7 @@ folder (unpredictable name, never through a symlink) and renamed into place when
 complete; on an error nothing is written.
 
 Layout ``tidy`` (the default): one row per (file, parameter set, block, state, action),
-the same typed columns whatever the learner (:func:`dalog.replay.sweep_output.tidy_columns`):
+the same typed columns whatever the learner (:func:`dalog.replay._sweep_output.tidy_columns`):
 
 * ``file`` (the path as given), ``participant``, ``learner``, ``seed``, ``turns``
   (rewarded turns), ``decisions``, ``set`` (the combination's number);
@@ -63,7 +63,7 @@ the same typed columns whatever the learner (:func:`dalog.replay.sweep_output.ti
   nod and ``ka_no`` -> shake, so it meets the criterion only once split), null if never.
 
 Layout ``wide`` (``--wide``): one row per (file, parameter set), the columns of
-:func:`dalog.replay.sweep_output.columns` (the order is fixed; a column another file's learner
+:func:`dalog.replay._sweep_output.columns` (the order is fixed; a column another file's learner
 lacks is null): the session and parameter columns and outcomes above, then
 ``split_<block>_<particle>``, ``criterion_<block>_<particle>`` and the final
 probabilities ``p_<block>_<state>_<action>`` (stepwise motion every action, speech
@@ -94,7 +94,7 @@ from dalog.learners import get as get_learner
 from dalog.learners.batch import BLOCK, LEARNERS, ParamSets, Program, blocks, compile_recording, run
 from dalog.learners.batch.lanes import LANES
 from dalog.learners.params import params_of
-from dalog.replay.sweep_output import (
+from dalog.replay._sweep_output import (
     Layout,
     RowWriter,
     arrow_schema,

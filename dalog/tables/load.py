@@ -114,3 +114,10 @@ def load(sources: Source | Sequence[Source], *, jobs: int | None = None,
     tables = {name: frames[name].lazy() for name in ds.STORED}
     tables["q_values"] = q_values(tables["q_snapshot"])
     return Data({name: tables[name] for name in TABLE_NAMES}, describe_files(paths))
+
+
+def read_tables(sources: Source | Sequence[Source]) -> dict[str, pl.DataFrame]:
+    """Every table of ``sources`` in memory, concatenated (:func:`load`, collected; ``file``
+    = the file name, or the path as given when two files share a name): for a few
+    recordings, e.g. a figure's."""
+    return {name: lf.collect() for name, lf in load(sources).items()}

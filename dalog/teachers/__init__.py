@@ -5,15 +5,22 @@ docs/MODEL.md ("Simulated teachers") says what the personas are and why. The pac
 * :mod:`~dalog.teachers.persona`: the :class:`Persona` data (one JSON file per
   participant in ``dalog/data/personas/``), its validation and loading;
 * :mod:`~dalog.teachers.rules`: the reward rules;
-* :mod:`~dalog.teachers.tightening`: tightening of evaluation, contingent on the robot;
+* :mod:`~dalog.teachers._tightening`: tightening of evaluation, contingent on the robot;
 * :mod:`~dalog.teachers.schedule`: what is said on which turn (exact counts per session);
-* :mod:`~dalog.teachers.scalar`: the :class:`Teacher` of one session (``dalog simulate``);
+* :mod:`~dalog.teachers._scalar`: the :class:`Teacher` of one session (``dalog simulate``);
 * :mod:`~dalog.teachers.batch`: many sessions, parameter sets and seeds in one
   vectorised closed loop with the learners (``dalog replicate``, ``dalog fit``).
 """
 
 from __future__ import annotations
 
+from dalog.teachers._scalar import Misrecognition as Misrecognition
+from dalog.teachers._scalar import Teacher as Teacher
+from dalog.teachers._scalar import TurnPlan as TurnPlan
+from dalog.teachers._scalar import make_teacher as make_teacher
+from dalog.teachers._scalar import resolve_persona as resolve_persona
+from dalog.teachers._tightening import TeacherState as TeacherState
+from dalog.teachers._tightening import judge as judge
 from dalog.teachers.persona import CORRECTION_DELAY_S as CORRECTION_DELAY_S
 from dalog.teachers.persona import MAX_TURNS as MAX_TURNS
 from dalog.teachers.persona import TABLE2_CELLS as TABLE2_CELLS
@@ -37,17 +44,10 @@ from dalog.teachers.rules import RewardValue as RewardValue
 from dalog.teachers.rules import RuleName as RuleName
 from dalog.teachers.rules import rule_reward as rule_reward
 from dalog.teachers.rules import rule_table as rule_table
-from dalog.teachers.scalar import Misrecognition as Misrecognition
-from dalog.teachers.scalar import Teacher as Teacher
-from dalog.teachers.scalar import TurnPlan as TurnPlan
-from dalog.teachers.scalar import make_teacher as make_teacher
-from dalog.teachers.scalar import resolve_persona as resolve_persona
 from dalog.teachers.schedule import TEACHER_DRAWS as TEACHER_DRAWS
 from dalog.teachers.schedule import Schedule as Schedule
 from dalog.teachers.schedule import draw as draw
 from dalog.teachers.schedule import schedule as schedule
-from dalog.teachers.tightening import TeacherState as TeacherState
-from dalog.teachers.tightening import judge as judge
 
 __all__ = [
     # Personas (persona)

@@ -3,7 +3,7 @@
 :func:`simulate_batch` runs a persona's teacher and a learner for every (parameter set,
 seed) in one vectorised numpy pass per turn, the teacher included: its schedule
 (:mod:`dalog.teachers.schedule`) is computed for all seeds at once, its rule and
-tightenings are array look-ups (:class:`~dalog.teachers.tightening.BatchJudge`), and the
+tightenings are array look-ups (:class:`~dalog.teachers._tightening.BatchJudge`), and the
 learner's draws are :data:`dalog.learners.rng.LEARNER`'s counter-based numbers for every (seed,
 turn), computed once per seed chunk and shared by every parameter set (and, through a
 small cache, by every persona run on the same seeds). For every session the result is
@@ -33,11 +33,12 @@ from dalog.learners import rng
 from dalog.learners.batch.params import ParamSets
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, state_keys
 from dalog.learners.switching import PROCESS, SPEECH
-from dalog.teachers import closed_stepwise, closed_switching
-from dalog.teachers.loop import F64, Loop, softmax_table
+from dalog.teachers import _closed_stepwise as closed_stepwise
+from dalog.teachers import _closed_switching as closed_switching
+from dalog.teachers._loop import F64, Loop, softmax_table
+from dalog.teachers._tightening import BatchJudge
 from dalog.teachers.persona import Persona
 from dalog.teachers.schedule import TEACHER_DRAWS, Schedule, schedule
-from dalog.teachers.tightening import BatchJudge
 from dalog.world import default_world
 
 KERNELS: Final[Mapping[str, ModuleType]] = {"switching": closed_switching,

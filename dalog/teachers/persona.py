@@ -5,7 +5,7 @@ No-utterances it holds per particle (``counts``, summing to ``turns``), how the
 No-utterances are spread over the session (``phases``: a relative No-density from a
 fraction of the session on), which reward rule judges the robot (``reward``,
 :mod:`dalog.teachers.rules`), which situations the teacher tightens after rewarding them
-(``tightenings``, :mod:`dalog.teachers.tightening`), recognition errors the operator
+(``tightenings``, :mod:`dalog.teachers._tightening`), recognition errors the operator
 corrects, and the paper's own results for that participant (``paper``, Table II cells).
 
 The built-in personas are one JSON file each in ``dalog/data/personas/`` (``P1.json`` ..

@@ -41,7 +41,17 @@ bound to 127.0.0.1), :mod:`.live` (the live stream), :mod:`.screenshot`.
 
 from __future__ import annotations
 
-from dalog.view.blueprint import blueprint as blueprint
+from dalog.view._blueprint import blueprint as blueprint
+from dalog.view._live import LiveView as LiveView
+from dalog.view._recording import APPLICATION_ID as APPLICATION_ID
+from dalog.view._recording import Message as Message
+from dalog.view._recording import log_session as log_session
+from dalog.view._recording import new_recording as new_recording
+from dalog.view._recording import recording_name as recording_name
+from dalog.view._serve import DEFAULT_BIND as DEFAULT_BIND
+from dalog.view._serve import has_display as has_display
+from dalog.view._serve import start_server as start_server
+from dalog.view._serve import start_viewer as start_viewer
 from dalog.view.files import FileMessages as FileMessages
 from dalog.view.files import SessionInput as SessionInput
 from dalog.view.files import compare_role as compare_role
@@ -53,16 +63,6 @@ from dalog.view.files import stream_into as stream_into
 from dalog.view.files import targets_in as targets_in
 from dalog.view.files import write_rrd as write_rrd
 from dalog.view.layout import Layout as Layout
-from dalog.view.live import LiveView as LiveView
-from dalog.view.recording import APPLICATION_ID as APPLICATION_ID
-from dalog.view.recording import Message as Message
-from dalog.view.recording import log_session as log_session
-from dalog.view.recording import new_recording as new_recording
-from dalog.view.recording import recording_name as recording_name
-from dalog.view.serve import DEFAULT_BIND as DEFAULT_BIND
-from dalog.view.serve import has_display as has_display
-from dalog.view.serve import start_server as start_server
-from dalog.view.serve import start_viewer as start_viewer
 from dalog.view.sinks import TIMELINE_TIME as TIMELINE_TIME
 from dalog.view.sinks import TIMELINE_TURN as TIMELINE_TURN
 from dalog.view.style import TextMode as TextMode

@@ -6,7 +6,7 @@
 * Bounded memory whatever the length of a recording: a file's events are never held,
   they are streamed from the file twice (:class:`FileMessages`): once for the layout
   the blueprint needs before anything is sent, once folded and sent a block of turns at
-  a time (:func:`~dalog.view.recording.log_session`). Many files: one session at a
+  a time (:func:`~dalog.view._recording.log_session`). Many files: one session at a
   time per process.
 * The .rrd footer (rerun's manifest of every chunk, for random access) is written for
   sessions of up to :data:`FOOTER_TURNS` turns. rerun keeps the metadata of every chunk
@@ -33,9 +33,9 @@ from dalog.errors import DalogError, OutputExistsError
 from dalog.run import fsio
 from dalog.run.parallel import Executor, make_executor
 from dalog.run.progress import describe_files
-from dalog.view.blueprint import blueprint
+from dalog.view._blueprint import blueprint
+from dalog.view._recording import Message, log_session, new_recording, recording_name
 from dalog.view.layout import Layout, of_messages
-from dalog.view.recording import Message, log_session, new_recording, recording_name
 from dalog.view.style import TextMode
 
 

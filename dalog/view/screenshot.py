@@ -18,8 +18,8 @@ from pathlib import Path
 
 from dalog.errors import DalogError, OutputExistsError
 from dalog.run import fsio
+from dalog.view._serve import RerunProcess
 from dalog.view.files import read_session, write_rrd
-from dalog.view.serve import RerunProcess
 from dalog.view.style import TextMode
 
 

@@ -1,4 +1,4 @@
-"""Where a :class:`~dalog.view.fold.Fold` writes: whole files in columns, live sessions
+"""Where a :class:`~dalog.view._fold.Fold` writes: whole files in columns, live sessions
 row by row. Both give a recording the same data (a test compares them).
 
 A file is sent in blocks of turns (:class:`Columns`): what was folded since the last

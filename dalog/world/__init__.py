@@ -12,16 +12,16 @@ May import: :mod:`dalog.events`, :mod:`dalog.errors`.
 
 from __future__ import annotations
 
-from dalog.world.names import DEFAULT_WORLD_FILE as DEFAULT_WORLD_FILE
-from dalog.world.names import check_object as check_object
-from dalog.world.names import check_particle as check_particle
-from dalog.world.names import check_word as check_word
-from dalog.world.names import check_world as check_world
-from dalog.world.names import default_world as default_world
-from dalog.world.names import label as label
-from dalog.world.names import load_world as load_world
-from dalog.world.names import pairs as pairs
-from dalog.world.names import parse_world as parse_world
+from dalog.world._names import DEFAULT_WORLD_FILE as DEFAULT_WORLD_FILE
+from dalog.world._names import check_object as check_object
+from dalog.world._names import check_particle as check_particle
+from dalog.world._names import check_word as check_word
+from dalog.world._names import check_world as check_world
+from dalog.world._names import default_world as default_world
+from dalog.world._names import label as label
+from dalog.world._names import load_world as load_world
+from dalog.world._names import pairs as pairs
+from dalog.world._names import parse_world as parse_world
 
 __all__ = [
     # the world

@@ -22,7 +22,7 @@ from dalog import events as ev
 from dalog import figures as fg
 from dalog.errors import DalogError, OutputExistsError
 from dalog.figures import bands, data
-from dalog.figures.style import NEGATIVE, POSITIVE, PROCESS, VARIANT_STYLE
+from dalog.figures._style import NEGATIVE, POSITIVE, PROCESS, VARIANT_STYLE
 from dalog.tables.export import concat_tables, tables
 
 from handmade import split_session
@@ -161,7 +161,7 @@ def test_curves_of_chosen_actions_and_bad_names(hand: dict[str, pl.DataFrame]) -
 
 def test_table2_heat_map_has_the_papers_cells_and_values() -> None:
     from dalog import analysis as an
-    from dalog.commands.table import read_tables
+    from dalog.tables.load import read_tables
 
     files = sorted((ROOT / "recordings").glob("*.mcap"))
     tabs = read_tables(files)

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from dalog.learners.base import argmax, sample, softmax
 from dalog.learners.batch import numeric
-from dalog.learners.batch.tables import SplitTable
+from dalog.learners.batch._tables import SplitTable
 
 rows = st.lists(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), min_size=1,
                 max_size=6)

@@ -21,7 +21,9 @@ ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = """
 import json, sys
 from numba.core.registry import CPUDispatcher
-from dalog.learners.batch import jit, stepwise_loops, switching_loops, vexp
+from dalog.learners.batch import _jit as jit, vexp
+from dalog.learners.batch import _stepwise_loops as stepwise_loops
+from dalog.learners.batch import _switching_loops as switching_loops
 from dalog.learners.batch.warm import warm
 from dalog.replay.sweep import sweep_files
 
@@ -61,8 +63,8 @@ def test_after_warm_a_sweep_of_either_learner_compiles_nothing(tmp_path: Path) -
     compiled = {k for k, v in seen["before"].items() if v}
     # what a sweep calls from Python: each learner's program (the loops it calls are
     # compiled into it)
-    assert {"dalog.learners.batch.stepwise_loops.program",
-            "dalog.learners.batch.switching_loops.program"} <= compiled
+    assert {"dalog.learners.batch._stepwise_loops.program",
+            "dalog.learners.batch._switching_loops.program"} <= compiled
     assert seen["after"] == seen["before"]
 
 

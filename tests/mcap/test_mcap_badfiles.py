@@ -272,7 +272,7 @@ def test_recover_of_a_finished_file_copies_it(tmp_path: Path) -> None:
 def test_recover_leaves_nothing_when_writing_fails(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fail: type[BaseException]) -> None:
     src = _crashed(tmp_path)
-    from dalog.mcap import writer
+    from dalog.mcap import _writer as writer
 
     real: Callable[..., object] = writer.RecordingWriter.write
 

@@ -1,5 +1,5 @@
-"""dalog's own bulk writer (dalog.mcap.chunks.ChunkWriter) against mcap's Writer: the same bytes for
-the same calls, and files that mcap's readers, rerun and dalog read the same; its worker
+"""dalog's own bulk writer (dalog.mcap._chunks.ChunkWriter) against mcap's Writer: the same bytes
+for the same calls, and files that mcap's readers, rerun and dalog read the same; its worker
 thread (compression while the next chunk is built) changes nothing of that, nor of Ctrl-C.
 Also: the writer's fast path refuses what the general path refuses.
 
@@ -43,9 +43,9 @@ from dalog.mcap import (
     read_messages,
     write_recording,
 )
-from dalog.mcap import writer as writer_module
-from dalog.mcap.source import Source
-from dalog.mcap.writer import session_metadata
+from dalog.mcap import _writer as writer_module
+from dalog.mcap._source import Source
+from dalog.mcap._writer import session_metadata
 
 from interrupting import InterruptingStream, default_sigint  # noqa: F401
 from strategies import timed_streams

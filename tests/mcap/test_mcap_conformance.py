@@ -22,8 +22,8 @@ import pytest
 from mcap.stream_reader import StreamReader
 
 from dalog.errors import FileFormatError
+from dalog.mcap import _records as r
 from dalog.mcap import iter_records, read_events
-from dalog.mcap import records as r
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / "tests" / "data" / "mcap-conformance"

@@ -33,7 +33,7 @@ from dalog.mcap import (
     session_start,
     write_recording,
 )
-from dalog.mcap import records as r
+from dalog.mcap import _records as r
 
 from mcap_live_writer import groups
 

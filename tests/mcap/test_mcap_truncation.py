@@ -25,7 +25,7 @@ from dalog.mcap import (
     UnfinishedRecordingWarning,
     open_recording,
 )
-from dalog.mcap import writer as writer_module
+from dalog.mcap import _writer as writer_module
 
 from strategies import timed_streams
 

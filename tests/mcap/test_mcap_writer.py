@@ -27,7 +27,7 @@ from dalog.mcap import (
     open_recording,
     read_events,
 )
-from dalog.mcap.source import Source
+from dalog.mcap._source import Source
 
 from interrupting import InterruptingStream, default_sigint  # noqa: F401
 

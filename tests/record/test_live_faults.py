@@ -277,7 +277,7 @@ def test_a_failing_listener_is_dropped_and_the_session_goes_on(
 
 def test_ctrl_c_inside_a_reward_group_waits_for_the_group(tmp_path: Path) -> None:
     """A SIGINT raised while the reward's group is being written lands after it."""
-    from dalog.mcap import writer as mcap_writer
+    from dalog.mcap import _writer as mcap_writer
 
     f = tmp_path / "g.mcap"
     c = itertools.count(1, 1)

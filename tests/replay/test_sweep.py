@@ -15,9 +15,9 @@ from dalog.errors import ParameterError
 from dalog.events import Decision, Perception, Reward, SessionStart, StateSplit
 from dalog.mcap import read_events, write_recording
 from dalog.reduce.fold import derive_with_report
+from dalog.replay._sweep_output import columns, tidy_columns
 from dalog.replay.files import final_probabilities
 from dalog.replay.sweep import parse_grid, sweep_files
-from dalog.replay.sweep_output import columns, tidy_columns
 from dalog.world import default_world
 
 from sessions import record_session

@@ -16,9 +16,9 @@ from dalog.replication.simulate import simulate
 from dalog.tables.export import tables
 from dalog.teachers import batch as batch_mod
 from dalog.teachers import judge, load_persona, participant_names, schedule
+from dalog.teachers._tightening import BatchJudge, judge_batch
 from dalog.teachers.batch import ClosedLoopResult, ParamSets, grid, simulate_batch
 from dalog.teachers.rules import MOTIONS, SPEECHES
-from dalog.teachers.tightening import BatchJudge, judge_batch
 from dalog.world import default_world
 
 WORLD = default_world()

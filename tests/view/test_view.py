@@ -453,7 +453,7 @@ def test_server_binds_loopback_by_default() -> None:
 
 @pytest.fixture()
 def cli(tmp_path: Path) -> tuple[typer.Typer, Path]:
-    from dalog.commands import view as view_cmd
+    from dalog.commands import _view as view_cmd
     from dalog.mcap import write_recording
 
     app = typer.Typer()
@@ -586,8 +586,8 @@ def test_streaming_many_files_sends_one_recording_each(tmp_path: Path) -> None:
     import time
 
     from dalog.mcap import write_recording
+    from dalog.view._serve import RerunProcess
     from dalog.view.screenshot import _free_port
-    from dalog.view.serve import RerunProcess
 
     srcs = []
     for name, text in (("a", "ringo da ka"), ("b", "banana desu ka")):

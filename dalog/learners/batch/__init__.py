@@ -61,14 +61,13 @@ from typing import Final
 from dalog.analysis import DEFAULT_THRESHOLD
 from dalog.errors import ParameterError
 from dalog.events import Event
-from dalog.learners.batch import stepwise as _stepwise
-from dalog.learners.batch import switching as _switching
-from dalog.learners.batch.criterion import SPLIT_REQUIRED
-from dalog.learners.batch.kernel import Kernel
+from dalog.learners.batch import _stepwise, _switching
+from dalog.learners.batch._criterion import SPLIT_REQUIRED
+from dalog.learners.batch._kernel import Kernel
+from dalog.learners.batch._program import F64, Program, ReadChoices, compile_events
+from dalog.learners.batch._program import draws as _draws
+from dalog.learners.batch._result import BatchHistory, BatchResult, concat
 from dalog.learners.batch.params import LEARNERS, ParamSets
-from dalog.learners.batch.program import F64, Program, ReadChoices, compile_events
-from dalog.learners.batch.program import draws as _draws
-from dalog.learners.batch.result import BatchHistory, BatchResult, concat
 
 #: The kernel of every learner the batch reducer knows, in :data:`LEARNERS` order.
 KERNELS: Final[Mapping[str, Kernel]] = {

@@ -26,7 +26,7 @@ from typing import Any, Final
 from numba import types
 from numba.extending import intrinsic
 
-from dalog.learners.batch.jit import inlined
+from dalog.learners.batch._jit import inlined
 
 
 def _bitcast(to: Any, frm: Any) -> Any:

@@ -35,7 +35,7 @@ from typing import Any, Final, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from dalog.learners.batch.jit import at, compiled, diverges2, diverges3, inlined
+from dalog.learners.batch._jit import at, compiled, diverges2, diverges3, inlined
 from dalog.learners.batch.lanes import LANES
 from dalog.learners.batch.vexp import vexp
 

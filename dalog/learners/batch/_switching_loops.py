@@ -26,9 +26,9 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from dalog.learners.batch.jit import at, compiled, diverges2
+from dalog.learners.batch._jit import at, compiled, diverges2
+from dalog.learners.batch._stepwise_loops import block, pick2, pick3, soft2, soft3
 from dalog.learners.batch.lanes import LANES
-from dalog.learners.batch.stepwise_loops import block, pick2, pick3, soft2, soft3
 from dalog.learners.batch.vexp import vexp
 
 F64 = npt.NDArray[np.float64]

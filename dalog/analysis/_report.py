@@ -7,10 +7,10 @@ from collections.abc import Callable, Iterable
 import polars as pl
 
 from dalog.analysis._base import DEFAULT_MIN_SEGMENT, DEFAULT_THRESHOLD, Tables
+from dalog.analysis._scaffolding import tightening, yes_no_walk
+from dalog.analysis._tables import durations, outcome_table, utterance_table
 from dalog.analysis.curves import curves, turns_to_criterion
-from dalog.analysis.scaffolding import tightening, yes_no_walk
 from dalog.analysis.stages import stages
-from dalog.analysis.tables import durations, outcome_table, utterance_table
 from dalog.analysis.turns import turns, with_turns
 
 

@@ -10,8 +10,10 @@ import numpy.typing as npt
 
 from dalog.events import Correction, Decision, Utterance
 from dalog.learners.base import forced_action
-from dalog.learners.batch.criterion import criterion_table
-from dalog.learners.batch.kernel import Kernel
+from dalog.learners.batch._criterion import criterion_table
+from dalog.learners.batch._kernel import Kernel
+from dalog.learners.batch._program import Program, padded, segments
+from dalog.learners.batch._result import BatchHistory, BatchResult, to_p_first
 from dalog.learners.batch.lanes import (
     LANES,
     from_lanes,
@@ -20,8 +22,6 @@ from dalog.learners.batch.lanes import (
     to_lanes,
 )
 from dalog.learners.batch.params import ParamSets
-from dalog.learners.batch.program import Program, padded, segments
-from dalog.learners.batch.result import BatchHistory, BatchResult, to_p_first
 from dalog.learners.stepwise import CONSISTENCY, MOTION, pair_keys, recorded_belief, state_keys
 from dalog.learners.switching import SPEECH
 from dalog.world.protocol import protocol_error
@@ -48,7 +48,7 @@ def read_choices(forced: Decision, event: Utterance | Correction) -> tuple[int, 
 def run(prog: Program, ps: ParamSets, seeds: Sequence[int], threshold: float,
         history: bool, decisions: bool) -> BatchResult:
     """Every parameter set of ``ps`` through ``prog`` (one block), in lanes (:mod:`.lanes`)."""
-    from dalog.learners.batch import stepwise_loops as loops
+    from dalog.learners.batch import _stepwise_loops as loops
 
     world = prog.world
     particles = world.particles

@@ -38,15 +38,6 @@ def register(app: typer.Typer) -> None:
     app.command(name="table")(table)
 
 
-def read_tables(files: Sequence[Path]) -> dict[str, pl.DataFrame]:
-    """Every table of ``files`` in memory, concatenated (:func:`dalog.load`, collected;
-    ``file`` = the file name, or the path as given when two files share a name): for a
-    few recordings, e.g. a figure's."""
-    import dalog
-
-    return {name: lf.collect() for name, lf in dalog.load(list(files)).items()}
-
-
 def _check_out(out: Path | None, fmt: Format, force: bool, inputs: Sequence[Path]) -> None:
     if fmt is Format.parquet and out is None:
         raise ParameterError("--format parquet needs an output file (-o OUT)")

@@ -1,6 +1,6 @@
 """The live stream: the dashboard of a session being recorded, updated on every event.
 
-The same :class:`~dalog.view.fold.Fold` as for files, writing row by row; the blueprint
+The same :class:`~dalog.view._fold.Fold` as for files, writing row by row; the blueprint
 is sent again whenever the layout grows (a new block, action or split state).
 """
 
@@ -11,10 +11,10 @@ import time
 import rerun as rr
 
 from dalog import events as ev
-from dalog.view.blueprint import blueprint
-from dalog.view.fold import Fold
-from dalog.view.recording import new_recording, recording_name, send_properties
-from dalog.view.serve import DEFAULT_BIND, RerunProcess, start_server, url_of
+from dalog.view._blueprint import blueprint
+from dalog.view._fold import Fold
+from dalog.view._recording import new_recording, recording_name, send_properties
+from dalog.view._serve import DEFAULT_BIND, RerunProcess, start_server, url_of
 from dalog.view.sinks import Immediate
 from dalog.view.style import TextMode
 

@@ -1,6 +1,6 @@
 """``dalog view``: show recordings in the rerun viewer (saved, served or spawned).
 
-Registered on the core CLI with ``from dalog.commands import view; view.register(app)``.
+Registered on the core CLI with ``from dalog.commands import _view; _view.register(app)``.
 rerun is imported only when the command runs, so ``dalog --help`` stays fast.
 """
 

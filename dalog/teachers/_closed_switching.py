@@ -18,7 +18,7 @@ import numpy as np
 
 from dalog.analysis import CORRECT_RESPONSES
 from dalog.learners.switching import PROCESS, SPEECH
-from dalog.teachers.loop import (
+from dalog.teachers._loop import (
     Arrays,
     Criterion,
     Loop,

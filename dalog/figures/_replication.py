@@ -17,7 +17,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from dalog.figures import data
-from dalog.figures.style import (
+from dalog.figures._style import (
     DOUBLE,
     PAPER,
     SIMULATED,

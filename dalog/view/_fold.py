@@ -13,7 +13,8 @@ from typing import Any, Protocol
 import rerun as rr
 
 from dalog import events as ev
-from dalog.view import text
+from dalog.view import _text as text
+from dalog.view._text import Turn
 from dalog.view.layout import MEMORY, Layout, of_start
 from dalog.view.style import (
     FIXED,
@@ -32,7 +33,6 @@ from dalog.view.style import (
     state_variant,
     variant_color,
 )
-from dalog.view.text import Turn
 
 
 class Sink(Protocol):

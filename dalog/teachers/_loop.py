@@ -23,8 +23,8 @@ import numpy.typing as npt
 
 from dalog.events import World
 from dalog.learners.batch.numeric import sample, softmax
+from dalog.teachers._tightening import BatchJudge, judge_batch
 from dalog.teachers.schedule import Schedule
-from dalog.teachers.tightening import BatchJudge, judge_batch
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]

@@ -16,11 +16,11 @@ from typing import Any, Final
 import rerun as rr
 
 from dalog import events as ev
-from dalog.view.fold import Fold
+from dalog.view._fold import Fold
+from dalog.view._text import teacher_name
 from dalog.view.layout import Layout
 from dalog.view.sinks import Columns
 from dalog.view.style import TextMode, shown_text
-from dalog.view.text import teacher_name
 
 APPLICATION_ID: Final = "dalog"
 Message = tuple[ev.Event, int]  # (event, MCAP log time in ns)

@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 
 from dalog.errors import DalogError
 from dalog.figures import data
-from dalog.figures.style import (
+from dalog.figures._style import (
     DOUBLE,
     NEGATIVE,
     POSITIVE,

@@ -4,7 +4,7 @@ Schemas and channels (top level or in chunks) are checked against dalog's conven
 they come (a foreign schema or profile says ``not a dalog recording``), each message is
 decoded by its channel's validating decoder (depth-checked for a SessionStart's free-form
 metadata), ``seq`` must strictly increase, and the summary's statistics must count the
-messages the data holds. :class:`dalog.mcap.reader.Recording` runs a pass per iteration.
+messages the data holds. :class:`dalog.mcap._reader.Recording` runs a pass per iteration.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import msgspec
 from dalog import events as ev
 from dalog.errors import FileFormatError
 from dalog.events import codec, upcast
+from dalog.mcap import _records as r
 from dalog.mcap import limits
-from dalog.mcap import records as r
 from dalog.mcap.decode import fast_decoder
 from dalog.mcap.scan import Scanner
 
@@ -38,7 +38,7 @@ class Message(NamedTuple):
 
 class RawMessage(NamedTuple):
     """A message read but not decoded (see
-    :meth:`dalog.mcap.reader.Recording.messages_skipping`)."""
+    :meth:`dalog.mcap._reader.Recording.messages_skipping`)."""
 
     topic: str
     log_time_ns: int
@@ -88,7 +88,7 @@ class _Channel(NamedTuple):
 
 
 class Owner(Protocol):
-    """What a pass needs of the recording that runs it (:class:`dalog.mcap.reader.Recording`):
+    """What a pass needs of the recording that runs it (:class:`dalog.mcap._reader.Recording`):
     its strictness, the header it reads, and its one-line errors."""
 
     lenient: bool

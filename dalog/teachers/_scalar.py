@@ -8,7 +8,7 @@ A :class:`Teacher` is a persona with a seed (and the world and lexicon it speaks
   the utterance (the operator then corrects it before the reward), the reward latency and
   the turn's duration.
 * :meth:`Teacher.reward` ``(plan, motion, speech, state) -> (+1 | -1, state)``: the
-  persona's rule and tightenings (:func:`~dalog.teachers.tightening.judge`) applied to the
+  persona's rule and tightenings (:func:`~dalog.teachers._tightening.judge`) applied to the
   true situation and the robot's final response; ``state`` counts the + rewards of each
   tightening situation (start from :meth:`Teacher.initial_state`).
 
@@ -29,6 +29,7 @@ import msgspec
 
 from dalog.errors import ParameterError
 from dalog.events import Label, Name, World
+from dalog.teachers._tightening import TeacherState, initial_state, judge
 from dalog.teachers.persona import (
     MAX_TURNS,
     Persona,
@@ -38,7 +39,6 @@ from dalog.teachers.persona import (
 )
 from dalog.teachers.rules import RewardValue
 from dalog.teachers.schedule import Schedule, draw, schedule
-from dalog.teachers.tightening import TeacherState, initial_state, judge
 from dalog.world import default_world, label
 from dalog.world.lexicon import STYLES, Lexicon, default_lexicon, surface, surfaces
 

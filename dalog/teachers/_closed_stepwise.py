@@ -22,7 +22,7 @@ import numpy as np
 
 from dalog.analysis import CORRECT_RESPONSES
 from dalog.learners.stepwise import MOTION, SPEECH
-from dalog.teachers.loop import (
+from dalog.teachers._loop import (
     F64,
     I64,
     Arrays,

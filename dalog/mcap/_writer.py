@@ -51,11 +51,11 @@ from dalog.errors import (
     ProtocolError,
 )
 from dalog.events import codec
+from dalog.mcap import _records as r
 from dalog.mcap import limits
-from dalog.mcap import records as r
-from dalog.mcap.chunks import ChunkWriter
-from dalog.mcap.reader import MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING
-from dalog.mcap.source import name_of
+from dalog.mcap._chunks import ChunkWriter
+from dalog.mcap._reader import MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING
+from dalog.mcap._source import name_of
 from dalog.mcap.validate import fast_validator
 from dalog.run import fsio
 from dalog.run.signals import deferred

@@ -4,9 +4,9 @@
 schemas, channels, messages, attachments, metadata, the records inside each chunk in
 place of the chunk (or the chunk itself, or both), the message indexes, the data end,
 the summary (schemas, channels, statistics, chunk/attachment/metadata indexes, summary
-offsets) and the footer, each as a :mod:`dalog.mcap.records` tuple with the
+offsets) and the footer, each as a :mod:`dalog.mcap._records` tuple with the
 specification's fields. It passes the MCAP conformance suite
-(``tests/mcap/test_mcap_conformance.py``). dalog's typed reader (:mod:`dalog.mcap.reader`)
+(``tests/mcap/test_mcap_conformance.py``). dalog's typed reader (:mod:`dalog.mcap._reader`)
 reads the same framing (:class:`dalog.mcap.scan.Scanner`) without building these tuples.
 """
 
@@ -16,9 +16,9 @@ from collections.abc import Iterator
 from typing import Literal
 
 from dalog.errors import FileFormatError
-from dalog.mcap import records as r
+from dalog.mcap import _records as r
+from dalog.mcap._source import Source, name_of, opened
 from dalog.mcap.scan import Damaged, Scanner, tail_is_footer
-from dalog.mcap.source import Source, name_of, opened
 
 Chunks = Literal["expand", "emit", "both"]
 
@@ -27,7 +27,7 @@ def iter_records(source: Source, *, chunks: Chunks = "expand") -> Iterator[r.Rec
     """Every record of an MCAP file in file order (see the module doc).
 
     ``chunks``: ``"expand"`` yields a chunk's records in its place, ``"emit"`` the
-    :class:`~dalog.mcap.records.Chunk` itself (its ``records`` compressed as stored; they
+    :class:`~dalog.mcap._records.Chunk` itself (its ``records`` compressed as stored; they
     were decompressed and CRC-checked), ``"both"`` the chunk, then its records. Damage is a
     :class:`~dalog.errors.FileFormatError` naming the file and byte offset; an unfinished
     file ends after its last complete record.

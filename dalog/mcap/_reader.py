@@ -1,8 +1,8 @@
 """The typed-event layer: a dalog recording read as a stream of validated events.
 
 On top of the MCAP framing (:class:`dalog.mcap.scan.Scanner`, the same framing as the
-generic record layer of :mod:`dalog.mcap.stream`; the checks of a pass are in
-:mod:`dalog.mcap.typed`), this reader accepts only dalog's
+generic record layer of :mod:`dalog.mcap._stream`; the checks of a pass are in
+:mod:`dalog.mcap._typed`), this reader accepts only dalog's
 conventions and refuses anything else in one line: the header profile ``dalog`` (or
 none), schemas ``dalog.<Type>`` with encoding ``jsonschema`` on their own topic (v1's
 ``/session`` through :mod:`dalog.events.upcast`), messages ``json`` that decode into the type of
@@ -34,10 +34,9 @@ from typing import IO, Final, cast
 
 from dalog import events as ev
 from dalog.errors import FileFormatError, ProtocolError
-from dalog.mcap import records as r
-from dalog.mcap.scan import Damaged, Scanner, tail_is_footer
-from dalog.mcap.source import Source, name_of, open_path
-from dalog.mcap.typed import (
+from dalog.mcap import _records as r
+from dalog.mcap._source import Source, name_of, open_path
+from dalog.mcap._typed import (
     MESSAGE_ENCODING,
     PROFILE,
     SCHEMA_ENCODING,
@@ -45,6 +44,7 @@ from dalog.mcap.typed import (
     RawMessage,
     Reading,
 )
+from dalog.mcap.scan import Damaged, Scanner, tail_is_footer
 from dalog.reduce.check import DERIVED_TOPICS, StreamCheck, lenient_default
 
 __all__ = ["MESSAGE_ENCODING", "PROFILE", "SCHEMA_ENCODING", "DalogWarning", "Message",

@@ -1,5 +1,5 @@
 """The turn log's lines and the session document (markdown), as text (no rerun here),
-and the :class:`Turn` they are written from (what :mod:`dalog.view.fold` knows of the open
+and the :class:`Turn` they are written from (what :mod:`dalog.view._fold` knows of the open
 turn).
 
 Every log line begins with the full turn number (``#123``): the log view hides its own

@@ -25,7 +25,7 @@ from dalog.analysis._base import (
     split_rows,
     state_sort_key,
 )
-from dalog.analysis.qtables import q_values_lazy
+from dalog.analysis._qtables import q_values_lazy
 from dalog.analysis.turns import turns_of
 
 KEY_ACTIONS: Final[Mapping[str, tuple[tuple[str, str | None, str], ...]]] = {

@@ -18,7 +18,7 @@ from matplotlib.image import AxesImage
 
 from dalog.errors import DalogError
 from dalog.figures import data
-from dalog.figures.style import DOUBLE, SINGLE, add_caption, many_caption, new_figure, style
+from dalog.figures._style import DOUBLE, SINGLE, add_caption, many_caption, new_figure, style
 
 CMAP = "cividis"
 LEARNER_ORDER = ("switching", "stepwise")  # the paper's Table II first

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from dalog.errors import DalogError
 from dalog.figures import bands, data
-from dalog.figures.style import (
+from dalog.figures._style import (
     DOUBLE,
     LABEL_COLOR,
     add_caption,

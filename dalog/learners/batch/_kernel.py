@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from dalog.learners.batch._program import Program, ReadChoices
+from dalog.learners.batch._result import BatchResult
 from dalog.learners.batch.params import ParamSets
-from dalog.learners.batch.program import Program, ReadChoices
-from dalog.learners.batch.result import BatchResult
 
 #: ``run(program, params, seeds, threshold, history, decisions)``: ``seeds`` one seed
 #: shared by every set, or one per set (see :func:`.program.segments`).

@@ -1,6 +1,6 @@
 """What indexed MCAP readers see in a file: mcap's own seeking reader (``make_reader``),
 the way Foxglove, ``mcap`` tools and rerun read a finished file (summary, chunk indexes,
-message indexes; no linear scan). dalog itself reads linearly (:mod:`dalog.mcap.reader`);
+message indexes; no linear scan). dalog itself reads linearly (:mod:`dalog.mcap._reader`);
 this is the check that other tools see the same."""
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ from typing import IO, Final, NamedTuple
 
 import zstandard
 
-from dalog.mcap import records as r
+from dalog.mcap import _records as r
 from dalog.run.signals import deferred
 
 _ZSTD: Final = r.mcap_string("zstd")
