@@ -8,6 +8,7 @@ it to a durable writer and a clock; see that module for the inputs and their rul
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
 from typing import Any, Final, Literal
 
@@ -39,17 +40,18 @@ _OPERATOR_TEXT: Final[Mapping[Reason, str]] = {
 }
 
 _ENCODE: Final = msgspec.json.Encoder().encode
-_DECODERS: dict[type[ev.Event], msgspec.json.Decoder[Any]] = {}
+
+
+@functools.cache
+def _decoder(cls: type[ev.Event]) -> msgspec.json.Decoder[Any]:
+    return msgspec.json.Decoder(cls)
 
 
 def check_input(event: ev.Event) -> None:
     """ProtocolError unless ``event`` fits its schema (names, string lengths, ranges)."""
     cls = type(event)
-    decoder = _DECODERS.get(cls)
-    if decoder is None:
-        decoder = _DECODERS[cls] = msgspec.json.Decoder(cls)
     try:
-        decoder.decode(_ENCODE(event))
+        _decoder(cls).decode(_ENCODE(event))
     except (msgspec.MsgspecError, UnicodeError, ValueError) as exc:
         kind = ev.kind_of(cls)
         raise ProtocolError(f"the {kind} does not fit its schema: {exc}") from None
