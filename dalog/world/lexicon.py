@@ -155,7 +155,7 @@ def _shown(text: str) -> str:
 class _Compiled:
     """The lexicon as lookup tables (built once per lexicon)."""
 
-    ja_words: tuple[tuple[str, str], ...]  # (compact form, word), longest first
+    ja_words: tuple[tuple[str, str], ...]  # (compact form, word), in lexicon order
     ja_copulas: tuple[str, ...]  # compact copula forms, "" first
     ja_particles: dict[str, str]  # compact particle form -> particle
     en_words: tuple[tuple[tuple[str, ...], str], ...]  # (tokens, word)
@@ -188,8 +188,8 @@ def _compile(lex: Lexicon) -> _Compiled:
         if pf.english_question:
             question = particle
     return _Compiled(
-        ja_words=tuple(sorted(ja_words.items(), key=lambda kv: (-len(kv[0]), kv[0]))),
-        ja_copulas=("", *sorted(copulas - {""})),
+        ja_words=tuple(ja_words.items()),
+        ja_copulas=tuple(sorted(copulas | {""})),
         ja_particles=ja_particles,
         en_words=tuple(en_words.items()),
         en_articles=frozenset(t for a in lex.english_articles for t in _tokens(a)),
@@ -215,10 +215,10 @@ def validate_lexicon(lex: Lexicon, world: World | None = None, where: str = "<le
     """Check a lexicon on its own and against ``world`` (default: the default world).
 
     Every world word and particle must have surface forms and the lexicon must name no
-    others; no surface form may belong to two words (or two particles); the English
-    templates must cover every kind and particle; and every sentence :func:`surface`
-    can write must parse back to its own (word, particle). Raises WorldError naming
-    ``where`` and the field.
+    others; no form may be empty (English openers and tags included) and no surface form
+    may belong to two words (or two particles); the English templates must cover every
+    kind and particle; and every sentence :func:`surface` can write must parse back to its
+    own (word, particle). Raises WorldError naming ``where`` and the field.
     """
     world = default_world() if world is None else world
     for field, have, want in (("words", lex.words, world.words),
@@ -265,6 +265,10 @@ def validate_lexicon(lex: Lexicon, world: World | None = None, where: str = "<le
             if pseen.setdefault(key, particle) != particle:
                 raise _fail(where, f"form '{form}' belongs to both particles '{pseen[key]}' "
                                    f"and '{particle}'")
+        for field, forms in (("english_openers", pf.english_openers),
+                             ("english_tags", pf.english_tags)):
+            if any(not _tokens(form) for form in forms):
+                raise _fail(where, f"field 'particles.{particle}.{field}' has an empty form")
         if not pf.copulas:
             raise _fail(where, f"field 'particles.{particle}.copulas' is empty (use \"\" for "
                                "none)")
@@ -278,7 +282,7 @@ def validate_lexicon(lex: Lexicon, world: World | None = None, where: str = "<le
         if table is None:
             raise _fail(where, f"field 'english_templates' lacks kind '{kind}'")
         for particle in world.particles:
-            templates = table.get(particle, ())
+            templates = table.get(particle)
             if not templates:
                 raise _fail(where, f"field 'english_templates.{kind}.{particle}' is empty")
             for t in templates:

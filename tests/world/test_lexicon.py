@@ -164,6 +164,20 @@ def test_examples(text: str, word: str, particle: str) -> None:
     ("ringo da wa", "unknown sentence-final particle 'wa' in 'ringo da wa'"),
     ("ringo banana da yo", "several content words (apple, banana) in 'ringo banana da yo'"),
     ("this is an apple pie", "unexpected words 'pie' in 'this is an apple pie'"),
+    # English names both words (the Japanese grammar finds none at the start)
+    ("apple banana", "several content words (apple, banana) in 'apple banana'"),
+    # the shortest leftover over every place the word stands, spaced as typed
+    ("x apple a apple", "unexpected words 'x apple' in 'x apple a apple'"),
+    ("big red apple", "unexpected words 'big red' in 'big red apple'"),
+    # a recognised tag is not a leftover; the unknown opener is
+    ("green apple right", "unexpected words 'green' in 'green apple right'"),
+    # both grammars reach a content word: the Japanese reason is given on a tie
+    ("ringo apple", "unknown sentence-final particle 'apple' in 'ringo apple'"),
+    # a reason shows up to 60 characters of the text, on one line, then cuts with ...
+    ("ringo " + "x" * 54, "unknown sentence-final particle '" + "x" * 54 + "' in 'ringo "
+     + "x" * 54 + "'"),
+    ("ringo\n" + "x" * 55, "unknown sentence-final particle '" + "x" * 55 + "' in 'ringo "
+     + "x" * 51 + "...'"),
 ])
 def test_clear_reasons(text: str, reason: str) -> None:
     with pytest.raises(ParseError) as info:
@@ -260,3 +274,65 @@ def test_unreadable_lexicon_file(tmp_path: Path) -> None:
     p.write_text("{not json")
     with pytest.raises(WorldError, match=r"broken\.json: not a valid lexicon file"):
         load_lexicon(p)
+
+
+def test_surfaces_are_every_form_spaced_and_compact() -> None:
+    """Every sentence the robot's partner may type, in order: romaji spaced and compact,
+    with and without the copula (ka takes none too); kana never spaced; English from the
+    templates. A stray space from an empty copula or a kana form with spaces would not
+    parse as the person typed it."""
+    assert surfaces("apple", "ka", "romaji") == ("ringo desu ka", "ringodesuka", "ringo ka",
+                                                 "ringoka")
+    assert surfaces("apple", "ka", "kana") == ("りんごですか", "りんごか", "リンゴですか",
+                                               "リンゴか", "林檎ですか", "林檎か")
+    assert surfaces("apple", "ka", "english") == ("Is this an apple?", "Is it an apple?")
+
+
+def test_unknown_names_list_what_is_known() -> None:
+    for call, message in [
+        (lambda: surface("pear", "yo"),
+         "unknown content word 'pear' (known: apple, banana, tasty)"),
+        (lambda: surface("apple", "wa"), "unknown particle 'wa' (known: yo, ne, ka)"),
+        (lambda: surface("apple", "yo", "hiragana"),  # type: ignore[arg-type]
+         "unknown surface style 'hiragana' (known: romaji, kana, english)"),
+    ]:
+        with pytest.raises(WorldError) as info:
+            call()
+        assert str(info.value) == message
+
+
+def test_a_multi_word_romaji_form_is_compacted_whole() -> None:
+    """'oishi sou' written compact is 'oishisoudayo' (no space left inside the form)."""
+    romaji = surfaces("tasty", "yo", "romaji")
+    assert romaji[:2] == ("oishi sou da yo", "oishisoudayo")
+    assert [f for f in romaji if " " in f and not f.endswith((" da yo", " desu yo"))] == []
+
+
+def test_surface_writes_with_the_lexicon_it_is_given() -> None:
+    lex = default_lexicon()
+    words = dict(lex.words)
+    words["apple"] = msgspec.structs.replace(words["apple"], romaji=("pomme",))
+    lab = msgspec.structs.replace(lex, words=words)
+    assert surface("apple", "yo", lexicon=lab) == "pomme da yo"
+    assert surface("apple", "yo") == "ringo da yo"
+
+
+def test_a_question_mark_asks_only_when_a_particle_is_the_question() -> None:
+    """Without an ``english_question`` particle, '?' reads as no particle at all."""
+    lex = default_lexicon()
+    particles = dict(lex.particles)
+    particles["ka"] = msgspec.structs.replace(particles["ka"], english_question=False)
+    lab = msgspec.structs.replace(lex, particles=particles)
+    assert try_parse("an apple?") == Parse(word="apple", particle="ka")
+    assert try_parse("an apple?", lab) == ParseFailure(
+        reason="no sentence-final particle in 'an apple?'")
+
+
+def test_a_lexicon_hashes_by_its_content() -> None:
+    """The compiled lexicon is cached by the lexicon: equal content, one entry; a changed
+    lexicon, another."""
+    lex = default_lexicon()
+    again = msgspec.json.decode(msgspec.json.encode(lex), type=type(lex))
+    assert again is not lex and hash(again) == hash(lex)
+    renamed = msgspec.structs.replace(lex, name="lab")
+    assert hash(renamed) != hash(lex)
