@@ -1,0 +1,77 @@
+"""The turn protocol (``dalog.world.protocol``) as a recording's reader meets it: what each
+refusal says, which correction is complete, and which events ``without_undone`` keeps.
+
+Protects: a refused input's message names its kind, turn, seq and the open turn; a
+correction that lacks its fields is refused (an utterance correction needs word *and*
+particle); a correction naming an unknown object, word or particle gets the WorldError
+that lists the known names; a derived event before any input is kept, not dropped.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from dalog.errors import ProtocolError, WorldError
+from dalog.events import Correction, Decision, Event, Perception
+from dalog.world import default_world
+from dalog.world.protocol import START, TurnCursor, advance, without_undone
+
+from scripted import perception, utterance
+
+WORLD = default_world()
+
+
+def _cursor(*events: Event) -> TurnCursor:
+    cursor = START
+    for e in events:
+        cursor, _ = advance(cursor, e, WORLD)
+    return cursor
+
+
+def _error(cursor: TurnCursor, event: Event) -> str:
+    with pytest.raises(ProtocolError) as info:
+        advance(cursor, event, WORLD)
+    return str(info.value)
+
+
+def test_a_second_perception_is_refused_naming_the_open_turn() -> None:
+    open_turn = _cursor(perception(1, "apple", 1))
+    assert _error(open_turn, perception(2, "banana", 2)) == (
+        "perception at turn 2 (seq 2): turn 1 is still open (no reward yet); correct the "
+        "perception with a Correction instead")
+
+
+def test_a_perception_correction_without_an_object_is_refused() -> None:
+    c = Correction(seq=2, turn=1, target="perception")
+    assert _error(_cursor(perception(1, "apple", 1)), c) == (
+        "correction at turn 1 (seq 2): a perception correction must set 'object'")
+
+
+@pytest.mark.parametrize("fields", [{"word": "apple"}, {"particle": "yo"}, {}])
+def test_an_utterance_correction_needs_word_and_particle(fields: dict[str, str]) -> None:
+    cursor = _cursor(perception(1, "apple", 1), utterance(1, "apple", "apple", "yo", 2))
+    c = Correction(seq=5, turn=1, target="utterance", text="ringo", **fields)  # type: ignore[arg-type]
+    assert _error(cursor, c) == (
+        "correction at turn 1 (seq 5): an utterance correction must set 'word' and 'particle'")
+
+
+@pytest.mark.parametrize(("fields", "message"), [
+    ({"target": "perception", "object": "pear"}, "unknown object 'pear' (known: apple, banana)"),
+    ({"target": "utterance", "text": "x", "word": "pear", "particle": "yo"},
+     "unknown content word 'pear' (known: apple, banana, tasty)"),
+    ({"target": "utterance", "text": "x", "word": "apple", "particle": "wa"},
+     "unknown particle 'wa' (known: yo, ne, ka)"),
+])
+def test_a_correction_naming_an_unknown_name_lists_the_known(fields: dict[str, str],
+                                                            message: str) -> None:
+    cursor = _cursor(perception(1, "apple", 1), utterance(1, "apple", "apple", "yo", 2))
+    with pytest.raises(WorldError) as info:
+        advance(cursor, Correction(seq=5, turn=1, **fields), WORLD)  # type: ignore[arg-type]
+    assert str(info.value) == message
+
+
+def test_a_derived_event_before_any_input_is_kept() -> None:
+    stray = Decision(seq=0, turn=0, object="apple", word="apple", particle="yo", blocks={},
+                     motion="nod", speech="none")
+    first = Perception(seq=1, turn=1, object="apple", source="simulated")
+    assert list(without_undone([stray, first])) == [stray, first]
