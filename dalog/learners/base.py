@@ -254,8 +254,8 @@ class Learner(ABC, Generic[S]):
         if step == DECIDE:
             return self._decide(state, event, cursor, forced)  # type: ignore[arg-type]
         if step == REWARD:
-            if state.before_reward is not None:  # (never: OPEN and UNDO clear it)
-                state = _replace(state, before_reward=None)
+            # state.before_reward is None here: OPEN and UNDO clear it, so a state holds
+            # at most one earlier state (the one an Undo returns to)
             new, derived = self._reward(state, event, cursor)  # type: ignore[arg-type]
             return _replace(new, before_reward=state), derived
         if step == UNDO:

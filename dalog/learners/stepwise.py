@@ -148,7 +148,6 @@ class StepwiseState(TurnState, frozen=True, kw_only=True):
     speech_rows: tuple[int, ...]
     reward_driven: bool = False
     # the open turn's last decision
-    belief: int = -1
     motion_row: int = -1
     chosen_motion: int = -1
     motion_prob: float = 0.0
@@ -247,7 +246,7 @@ class Stepwise(Learner[StepwiseState]):
             recall_probability=None, verified=None, attempt=cursor.attempt,
         )
         new = msgspec.structs.replace(
-            state, cursor=cursor, belief=belief, motion_row=motion_row, chosen_motion=mo,
+            state, cursor=cursor, motion_row=motion_row, chosen_motion=mo,
             motion_prob=motion_p[mo],
             speech_row=speech_row, chosen_speech=sp, speech_prob=speech_p[sp])
         return new, (decision,)

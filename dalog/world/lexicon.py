@@ -412,11 +412,10 @@ def _english(c: _Compiled, text: str, tokens: tuple[str, ...], question: bool) -
                 readings.add((word, particle))
     if readings:
         return _Attempt(frozenset(readings), 2, "")
-    if not found:
-        return _Attempt(frozenset(), 0, f"unknown content word in {_shown(text)}")
-    if len(found) > 1:
-        return _Attempt(frozenset(), 1, f"several content words ({', '.join(sorted(found))}) "
-                                        f"in {_shown(text)}")
+    if len(found) != 1:
+        # no content word, or several: the Japanese grammar, which looks for the English
+        # forms too, says so, and its reason wins the tie
+        return _Attempt(frozenset(), 0, "")
     if no_cue:
         return _Attempt(frozenset(), 1, f"no sentence-final particle in {_shown(text)}")
     return _Attempt(frozenset(), 1, f"unexpected words '{min(leftovers, key=len)}' in "

@@ -5,7 +5,8 @@ Protects: a forced replay names the input it stopped at and, for an action the l
 does not know, the actions it knows; a decision without the block is no divergence (a
 learner does not diverge in a block it did not record); a block whose probabilities lack
 an action is a ProtocolError naming the decision, the block and the action; greedy
-divergence compares with the argmax, not with the draw.
+divergence compares with the argmax, not with the draw; a learner's state holds at most
+the one earlier state an Undo returns to.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import pytest
 
 from dalog.errors import ProtocolError
 from dalog.events import BlockChoice, Decision
+from dalog.learners import get
 from dalog.learners.base import (
     MissingForcedError,
     block_divergence,
@@ -21,7 +23,7 @@ from dalog.learners.base import (
     missing_forced,
 )
 
-from scripted import utterance
+from scripted import perception, reward, start, utterance
 
 ACTIONS = ("nod", "shake", "none")
 
@@ -67,3 +69,18 @@ def test_divergence_is_the_draw_or_the_argmax_against_the_recorded_action() -> N
     assert block_divergence(_decision({"motion": drew_nod}), "motion", ACTIONS, greedy=True)
     drew_shake = BlockChoice(state="yo", action="shake", probabilities=probs, draw=0.1)
     assert block_divergence(_decision({"motion": drew_shake}), "motion", ACTIONS)
+
+
+@pytest.mark.parametrize("learner", ["stepwise", "switching"])
+def test_a_state_holds_at_most_the_one_state_an_undo_returns_to(learner: str) -> None:
+    """After a reward the state keeps the state before it (for an Undo); the next
+    perception lets it go, so a long session does not hold every earlier state."""
+    lrn = get(learner)
+    state = lrn.init(start(learner, seed=2))
+    for t in (1, 2, 3):
+        state, _ = lrn.step(state, perception(t, "apple", 10 * t))
+        assert state.before_reward is None
+        state, _ = lrn.step(state, utterance(t, "apple", "apple", "yo", 10 * t + 1))
+        state, _ = lrn.step(state, reward(t, 1, 10 * t + 3))
+        assert state.before_reward is not None
+        assert state.before_reward.before_reward is None

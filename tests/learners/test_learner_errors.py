@@ -41,6 +41,13 @@ def _message(call: Any) -> str:
     return str(info.value)
 
 
+@pytest.mark.parametrize(("learner", "other"), [("stepwise", "switching"),
+                                                 ("switching", "stepwise")])
+def test_a_learner_refuses_another_learners_start(learner: str, other: str) -> None:
+    assert _message(lambda: get(learner).init(start(other))) == (
+        f"session start is for learner '{other}', not '{learner}'")
+
+
 @pytest.mark.parametrize("learner", LEARNERS)
 def test_an_unknown_block_lists_the_blocks(learner: str) -> None:
     lrn, state = get(learner), _state(learner)

@@ -75,6 +75,8 @@ def test_sampling_takes_first_action_whose_cumulative_probability_exceeds_draw()
     assert sample(p, 0.9999999) == 2
     # rounding leaves the sum below the draw: the last action with p > 0
     assert sample((0.5, 0.4999999, 0.0), 0.99999999) == 1
+    assert sample((0.2, 0.2, 0.2), 0.9) == 2  # the last action itself when it has p > 0
+    assert sample((0.0, 0.0), 0.5) == 1  # no action with p > 0: the last one
 
 
 def test_argmax_breaks_ties_to_the_first_action() -> None:

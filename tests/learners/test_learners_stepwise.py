@@ -166,6 +166,7 @@ def test_policy_changes_once_on_the_first_detection_anywhere() -> None:
     assert [s.block for s in of(out, StateSplit)] == ["speech"]
     (pc,) = of(out, PolicyChange)
     assert (pc.policy, pc.old, pc.new) == ("memorization", "always_consistent", "reward_driven")
+    assert pc.reason == "first scaffolding detection: speech state 'ne'"
     state = sure(state, "motion", "yo", "shake")
     state, _, out = turn(state, 3, "apple", "apple", "yo", -1)  # motion yo splits
     assert [s.block for s in of(out, StateSplit)] == ["motion"]
@@ -312,3 +313,26 @@ def test_without_belief_or_memory_block_the_belief_is_the_learners_own_draw() ->
     recorded, d = _forced_belief(lambda r: msgspec.structs.replace(
         r, belief=None, blocks={k: v for k, v in r.blocks.items() if k != "memory"}))
     assert d.belief == recorded.belief
+
+
+@pytest.mark.parametrize("consistency", ["sample", "greedy"])
+def test_without_belief_or_memory_block_the_belief_follows_the_consistency_rule(
+        consistency: str) -> None:
+    """The fallback belief is chosen as the learner itself chooses: drawn under
+    ``consistency=sample`` (a draw above 0.5 on an even memory says no), the argmax under
+    ``greedy`` (the tie goes to yes)."""
+    import msgspec
+
+    from dalog.learners.rng import uniform
+
+    seed = next(s for s in range(100) if uniform(s, 1, "memory") > 0.5)
+    state, _ = LRN.step(fresh(seed, consistency=consistency), perception(1, "apple", 1))
+    said = utterance(1, "apple", "apple", "yo", 2)
+    _, (own,) = LRN.step(state, said)
+    assert isinstance(own, Decision)
+    assert own.blocks["memory"].probabilities == {"consistent": 0.5, "inconsistent": 0.5}
+    forced = msgspec.structs.replace(
+        own, belief=None, blocks={k: v for k, v in own.blocks.items() if k != "memory"})
+    _, (d,) = LRN.step(state, said, forced=forced)
+    assert isinstance(d, Decision)
+    assert d.belief == own.belief == ("no" if consistency == "sample" else "yes")

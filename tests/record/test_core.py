@@ -55,6 +55,9 @@ def test_an_undo_records_its_reason() -> None:
     core.reward(1)
     (undo,) = [e for e in core.undo(reason="mis-keyed") if isinstance(e, ev.Undo)]
     assert undo.reason == "mis-keyed" and undo.target == "reward"
+    core.reward(-1)
+    (undo,) = [e for e in core.undo() if isinstance(e, ev.Undo)]
+    assert undo.reason == ""
 
 
 def test_a_decision_after_a_correction_counts_its_attempt() -> None:

@@ -12,11 +12,11 @@ from __future__ import annotations
 import pytest
 
 from dalog.errors import ProtocolError, WorldError
-from dalog.events import Correction, Decision, Event, Perception
+from dalog.events import Correction, Decision, Event, Perception, SessionEnd, Undo, Utterance
 from dalog.world import default_world
-from dalog.world.protocol import START, TurnCursor, advance, without_undone
+from dalog.world.protocol import START, TurnCursor, advance, require_start, without_undone
 
-from scripted import perception, utterance
+from scripted import perception, reward, utterance
 
 WORLD = default_world()
 
@@ -75,3 +75,43 @@ def test_a_derived_event_before_any_input_is_kept() -> None:
                      motion="nod", speech="none")
     first = Perception(seq=1, turn=1, object="apple", source="simulated")
     assert list(without_undone([stray, first])) == [stray, first]
+
+
+def test_nothing_comes_after_the_session_end() -> None:
+    ended = _cursor(SessionEnd(seq=1, turn=0, reason="completed", turns=0))
+    assert _error(ended, perception(1, "apple", 2)) == (
+        "perception at turn 1 (seq 2): the session has already ended")
+
+
+def test_an_utterance_of_another_turn_finds_no_perception() -> None:
+    open_turn = _cursor(perception(1, "apple", 1))
+    assert _error(open_turn, utterance(2, "apple", "apple", "yo", 2)) == (
+        "utterance at turn 2 (seq 2): no perception opened this turn")
+
+
+@pytest.mark.parametrize(("word", "particle", "message"), [
+    ("pear", "yo", "unknown content word 'pear' (known: apple, banana, tasty)"),
+    ("apple", "wa", "unknown particle 'wa' (known: yo, ne, ka)")])
+def test_an_utterance_naming_an_unknown_name_lists_the_known(word: str, particle: str,
+                                                            message: str) -> None:
+    bad = Utterance(seq=2, turn=1, text="x", word=word, particle=particle, label="no")
+    with pytest.raises(WorldError) as info:
+        advance(_cursor(perception(1, "apple", 1)), bad, WORLD)
+    assert str(info.value) == message
+
+
+@pytest.mark.parametrize(("turn", "message"), [
+    (2, "no reward to undo (a reward can be undone once, before the next perception)"),
+    (0, "the next turn has begun; a reward can only be undone before the next perception")])
+def test_an_undo_of_another_turn_is_refused(turn: int, message: str) -> None:
+    rewarded = _cursor(perception(1, "apple", 1), utterance(1, "apple", "apple", "yo", 2),
+                       reward(1, 1, 4))
+    assert _error(rewarded, Undo(seq=9, turn=turn, undone_seq=4)) == (
+        f"undo at turn {turn} (seq 9): {message}")
+    advance(rewarded, Undo(seq=9, turn=1, undone_seq=4), WORLD)  # its own turn: accepted
+
+
+def test_an_empty_stream_has_no_session_start() -> None:
+    with pytest.raises(ProtocolError) as info:
+        require_start(None)
+    assert str(info.value) == "empty stream: a recording starts with a session start"
