@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test test-latest lock lint typecheck schemas recordings analysis bench soak clean venv view-png
+.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis bench soak clean venv view-png
 
 # Every Python dependency, of the package and of its dev extra, and the build backend,
 # at an exact version with its hashes (docs/DEPENDENCIES.md). pip refuses a file whose hash
@@ -90,5 +90,13 @@ bench: $(STAMP)
 soak: $(STAMP)
 	$(PY) tests/faults.py --trials $${TRIALS:-1002}
 
+# Mutation testing of the pure core (not in CI; docs/TESTING.md): mutmut mutates the learners,
+# the session core, the lexicon and the turn protocol ([tool.mutmut] in pyproject) and runs
+# the tests that reach each mutant, in mutants/; then the score of each module. A second run
+# re-tests only what changed. MUTATE_JOBS=1 on a busy machine.
+mutate: $(STAMP)
+	$(VENV)/bin/mutmut run --max-children $${MUTATE_JOBS:-2}
+	$(PY) tests/mutation_scores.py mutants
+
 clean:
-	rm -rf $(DEMO) $(LATEST) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(DEMO) $(LATEST) mutants .pytest_cache .mypy_cache .ruff_cache
