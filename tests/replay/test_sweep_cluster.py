@@ -19,6 +19,7 @@ pytest.importorskip("distributed", reason="dask.distributed is not installed (th
 pytest.importorskip("dalog.run.cluster", reason="dalog.run.cluster is not on this branch yet")
 
 import psutil
+from dask_workers import dask_workers
 
 from dalog.mcap import write_recording
 from dalog.replication.simulate import simulate
@@ -79,8 +80,7 @@ def test_a_worker_killed_mid_sweep_changes_no_byte(files: list[Path], serial: st
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    workers = [c for c in parent.children(recursive=True)
-               if "spawn_main" in " ".join(c.cmdline())]
+    workers = dask_workers(parent, recursive=True)
     assert workers, "no Dask worker process found"
     os.kill(workers[0].pid, signal.SIGKILL)
     _, err = proc.communicate(timeout=600)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import psutil
 import pytest
+from dask_workers import dask_workers
 
 from dalog.mcap import write_recording
 from dalog.replication.simulate import simulate
@@ -99,7 +100,7 @@ def test_a_worker_killed_mid_export_changes_nothing(files: list[Path], serial: d
         assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
         assert time.monotonic() < deadline
         time.sleep(0.01)
-    workers = [c for c in parent.children() if "spawn_main" in " ".join(c.cmdline())]
+    workers = dask_workers(parent)
     assert len(workers) == 2
     os.kill(workers[0].pid, signal.SIGKILL)
     _, err = proc.communicate(timeout=300)

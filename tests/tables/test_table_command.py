@@ -10,7 +10,7 @@ import typer
 from typer.testing import CliRunner
 
 from dalog import analysis as an
-from dalog.commands import table
+from dalog.commands import _table as table
 from dalog.errors import DalogError, OutputExistsError, ParameterError
 from dalog.mcap import write_recording
 from dalog.replication.simulate import simulate
