@@ -57,7 +57,7 @@ def scores(mutants: Path, equivalent: dict[str, str]) -> tuple[list[dict[str, ob
             else:
                 count["not run"] += 1
         stale += [key for key in equivalent if _module_of(key) == module
-                  and codes.get(key) not in SURVIVED | NO_TESTS]
+                  and (key not in codes or codes[key] in KILLED)]
         counted = len(codes) - count["equivalent"]
         rows.append({"module": module, "mutants": len(codes), **count,
                      "score": count["killed"] / counted if counted else 1.0,
