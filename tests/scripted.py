@@ -8,9 +8,11 @@ own ``random.Random(seed)``, separate from the learner's counter-based draws.
 from __future__ import annotations
 
 import random
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
+
+import pytest
 
 from dalog.events import (
     Correction,
@@ -27,6 +29,14 @@ from dalog.learners import get, make_start
 from dalog.world import default_world, label
 
 WORLD = default_world()
+
+
+def message_of(call: Callable[[], object], *errors: type[Exception]) -> str:
+    """The message of the error (one of ``errors``) that ``call`` raises; the test fails
+    if it raises none."""
+    with pytest.raises(errors) as info:
+        call()
+    return str(info.value)
 
 
 def start(learner: str, seed: int = 0, **params: Any) -> SessionStart:

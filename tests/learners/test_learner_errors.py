@@ -22,7 +22,7 @@ from dalog.events import BlockChoice, Decision
 from dalog.learners import get
 from dalog.learners.rng import VERSIONS, uniform
 
-from scripted import perception, start, utterance
+from scripted import message_of, perception, start, utterance
 
 LEARNERS = ("stepwise", "switching")
 BLOCKS = {"stepwise": "memory, motion, speech", "switching": "process, speech, memory"}
@@ -36,9 +36,7 @@ def _state(learner: str, **params: Any) -> Any:
 
 
 def _message(call: Any) -> str:
-    with pytest.raises((ParameterError, ProtocolError)) as info:
-        call()
-    return str(info.value)
+    return message_of(call, ParameterError, ProtocolError)
 
 
 @pytest.mark.parametrize(("learner", "other"), [("stepwise", "switching"),

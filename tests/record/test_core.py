@@ -22,6 +22,8 @@ from dalog.record.core import SessionCore, make_session_start
 from dalog.world import default_world
 from dalog.world.lexicon import default_lexicon
 
+from scripted import message_of
+
 
 def _core(lexicon: object = None, **kw: object) -> SessionCore:
     start = make_session_start(learner="stepwise", participant="P", seed=1, **kw)  # type: ignore[arg-type]
@@ -92,9 +94,7 @@ def test_the_session_start_keeps_another_world() -> None:
 # -- what the operator is told, exactly ---------------------------------------------------
 
 def _refusal(call: Callable[[], object]) -> str:
-    with pytest.raises(ProtocolError) as info:
-        call()
-    return str(info.value)
+    return message_of(call, ProtocolError)
 
 
 def test_a_refusal_names_the_turn_it_is_about() -> None:

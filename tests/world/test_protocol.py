@@ -16,7 +16,7 @@ from dalog.events import Correction, Decision, Event, Perception, SessionEnd, Un
 from dalog.world import default_world
 from dalog.world.protocol import START, TurnCursor, advance, require_start, without_undone
 
-from scripted import perception, reward, utterance
+from scripted import message_of, perception, reward, utterance
 
 WORLD = default_world()
 
@@ -29,9 +29,7 @@ def _cursor(*events: Event) -> TurnCursor:
 
 
 def _error(cursor: TurnCursor, event: Event) -> str:
-    with pytest.raises(ProtocolError) as info:
-        advance(cursor, event, WORLD)
-    return str(info.value)
+    return message_of(lambda: advance(cursor, event, WORLD), ProtocolError)
 
 
 def test_a_second_perception_is_refused_naming_the_open_turn() -> None:
