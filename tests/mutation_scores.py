@@ -2,8 +2,10 @@
 
 mutmut keeps, beside each mutated module, a ``.meta`` file with every mutant's exit code
 (1: the tests failed, the mutant is killed; 0: it survived; 33/5: no selected test reaches
-it; 36 and the SIGXCPU codes: the tests timed out, which counts as killed). The score of a
-module is killed / (mutants - equivalent): the mutants listed in
+it; 36 and the SIGXCPU codes: the tests timed out; -9: they were still running one second
+past the CPU limit and were killed, which mutmut calls "segfault"; all of these count as
+killed, since the tests did not pass). The score of a module is
+killed / (mutants - equivalent): the mutants listed in
 ``tests/mutation_equivalent.toml`` behave exactly like the code (each with the reason) and
 no test could kill them. A listed mutant that no longer survives is reported, so the list
 cannot go stale silently.
@@ -21,7 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 GOAL = 0.90
-KILLED = {1, 3, 36, 37, 24, -24, 152, 255}
+KILLED = {1, 3, 36, 37, 24, -24, 152, 255, -9, -11}
 SURVIVED = {0}
 NO_TESTS = {5, 33}
 EQUIVALENT = Path(__file__).with_name("mutation_equivalent.toml")

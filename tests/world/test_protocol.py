@@ -4,11 +4,14 @@ refusal says, which correction is complete, and which events ``without_undone`` 
 Protects: a refused input's message names its kind, turn, seq and the open turn; a
 correction that lacks its fields is refused (an utterance correction needs word *and*
 particle); a correction naming an unknown object, word or particle gets the WorldError
-that lists the known names; a derived event before any input is kept, not dropped.
+that lists the known names (unless no turn is open, which is said first); a second
+session start and a derived event are refused as inputs; a derived event before any
+input is kept by ``without_undone``, not dropped.
 """
 
 from __future__ import annotations
 
+import msgspec
 import pytest
 
 from dalog.errors import ProtocolError, WorldError
@@ -16,7 +19,7 @@ from dalog.events import Correction, Decision, Event, Perception, SessionEnd, Un
 from dalog.world import default_world
 from dalog.world.protocol import START, TurnCursor, advance, require_start, without_undone
 
-from scripted import message_of, perception, reward, utterance
+from scripted import message_of, perception, reward, start, utterance
 
 WORLD = default_world()
 
@@ -113,3 +116,20 @@ def test_an_empty_stream_has_no_session_start() -> None:
     with pytest.raises(ProtocolError) as info:
         require_start(None)
     assert str(info.value) == "empty stream: a recording starts with a session start"
+
+
+def test_a_second_start_and_a_derived_event_are_not_inputs() -> None:
+    second = msgspec.structs.replace(start("stepwise"), seq=1)
+    assert _error(START, second) == (
+        "session_start at turn 0 (seq 1): a second session start inside a session")
+    derived = Decision(seq=3, turn=1, object="apple", word="apple", particle="yo", blocks={},
+                       motion="nod", speech="none")
+    assert _error(_cursor(perception(1, "apple", 1)), derived) == (
+        "decision at turn 1 (seq 3): a derived event is not an input of a learner")
+
+
+def test_a_correction_with_no_open_turn_is_refused_before_its_names_are_read() -> None:
+    """No turn is open: that is the refusal, even when the correction also names an
+    object the world does not know."""
+    c = Correction(seq=1, turn=1, target="perception", object="pear")
+    assert _error(START, c) == "correction at turn 1 (seq 1): no open turn to correct"
