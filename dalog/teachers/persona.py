@@ -69,12 +69,19 @@ class Counts(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     no: Count
 
 
-class Phase(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+class Phase(msgspec.Struct, frozen=True, forbid_unknown_fields=True, omit_defaults=True):
     """From the fraction ``at`` of the session on, No-utterances have density
-    ``no_weight`` relative to the other phases (0: none here while any other place is left)."""
+    ``no_weight`` relative to the other phases (0: none here while any other place is left).
+    ``particles`` pins how many utterances with a particle fall in this phase (exactly;
+    Fig. 3(a): P2's first 43 turns hold 16 with ne); the phase's other turns take the
+    other particles' utterances (:mod:`dalog.teachers.schedule`)."""
 
     at: Annotated[float, msgspec.Meta(ge=0.0, lt=1.0)]
     no_weight: Weight
+    particles: dict[Name, Count] | None = None
+
+    def __hash__(self) -> int:  # the dict field makes the generated hash fail
+        return hash((self.at, self.no_weight, tuple(sorted((self.particles or {}).items()))))
 
 
 class Tightening(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -139,6 +146,13 @@ class Persona(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=T
 
     def no_total(self) -> int:
         return sum(c.no for c in self.counts.values())
+
+    def phase_turns(self) -> list[int]:
+        """How many turns each phase holds."""
+        out = [0] * len(self.phases)
+        for t in range(1, self.turns + 1):
+            out[self.phase_of(t)] += 1
+        return out
 
 
 FIELDS: Final = tuple(f.name for f in msgspec.structs.fields(Persona))
@@ -220,6 +234,41 @@ def _check_phases(persona: Persona, where: str) -> None:
     for i, ph in enumerate(persona.phases):
         if not math.isfinite(ph.no_weight):
             raise _fail(where, f"phases[{i}].no_weight", "must be finite")
+    _check_pins(persona, where)
+
+
+def _check_pins(persona: Persona, where: str) -> None:
+    """Pinned particle counts fit their phase and the session's counts, and each pinned
+    phase's other turns can be filled by the other particles."""
+    pinned = {p: 0 for p in persona.counts}
+    lengths = persona.phase_turns()
+    free = {p: c.yes + c.no for p, c in persona.counts.items()}
+    for i, ph in enumerate(persona.phases):
+        for p, n in (ph.particles or {}).items():
+            if p not in persona.counts:
+                raise _fail(where, f"phases[{i}].particles.{p}", "names a particle the "
+                                                                 "counts do not have")
+            pinned[p] += n
+            free[p] -= n
+    for p, n in pinned.items():
+        total = persona.counts[p].yes + persona.counts[p].no
+        if n > total:
+            raise _fail(where, "phases", f"pin {n} utterances with {p} but counts hold "
+                                         f"{total}")
+    used = 0
+    for i, ph in enumerate(persona.phases):
+        if not ph.particles:
+            continue
+        fill = lengths[i] - sum(ph.particles.values())
+        if fill < 0:
+            raise _fail(where, f"phases[{i}].particles", f"pin {sum(ph.particles.values())}"
+                                                         f" utterances in {lengths[i]} turns")
+        room = sum(n for p, n in free.items() if p not in ph.particles) - used
+        if fill > room:
+            raise _fail(where, f"phases[{i}].particles", f"leave {fill} turns that the other "
+                                                         f"particles' {room} utterances "
+                                                         "cannot fill")
+        used += fill
 
 
 # --------------------------------------------------------------------------- loading
@@ -329,11 +378,39 @@ def scaled_counts(persona: Persona, turns: int) -> dict[str, Counts]:
     return {p: Counts(**v) for p, v in out.items()}
 
 
+def _scaled_pins(persona: Persona, counts: Mapping[str, Counts], turns: int
+                 ) -> list[dict[str, Any]]:
+    """``persona``'s phases with every pinned count scaled to ``turns`` (rounded, at most
+    the particle's scaled utterances and the phase's scaled turns)."""
+    scaled = msgspec.structs.replace(persona, turns=turns, counts=dict(counts))
+    lengths = scaled.phase_turns()
+    out = []
+    for i, ph in enumerate(persona.phases):
+        row: dict[str, Any] = {"at": ph.at, "no_weight": ph.no_weight}
+        if ph.particles:
+            room = lengths[i]
+            pins = {}
+            for p, n in ph.particles.items():
+                c = counts[p]
+                pins[p] = min(round(n * turns / persona.turns), c.yes + c.no, room)
+                room -= pins[p]
+            others = sum(c.yes + c.no for p, c in counts.items() if p not in pins)
+            for p in pins:  # rounding left turns the other particles cannot fill
+                c = counts[p]
+                extra = min(max(room - others, 0), c.yes + c.no - pins[p])
+                pins[p] += extra
+                room -= extra
+            row["particles"] = pins
+        out.append(row)
+    return out
+
+
 def with_overrides(persona: Persona, overrides: Mapping[str, Any], world: World | None = None,
                    where: str | None = None) -> Persona:
     """``persona`` with top-level fields replaced (e.g. ``{"turns": 300}``), validated.
 
-    A new ``turns`` without new ``counts`` scales the counts to it (:func:`scaled_counts`).
+    A new ``turns`` without new ``counts`` scales the counts to it (:func:`scaled_counts`),
+    and any pinned phase counts with them.
     """
     where = where or f"persona '{persona.name}' overrides"
     data = msgspec.to_builtins(persona)
@@ -345,7 +422,10 @@ def with_overrides(persona: Persona, overrides: Mapping[str, Any], world: World 
     if "turns" in overrides and "counts" not in overrides:
         turns = overrides["turns"]
         if isinstance(turns, int) and not isinstance(turns, bool) and 1 <= turns <= MAX_TURNS:
-            data["counts"] = msgspec.to_builtins(scaled_counts(persona, turns))
+            counts = scaled_counts(persona, turns)
+            data["counts"] = msgspec.to_builtins(counts)
+            if "phases" not in overrides and any(ph.particles for ph in persona.phases):
+                data["phases"] = _scaled_pins(persona, counts, turns)
             data["sources"] = {**persona.sources, "counts": persona.sources.get(
                 "counts", "") + f" (scaled from {persona.turns} to {turns} utterances)"}
     return _decode(data, where, world)

@@ -98,6 +98,53 @@ def phase_weights(persona: Persona) -> npt.NDArray[np.float64]:
     return np.asarray([ph.no_weight for ph in persona.phases])[index]
 
 
+def _pinned_particles(persona: Persona, particles: tuple[str, ...], seeds: npt.NDArray[
+        np.uint64], u_order: npt.NDArray[np.float64]) -> npt.NDArray[np.int8]:
+    """Step 1 with pinned phases, for every seed at once: the *free* items are the counts
+    less every pin (item ``i`` with the draw ``phase.fill.<k>`` at counter ``i + 1``). Each
+    pinned phase ``k`` in turn takes its pinned utterances and, for its other turns, the
+    free items of the particles it does not pin with the smallest draws that no earlier
+    phase took; the unpinned phases share what is left. Every segment (a pinned phase, or
+    the turns of all unpinned phases) then orders its items by ``order`` as step 1 does."""
+    rows, n_turns = len(seeds), persona.turns
+    phase = np.asarray([persona.phase_of(t) for t in range(1, n_turns + 1)])
+    idx = {p: i for i, p in enumerate(particles)}
+    free = {p: c.yes + c.no for p, c in persona.counts.items()}
+    for ph in persona.phases:
+        for p, n in (ph.particles or {}).items():
+            free[p] -= n
+    item = np.asarray([idx[p] for p in persona.counts for _ in range(free[p])],
+                      dtype=np.int64)
+    taken = np.zeros((rows, len(item)), dtype=np.bool_)
+    out = np.empty((rows, n_turns), dtype=np.int8)
+    counter = np.arange(1, len(item) + 1, dtype=np.uint64)[None, :]
+
+    def place(turns: npt.NDArray[np.int64], items: npt.NDArray[np.int64]) -> None:
+        order = turns[np.argsort(u_order[:, turns], axis=1, kind="stable")]
+        np.put_along_axis(out, order, np.sort(items, axis=1).astype(np.int8), axis=1)
+
+    for k, ph in enumerate(persona.phases):
+        if not ph.particles:
+            continue
+        turns = np.flatnonzero(phase == k)
+        pinned = np.asarray([idx[p] for p, n in ph.particles.items() for _ in range(n)],
+                            dtype=np.int64)
+        fill = len(turns) - len(pinned)
+        u = TEACHER_DRAWS.uniforms_array(seeds[:, None], counter, (f"phase.fill.{k}",))[0] \
+            if len(item) else np.zeros((rows, 0))
+        allowed = ~np.isin(item, [idx[p] for p in ph.particles])[None, :] & ~taken
+        key = np.where(allowed, u, np.inf)
+        chosen = np.argsort(key, axis=1, kind="stable")[:, :fill]
+        np.put_along_axis(taken, chosen, True, axis=1)
+        place(turns, np.concatenate([np.broadcast_to(pinned, (rows, len(pinned))),
+                                     item[chosen]], axis=1))
+    rest = np.flatnonzero(~np.isin(phase, [k for k, ph in enumerate(persona.phases)
+                                           if ph.particles]))
+    left = np.broadcast_to(item, taken.shape)[~taken].reshape(rows, -1)
+    place(rest, left)
+    return out
+
+
 def schedule(persona: Persona, world: World, seeds: npt.ArrayLike) -> Schedule:
     """The schedule of ``persona`` for every seed in ``seeds`` (see the module doc)."""
     s = np.asarray(seeds, dtype=np.uint64).reshape(-1)
@@ -112,9 +159,12 @@ def schedule(persona: Persona, world: World, seeds: npt.ArrayLike) -> Schedule:
     wanted = np.asarray([persona.counts[p].no if p in persona.counts else 0
                          for p in particles], dtype=np.int64)
     items = np.repeat(np.arange(len(particles), dtype=np.int8), sizes)
-    rank = np.argsort(u_order, axis=1, kind="stable")
-    particle = np.empty((rows, n_turns), dtype=np.int8)
-    np.put_along_axis(particle, rank, np.broadcast_to(items, (rows, n_turns)), axis=1)
+    if any(ph.particles for ph in persona.phases):
+        particle = _pinned_particles(persona, particles, s, u_order)
+    else:
+        rank = np.argsort(u_order, axis=1, kind="stable")
+        particle = np.empty((rows, n_turns), dtype=np.int8)
+        np.put_along_axis(particle, rank, np.broadcast_to(items, (rows, n_turns)), axis=1)
 
     # Sort a row's turns by key (stable), then group them by particle (stable: each
     # particle's turns stay in key order). Every row holds the same multiset of particles,
