@@ -5,8 +5,8 @@ Writes into DIR (default ``analysis/out/``):
 * ``fig3``: Fig. 3, the Yes−No walk per particle and P(recall) (green) of the switching
   learner with the ``staged`` teacher (after the paper's Experiment 1 long group, P2);
 * ``fig8``, ``fig9``, ``fig10``: Figs. 8-10, P(nod) and P(shake) for ka of the stepwise
-  learner with the ``no-from-start`` (after S12), ``tightening`` (S1) and ``patient``
-  (S9) teachers;
+  learner with the S12 persona (simulated here, seed 1: no example recording is S12's),
+  and the ``tightening`` (S1) and ``patient`` (S9) recordings;
 * ``table2``: Table II as a heat map over every recording in FOLDER;
 * ``learning``: P(correct response) of the stepwise learner across ``--learning-seeds``
   simulated sessions (seeds 1 ..) of the ``tightening`` (S1) and ``patient`` (S9)
@@ -35,13 +35,23 @@ from dalog.tables.load import read_tables
 
 LEARNING_PERSONAS = ("tightening", "patient")
 LEARNING_SEEDS = 20  # the learning figure's seeds in run_all (at most its --seeds)
-#: figure -> (recording in FOLDER, builder arguments); the paper's Figs. 3 and 8-10.
+#: figure -> (recording in FOLDER, or "persona:<name>" for a session simulated here with
+#: the stepwise learner, seed 1; builder arguments); the paper's Figs. 3 and 8-10.
 SESSIONS: Mapping[str, tuple[str, dict[str, object]]] = {
     "fig3": ("staged-switching.mcap", {}),
-    "fig8": ("no-from-start-stepwise.mcap", {"particle": "ka"}),
+    "fig8": ("persona:S12", {"particle": "ka"}),
     "fig9": ("tightening-stepwise.mcap", {"particle": "ka"}),
     "fig10": ("patient-stepwise.mcap", {"particle": "ka"}),
 }
+
+
+def simulated_session(persona: str, seed: int = 1) -> dict[str, pl.DataFrame]:
+    """The export tables of one stepwise session of ``persona`` (its own length)."""
+    from dalog.replication.simulate import simulate
+    from dalog.tables.export import tables
+
+    return tables(simulate(persona, "stepwise", seed=seed, participant=persona),
+                  file=f"{persona}-stepwise.mcap")
 
 
 def simulated_sessions(seeds: int, turns: int) -> dict[str, pl.DataFrame]:
@@ -62,10 +72,13 @@ def build(folder: Path, out_dir: Path, *, formats: Sequence[str] = ("pdf", "png"
     by_name = {f.name: f for f in files}
     written: list[Path] = []
     for name, (recording, kwargs) in SESSIONS.items():
-        path = by_name.get(recording)
-        if path is None:
-            raise DalogError(f"{folder}: has no {recording} (needed for {name})")
-        tabs = read_tables([path])
+        if recording.startswith("persona:"):
+            tabs = simulated_session(recording.removeprefix("persona:"))
+        else:
+            path = by_name.get(recording)
+            if path is None:
+                raise DalogError(f"{folder}: has no {recording} (needed for {name})")
+            tabs = read_tables([path])
         fig = (fg.fig3(tabs) if name == "fig3"
                else fg.fig_curves(tabs, **kwargs))  # type: ignore[arg-type]
         written += fg.save(fig, fg.outputs(out_dir / name, formats))

@@ -58,8 +58,9 @@ Scaffolding measures (Sec. II-C, III-C of the paper):
   is one tightening, listed with the first and last ``+`` turns and the first ``-`` turn.
 * :func:`durations` groups sessions by answered turns: ``short`` below ``short_below``
   (default 30), ``long`` from ``long_from`` (default 90), else ``middle``. The defaults
-  separate the paper's Experiment 2 groups (short < 22, middle 32-68, long 94-105); use
-  55 / 99 for Experiment 1's two groups.
+  separate the paper's Experiment 2 groups (short < 22, middle 32-68, long 94-105);
+  ``bounds`` gives a file its own (``dalog table`` groups a session whose teacher is an
+  Experiment 1 participant by :data:`EXPERIMENT_BOUNDS`: short below 55, long from 100).
 
 Modules: :mod:`~dalog.analysis.turns` (the per-turn table), :mod:`~dalog.analysis._tables`
 (Tables I and II, durations), :mod:`~dalog.analysis.curves` (learning curves, turns to
@@ -95,6 +96,7 @@ from dalog.analysis._scaffolding import WALK_SCHEMA as WALK_SCHEMA
 from dalog.analysis._scaffolding import tightening as tightening
 from dalog.analysis._scaffolding import tightening_of_ranges as tightening_of_ranges
 from dalog.analysis._scaffolding import yes_no_walk as yes_no_walk
+from dalog.analysis._tables import EXPERIMENT_BOUNDS as EXPERIMENT_BOUNDS
 from dalog.analysis._tables import KEY_ACTIONS as KEY_ACTIONS
 from dalog.analysis._tables import OUTCOME_SCHEMA as OUTCOME_SCHEMA
 from dalog.analysis._tables import durations as durations
@@ -123,6 +125,7 @@ __all__ = [
     # Shared pieces of the analysis (_base)
     "BOOL",
     "DEFAULT_LONG_FROM",
+    "EXPERIMENT_BOUNDS",
     "DEFAULT_MIN_SEGMENT",
     "DEFAULT_PARTICLES",
     "DEFAULT_PENALTY_SCALE",

@@ -69,19 +69,34 @@ def utterance_table_of_ranges(ranges: Iterable[Tables]) -> pl.DataFrame:
     return session_order(summed)
 
 
+#: The paper's duration groups: (short below, long from) per experiment (Experiment 1:
+#: short below 55, long above 99, Sec. II-C; Experiment 2: short < 22, middle 32-68,
+#: long 94-105, Sec. III-D, separated by 30 and 90).
+EXPERIMENT_BOUNDS: Final[Mapping[int, tuple[int, int]]] = {1: (55, 100), 2: (30, 90)}
+
+
 def durations(tables: Tables, *, short_below: int = DEFAULT_SHORT_BELOW,
-              long_from: int = DEFAULT_LONG_FROM) -> pl.DataFrame:
+              long_from: int = DEFAULT_LONG_FROM,
+              bounds: Mapping[str, tuple[int, int]] | None = None) -> pl.DataFrame:
     """Duration group of every session: ``turns`` (answered) and ``group``.
 
     ``short``: turns < ``short_below``; ``long``: turns >= ``long_from``; else ``middle``.
+    ``bounds`` gives some files their own (short_below, long_from): a session of the
+    paper's Experiment 1 is grouped by Experiment 1's bounds (:data:`EXPERIMENT_BOUNDS`).
     """
+    own = pl.LazyFrame([(f, s, lo) for f, (s, lo) in (bounds or {}).items()],
+                       schema={"file": STR, "_short": INT, "_long": INT}, orient="row")
     out = (sessions(tables).lazy().join(answered(tables), on="file", how="left")
-           .with_columns(pl.col("turns").fill_null(0))
-           .with_columns(group=pl.when(pl.col("turns") < short_below).then(pl.lit("short"))
-                         .when(pl.col("turns") >= long_from).then(pl.lit("long"))
-                         .otherwise(pl.lit("middle"))))
+           .join(own, on="file", how="left")
+           .with_columns(pl.col("turns").fill_null(0),
+                         pl.col("_short").fill_null(short_below),
+                         pl.col("_long").fill_null(long_from))
+           .with_columns(group=pl.when(pl.col("turns") < pl.col("_short"))
+                         .then(pl.lit("short"))
+                         .when(pl.col("turns") >= pl.col("_long")).then(pl.lit("long"))
+                         .otherwise(pl.lit("middle")))
+           .drop("_short", "_long"))
     return session_order(collect(out))
-
 
 
 def _key_frame(key_actions: Mapping[str, Sequence[tuple[str, str | None, str]]]

@@ -89,6 +89,26 @@ def dataset_of(what: What, files: Sequence[Path], source: Path | None, *,
         yield data
 
 
+def experiment_bounds(full: an.Tables) -> dict[str, tuple[int, int]]:
+    """file -> the duration bounds of its teacher's experiment, for the sessions whose
+    ``teacher`` is a participant persona (or an alias of one) of the paper."""
+    from dalog.teachers.persona import aliases, builtin_personas
+
+    sessions = full.get("sessions")
+    if sessions is None:
+        return {}
+    frame = sessions.lazy().collect() if isinstance(sessions, pl.LazyFrame) else sessions
+    if "teacher" not in frame.columns:
+        return {}
+    personas, names = builtin_personas(), aliases()
+    out = {}
+    for file, teacher in frame.select("file", "teacher").iter_rows():
+        p = personas.get(names.get(teacher, teacher)) if teacher else None
+        if p is not None and p.experiment is not None:
+            out[file] = an.EXPERIMENT_BOUNDS[p.experiment]
+    return out
+
+
 class Context:
     """What every batch needs of the whole dataset: its sessions and their particles."""
 
@@ -96,7 +116,7 @@ class Context:
         full = data.tables()
         self.data, self.what = data, what
         self.particles = an.particles_of(full)
-        durations = an.durations(full)
+        durations = an.durations(full, bounds=experiment_bounds(full))
         self.base = an.sessions(full).join(durations.select("file", "turns"), on="file",
                                            how="left")
         self.groups = durations.select("file", "group")

@@ -246,8 +246,9 @@ def test_tables_batch_by_batch_are_the_tables_of_all_sessions(
     got = got if isinstance(got, pl.DataFrame) else pl.concat(list(got))
     full = data.tables()
     if what == "utterances":
-        want = an.utterance_table(full).join(an.durations(full).select("file", "group"),
-                                             on="file", how="left")
+        bounds = tables_of.experiment_bounds(full)
+        want = an.utterance_table(full).join(
+            an.durations(full, bounds=bounds).select("file", "group"), on="file", how="left")
     elif what == "curves":
         order = {f.name: i for i, f in enumerate(files)}
         want = an.curves(full).sort(pl.col("file").replace_strict(order), "block", "state",

@@ -144,3 +144,35 @@ def test_help_has_an_example() -> None:
     result = CliRunner().invoke(app(), ["table", "--help"])
     assert result.exit_code == 0
     assert "Example" in result.output and "dalog table outcomes" in result.output
+
+
+def test_a_session_is_grouped_by_the_bounds_of_its_teachers_experiment() -> None:
+    """P6 (Experiment 1) and S3 (Experiment 2) with the same number of turns fall in
+    different groups: Experiment 1 has no middle group (short below 55)."""
+    import polars as pl
+
+    from dalog import analysis as an
+    from dalog.tables.kinds import experiment_bounds
+
+    sessions = pl.DataFrame({"file": ["a.mcap", "b.mcap", "c.mcap", "d.mcap"],
+                             "teacher": ["P6", "S3", "staged", None]})
+    bounds = experiment_bounds({"sessions": sessions})
+    assert bounds == {"a.mcap": (55, 100), "b.mcap": (30, 90), "c.mcap": (55, 100)}
+    assert experiment_bounds({"sessions": sessions.drop("teacher")}) == {}
+    assert an.EXPERIMENT_BOUNDS == {1: (55, 100), 2: (30, 90)}
+
+
+def test_durations_use_a_files_own_bounds() -> None:
+    from pathlib import Path
+
+    from dalog import analysis as an
+    from dalog.tables.load import read_tables
+
+    path = Path(__file__).resolve().parents[2] / "recordings" / "patient-stepwise.mcap"
+    tabs = read_tables([path])
+    (row,) = an.durations(tabs).iter_rows(named=True)
+    assert (row["turns"], row["group"]) == (105, "long")
+    (row,) = an.durations(tabs, bounds={path.name: (200, 300)}).iter_rows(named=True)
+    assert row["group"] == "short"
+    (row,) = an.durations(tabs, bounds={path.name: (50, 300)}).iter_rows(named=True)
+    assert row["group"] == "middle"
