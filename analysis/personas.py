@@ -34,7 +34,7 @@ import numpy as np
 from _common import emit, run
 
 from dalog.analysis import stats
-from dalog.replication.claims import CHECKPOINTS, measures
+from dalog.replication.measures import CHECKPOINTS, measures
 from dalog.teachers import Persona, load_persona
 from dalog.teachers.batch import simulate_batch
 

@@ -5,13 +5,15 @@ Reproduces, from the recordings in FOLDER (default ``recordings/``): Table I
 (``fig3.md`` and the series ``fig3_walk.csv``, ``fig3_recall.csv``), Figs. 8-10
 (``curves.md``, ``curves_ka.csv``), and, by simulation (not from FOLDER): the tightening
 ablation (``personas.md``; ``--seeds``, ``--turns``) and the replication of the paper
-under the default and the fitted parameters (``replication.md``, ``replication.parquet``;
-``--replicate-seeds``, ``--fit-seeds``, ``--quick``); and the figures as PDF and PNG
+with the personas as written and under the fit of what the paper leaves out
+(``replication.md``, ``replication.parquet``, ``fit.json``; ``--replicate-seeds``,
+``--fit-seeds``, ``--trials``, ``--reach-trials``, ``--quick``); and the figures as PDF and PNG
 (``figures.py``: ``fig3``, ``fig8``-``fig10``, ``table2``, ``learning`` from the simulated
 personas, ``replication`` from ``replication.parquet``).
 
 Run: ``.venv/bin/python analysis/run_all.py [FOLDER] [--out-dir DIR] [--seeds N]
-[--turns T] [--replicate-seeds N] [--fit-seeds M] [--quick] [--no-personas]
+[--turns T] [--replicate-seeds N] [--fit-seeds M] [--trials T] [--reach-trials R]
+[--quick] [--no-personas]
 [--no-replication]`` (default DIR: ``analysis/out/``).
 """
 
@@ -41,9 +43,12 @@ def main() -> None:
     ap.add_argument("--turns", type=int, default=150, help="horizon of the ablation")
     ap.add_argument("--replicate-seeds", type=int, default=100)
     ap.add_argument("--fit-seeds", type=int, default=50)
-    ap.add_argument("--quick", action="store_true", help="a two-value fit grid (tests)")
+    ap.add_argument("--quick", action="store_true", help="6 fit candidates (tests)")
     ap.add_argument("--no-personas", action="store_true", help="skip the ablation")
     ap.add_argument("--no-replication", action="store_true", help="skip replicate and fit")
+    ap.add_argument("--trials", type=int, default=300, help="fit candidates per experiment")
+    ap.add_argument("--reach-trials", type=int, default=80,
+                    help="candidates of each search aimed at one claim")
     args = ap.parse_args()
     out: Path = args.out_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -59,8 +64,10 @@ def main() -> None:
         sims = personas.simulate_all(args.seeds, args.turns)
         results["personas.md"] = personas.build_from(sims, turns=args.turns)
     if not args.no_replication:
+        quick = replication.QUICK_TRIALS
         results["replication.md"] = replication.build(
-            args.replicate_seeds, args.fit_seeds, args.quick, None, out)
+            args.replicate_seeds, args.fit_seeds, quick if args.quick else args.trials, None,
+            out, quick if args.quick else args.reach_trials)
     for name, text in results.items():
         (out / name).write_text(text)
         print(out / name)

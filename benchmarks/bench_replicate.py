@@ -7,9 +7,11 @@
    >= 100x.
 2. ``dalog replicate --seeds 100`` as a subprocess (start-up included), default jobs.
    Target: under 2 minutes.
-3. ``dalog fit`` of Experiment 1 over 1,000 parameter sets (recall_threshold 25 x
-   memory_update 2 x q_init 20) x 14 personas x 50 seeds, default jobs. Target: under
-   10 minutes.
+3. ``dalog fit`` of both experiments over the declared unknowns (learner parameters and
+   teacher behaviours, ``dalog/data/unknowns.json``): 300 optuna candidates per
+   experiment x 50 seeds, plus the sensitivity rows, default jobs. Target: under 15
+   minutes; also given as a ratio to ``dalog replicate --seeds 50`` in the same run (how
+   many replications one fit costs).
 
 Run: ``.venv/bin/python benchmarks/bench_replicate.py [--quick]``.
 """
@@ -24,9 +26,6 @@ import time
 
 import numpy as np
 from _timing import best
-
-FIT_GRID = ("recall_threshold=0.1:0.7:25", "memory_update=always,memorize_only",
-            "q_init=-0.5:0.5:20")
 
 
 def batch_vs_scalar(name: str, sessions: int, scalar_runs: int) -> tuple[float, float]:
@@ -82,14 +81,14 @@ def main() -> None:
     print(f"\n| command | seconds | target |\n|---|---:|---|\n"
           f"| `dalog replicate --seeds {seeds} --summary` | {rep:.1f} | < 120 s "
           f"{'met' if rep < 120 else 'MISSED'} |")
-    grid = ("recall_threshold=0.1:0.7:5", "q_init=-0.5:0.5:4") if args.quick else FIT_GRID
-    fit_seeds = "5" if args.quick else "50"
-    fit = cli_seconds("fit", "-e", "1", *(f"--grid={g}" for g in grid), "--seeds", fit_seeds,
-                      "--quiet")
-    sets = 20 if args.quick else 1000
-    print(f"| `dalog fit -e 1` {sets:,} sets x 14 personas x {fit_seeds} seeds "
-          f"(`{' '.join('--grid ' + g for g in grid)}`) | {fit:.1f} | < 600 s "
-          f"{'met' if fit < 600 else 'MISSED'} |")
+    trials, fit_seeds = ("10", "5") if args.quick else ("300", "50")
+    one = cli_seconds("replicate", "--seeds", fit_seeds, "--quiet", "--summary")
+    fit = cli_seconds("fit", "--trials", trials, "--seeds", fit_seeds, "--quiet")
+    print(f"| `dalog fit --trials {trials} --seeds {fit_seeds}` (both experiments, "
+          f"{trials} candidates each, and the sensitivity rows) | {fit:.1f} | < 900 s "
+          f"{'met' if fit < 900 else 'MISSED'} |")
+    print(f"\nThe fit costs {fit / one:.0f} times `dalog replicate --seeds {fit_seeds}` "
+          f"({one:.1f} s) in the same run.")
     print(f"\n{os.cpu_count()} cores; default `--jobs` (the available cores).")
 
 

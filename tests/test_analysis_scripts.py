@@ -24,9 +24,16 @@ def test_run_all_writes_every_table_from_the_recordings(tmp_path: Path) -> None:
     assert "tightening-stepwise.mcap" in table1 and "ka_no" in table1
     assert "patient" in (out / "personas.md").read_text()
     report = (out / "replication.md").read_text()
-    assert "Replication under default parameters" in report and "held-out" in report
-    assert "Replication under the fitted parameters" in report
+    assert "Replication under the personas as written" in report and "held-out" in report
+    assert "Replication under the fit (alpha 0.1, tau 0.16)" in report
+    for part in ("## The answer", "**1. Reproduced with the personas as written**",
+                 "**2. Reproduced only under a teacher behaviour",
+                 "**3. Not reproduced under any setting", "What a follow-up experiment",
+                 "The second fit: alpha and tau free"):
+        assert part in report, part
     import polars as pl
 
     assert pl.read_parquet(out / "replication.parquet").columns == [
-        "participant", "cell", "paper", "median", "lo", "hi"]
+        "participant", "cell", "paper", "median", "lo", "hi", "crps", "null_crps",
+        "interval_score", "percentile"]
+    assert "e2.long.reward" in (out / "fit.json").read_text()

@@ -26,11 +26,14 @@ def replicate(
     out: Annotated[Path | None, typer.Option(
         "-o", "--out", help="Also write the markdown report here.")] = None,
     table: Annotated[Path | None, typer.Option(
-        "--table", help="Write Table II's rows (participant, cell, paper, median, lo, hi) "
-                        "as Parquet here.")] = None,
+        "--table", help="Write Table II's rows (participant, cell, paper, median, lo, hi, "
+                        "and the proper scores) as Parquet here.")] = None,
     summary: Annotated[bool, typer.Option(
         "--summary", help="Print only the score and the claims reproduced or not.")]
     = False,
+    fitted: Annotated[Path | None, typer.Option(
+        "--fit", help="Replicate under a saved fit (dalog fit --save): its learner "
+                      "parameters and teacher behaviours.", show_default=False)] = None,
     source: Annotated[Path | None, typer.Option(
         "--from", help="Score the sessions of this dataset (dalog export --dataset) "
                        "against Table II instead of simulating.", show_default=False)]
@@ -44,10 +47,11 @@ def replicate(
 
     Example: [bold]dalog replicate --seeds 100[/bold]
 
-    Prints, for every Table II cell, the paper's value beside the simulated median and
-    5-95 % interval, every claim of Sec. III-D as a check with its numbers, and the score
-    (cells inside the interval, claims that hold), overall and per half of the
-    participants (the split dalog fit uses). Same arguments, same report.
+    Prints Table II's CRPS skill against the mismatched-participant null with its
+    bootstrap interval over seeds (and the cells inside the 5-95 % interval, with their
+    sharp and wide hits), every Table II cell, every claim of the paper with the sentence
+    it tests, the persona checks apart, each per half (the split dalog fit uses). Same
+    arguments, same report. Under a saved fit: --fit FILE (dalog fit --save).
 
     Recorded sessions instead (Table II only; docs/DATA.md):
     [bold]dalog replicate --from sessions.dataset[/bold]
@@ -63,15 +67,24 @@ def replicate(
         from dalog.errors import ParameterError
         from dalog.replication.from_dataset import replicate_from
 
-        if set_ or experiment not in (None, [1]):
+        if set_ or fitted or experiment not in (None, [1]):
             raise ParameterError("--from scores a dataset's Experiment 1 sessions as "
-                                 "recorded: --set and --experiment 2 go without it")
+                                 "recorded: --set, --fit and --experiment 2 go without it")
         rep = replicate_from(source)
     else:
+        values = None
+        label = None
+        if fitted is not None:
+            from dalog.replication.fit import read_fit
+
+            ff, values = read_fit(fitted)
+            label = f"the fit in {fitted} ({ff.label})"
         rep = run(seeds=seeds, first_seed=first_seed, overrides=parse_set(set_ or []),
                   experiments=tuple(experiment or (1, 2)), jobs=jobs, cluster=cluster,
-                  quiet=quiet)
-    text = rep.markdown()
+                  quiet=quiet, values=values, label=label)
+    from dalog.replication.report import markdown
+
+    text = markdown(rep)
     typer.echo(rep.summary() if summary else text)
     if out is not None:
         write_text(text, out)

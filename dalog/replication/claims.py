@@ -1,22 +1,30 @@
-"""The paper's results as checks: Table II's cells (Experiment 1) and the claims of Sec.
-III-D (Experiment 2), evaluated on simulated sessions.
+"""The paper's claims about Experiment 2 as checks on simulated sessions.
 
-A simulated persona is reduced to **measures**: per (parameter set, seed) session, a few
-numbers (:func:`measures`): for the switching learner the six Table II probabilities at
-the end; for the stepwise learner how far ka is learned at turns 68, 94, 105 and at the
-end, which states split, nee, nods, the memory of true and untrue pairs, tightenings.
-
-A :class:`Claim` is one sentence of Sec. III-D turned into a statistic over the measures
-of the participants it is about (pooled over their sessions) and a rule the statistic
-must meet. Thresholds, decided before any simulation and used everywhere:
+A simulated persona is reduced to **measures** (:mod:`dalog.replication.measures`): per
+(parameter set, seed) session, a few numbers. A :class:`Claim` is one sentence of the
+paper, quoted with its section, turned into a statistic over the measures of the
+participants it names and a rule the statistic must meet. The reading of each sentence is
+the plainest faithful one, and a claim about named participants is checked on those
+participants, each of them (docs/MODEL.md, "Reading the paper's claims"). Thresholds,
+decided before any simulation and used everywhere:
 
 * **learned**: probability >= 0.9 (:data:`dalog.analysis.DEFAULT_THRESHOLD`);
-  **almost learned** >= 0.8; **does X**: X's probability above 0.5.
+  **almost learned** >= 0.8; **does X** (and "learned to X" in a session of a few turns
+  per particle): X's probability above 0.5.
 * **ka learned**: ``ka_score`` = min(P(nod | the state of a Yes-question), P(shake | the
   state of a No-question)) >= 0.9; before a split both questions use ``ka``, so the score
   is at most 0.5.
-* "In most sessions" = the median over sessions; "about half" = a fraction in
-  [0.25, 0.75]; "roughly equal" = medians within 0.15.
+* A participant's value is the median over its sessions; "X happened for a participant"
+  = in at least half of its sessions; "roughly equal" = medians within 0.15; "about six
+  times" = a median count in [4, 8].
+
+**Halves.** The claims are split into a *fit* half and a *held-out* half by their order in
+the paper: the first, third, fifth, ... claim of :data:`CLAIMS` is fit, the others held
+out. The rule was fixed before any fit was run; ``dalog fit`` chooses on the fit half only.
+
+What a persona script does by construction (how often it tightens, how many No-utterances
+it gives) is not the model's doing: those sentences are **persona checks**
+(:mod:`dalog.replication.persona_checks`), reported apart and not counted in the score.
 """
 
 from __future__ import annotations
@@ -30,93 +38,78 @@ import numpy.typing as npt
 
 from dalog.analysis import DEFAULT_THRESHOLD
 from dalog.analysis.stats import paired_bootstrap_means
-from dalog.teachers.batch import ClosedLoopResult
-from dalog.teachers.persona import TABLE2_CELLS
 
 F64 = npt.NDArray[np.float64]
 Measures = Mapping[str, F64]  # name -> (P, S)
 Runs = Mapping[str, Measures]  # persona -> measures
+Half = Literal["fit", "held-out"]
+Statistic = Callable[[Runs, Sequence[str]], F64]
 
 LEARNED: Final = DEFAULT_THRESHOLD
 ALMOST: Final = 0.8
-#: Turns at which Sec. III-D compares S1, S9 and S12 (and S1's and S9's ends).
-CHECKPOINTS: Final = (68, 94, 105)
-TRUE_PAIRS: Final = ("apple_apple", "banana_banana", "apple_tasty", "banana_tasty")
-WRONG_PAIRS: Final = ("apple_banana", "banana_apple")
+DOES: Final = 0.5
+ROUGHLY: Final = 0.15
+#: "Ahead": the lower end of the paired interval strictly above 0.
+AHEAD: Final = 1e-9
 
 
-# --------------------------------------------------------------------------- measures
+# --------------------------------------------------------------------------- statistics
 
 
-def _ka_score(res: ClosedLoopResult, at: int | None) -> F64:
-    return np.minimum(res.used("motion", "ka", "yes", "nod", at),
-                      res.used("motion", "ka", "no", "shake", at))
-
-
-def measures(res: ClosedLoopResult) -> dict[str, F64]:
-    """The numbers the checks read, per session (P, S) (see the module doc)."""
-    if res.learner == "switching":
-        return {cell: res.prob(b, p, a) for cell, (b, p, a) in TABLE2_CELLS.items()}
-    out: dict[str, F64] = {f"ka@{t}": _ka_score(res, t) for t in CHECKPOINTS}
-    out["ka"] = _ka_score(res, None)
-    split = {(b, p): res.split(b, p) for b in ("motion", "speech") for p in ("yo", "ne", "ka")}
-    out["ne_split"] = (split["motion", "ne"] | split["speech", "ne"]).astype(np.float64)
-    out["ka_split"] = split["motion", "ka"].astype(np.float64)
-    out["all_split"] = np.logical_and.reduce(list(split.values())).astype(np.float64)
-    out["nee_ne_yes"] = res.used("speech", "ne", "yes", "nee")
-    for p in ("yo", "ka"):
-        out[f"nod_{p}_yes"] = res.used("motion", p, "yes", "nod")
-    out["true_pairs"] = np.min([res.prob("memory", k, "consistent") for k in TRUE_PAIRS], 0)
-    out["wrong_consistent"] = np.min(
-        [res.prob("memory", k, "consistent") for k in WRONG_PAIRS], axis=0)
-    out["wrong_inconsistent"] = np.min(
-        [res.prob("memory", k, "inconsistent") for k in WRONG_PAIRS], axis=0)
-    out["all_particles"] = np.min(
-        [res.used("motion", p, "yes", "nod") for p in ("yo", "ne", "ka")]
-        + [res.used("motion", "ka", "no", "shake")], axis=0)
-    out["tightenings"] = (res.arrays["tightened"] >= 0).sum(axis=-1).astype(np.float64)
+def median_of(runs: Runs, name: str, key: str) -> F64:
+    """One participant's median of ``key`` over its sessions, per parameter set (NaN
+    sessions left out; all NaN: NaN)."""
+    x = runs[name][key]
+    ok = np.isfinite(x)
+    out = np.full(x.shape[0], np.nan)
+    rows = ok.any(axis=1)
+    out[rows] = np.nanmedian(np.where(ok, x, np.nan)[rows], axis=1)
     return out
 
 
-# --------------------------------------------------------------------------- claims
+def fraction_of(runs: Runs, name: str, key: str) -> F64:
+    """The share of one participant's sessions whose ``key`` is above 0.5."""
+    out: F64 = np.mean(runs[name][key] > 0.5, axis=1)
+    return out
 
 
-def _pool(runs: Runs, names: Sequence[str], key: str) -> F64:
-    """The measure ``key`` of every session of ``names``, seeds concatenated (P, n*S)."""
-    return np.concatenate([runs[n][key] for n in names], axis=1)
-
-
-def _median(key: str) -> Callable[[Runs, Sequence[str]], F64]:
+def each(per: Callable[[Runs, str], F64], agg: str = "min") -> Statistic:
+    """``per`` of every named participant, reduced by the lowest (``min``) or the
+    highest (``max``): a rule on the result holds for each of them."""
     def stat(runs: Runs, names: Sequence[str]) -> F64:
-        out: F64 = np.median(_pool(runs, names, key), axis=1)
+        vals = np.stack([per(runs, n) for n in names])
+        out: F64 = vals.min(axis=0) if agg == "min" else vals.max(axis=0)
         return out
     return stat
 
 
-def _fraction(key: str) -> Callable[[Runs, Sequence[str]], F64]:
-    def stat(runs: Runs, names: Sequence[str]) -> F64:
-        out: F64 = np.mean(_pool(runs, names, key) > 0.5, axis=1)
-        return out
-    return stat
+def medians(key: str, agg: str = "min") -> Statistic:
+    return each(lambda r, n: median_of(r, n, key), agg)
 
 
-def _median_where(key: str, cond: str, want: bool) -> Callable[[Runs, Sequence[str]], F64]:
-    """Median of ``key`` over the sessions whose ``cond`` is ``want`` (NaN: none)."""
+def fractions(key: str, agg: str = "min") -> Statistic:
+    return each(lambda r, n: fraction_of(r, n, key), agg)
+
+
+def _median_where(key: str, cond: str, want: bool) -> Statistic:
+    """The median of ``key`` over the named participants' sessions whose ``cond`` is
+    ``want`` (pooled: the sentence is about those sessions; NaN: none)."""
     def stat(runs: Runs, names: Sequence[str]) -> F64:
-        x, c = _pool(runs, names, key), _pool(runs, names, cond) > 0.5
-        masked = np.where(c == want, x, np.nan)
+        x = np.concatenate([runs[n][key] for n in names], axis=1)
+        c = np.concatenate([runs[n][cond] for n in names], axis=1) > 0.5
         out = np.full(x.shape[0], np.nan)
         ok = (c == want).any(axis=1)
-        out[ok] = np.nanmedian(masked[ok], axis=1)
+        out[ok] = np.nanmedian(np.where(c == want, x, np.nan)[ok], axis=1)
         return out
     return stat
 
 
-def _median_gap(key: str) -> Callable[[Runs, Sequence[str]], F64]:
-    """|median(first) - median(second)| of two participants' ``key``."""
+def _none_of(key: str) -> Statistic:
+    """The median over seeds of how many of the named participants have ``key`` > 0.5
+    in that seed's session (the participants' sessions of one seed taken together)."""
     def stat(runs: Runs, names: Sequence[str]) -> F64:
-        a, b = (np.median(runs[n][key], axis=1) for n in names)
-        out: F64 = np.abs(a - b)
+        count = np.sum([runs[n][key] > 0.5 for n in names], axis=0)
+        out: F64 = np.median(count, axis=1)
         return out
     return stat
 
@@ -130,25 +123,46 @@ def _paired_lower(key: str) -> Callable[[Runs, Sequence[str]], F64]:
     return stat
 
 
-Kind = Literal["pooled", "each"]
+def _ahead_and_almost(key: str) -> Statistic:
+    """S1 ahead of the other (paired lower end > 0) *and* S1 almost learned (median >=
+    0.8): the smaller of the lower end and S1's median - 0.8 + AHEAD (>= AHEAD when both
+    hold)."""
+    def stat(runs: Runs, names: Sequence[str]) -> F64:
+        out: F64 = np.minimum(_paired_lower(key)(runs, names),
+                              median_of(runs, names[0], key) - ALMOST + AHEAD)
+        return out
+    return stat
+
+
+def _equal_after_split(key: str, split: str) -> Statistic:
+    """|median(first) - median(second)| of ``key``, where both participants' ka has split
+    by then in at least half of their sessions (else +inf: the comparison of two
+    learners still at the unsplit ceiling says nothing)."""
+    def stat(runs: Runs, names: Sequence[str]) -> F64:
+        a, b = (median_of(runs, n, key) for n in names)
+        both = np.minimum(*(fraction_of(runs, n, split) for n in names)) >= 0.5
+        out: F64 = np.where(both, np.abs(a - b), np.inf)
+        return out
+    return stat
+
+
+# --------------------------------------------------------------------------- claims
 
 
 @dataclass(frozen=True)
 class Claim:
-    """One claim of Sec. III-D as a check: ``lo <= statistic <= hi``."""
+    """One sentence of the paper as a check: ``lo <= statistic <= hi``."""
 
     key: str
-    text: str
+    quote: str
     source: str
     participants: tuple[str, ...]
     measure: str
-    statistic: Callable[[Runs, Sequence[str]], F64]
+    statistic: Statistic
     lo: float = -np.inf
     hi: float = np.inf
-    #: pooled: evaluated on any subset of the participants (a held-out half's share);
-    #: each: needs every participant (across halves: counted only in the total).
-    kind: Kind = "pooled"
     scale: float = 1.0  # of the statistic, for the margin
+    half: Half = "fit"
 
     @property
     def rule(self) -> str:
@@ -156,24 +170,15 @@ class Claim:
             return f"in [{self.lo:g}, {self.hi:g}]"
         return f">= {self.lo:g}" if np.isfinite(self.lo) else f"<= {self.hi:g}"
 
-    def names_in(self, half: Sequence[str] | None) -> tuple[str, ...]:
-        """The participants evaluated within ``half`` (all for None; () if the claim
-        cannot be evaluated there)."""
-        if half is None:
-            return self.participants
-        mine = tuple(n for n in self.participants if n in half)
-        if self.kind == "each" and len(mine) < len(self.participants):
-            return ()
-        return mine
-
-    def evaluate(self, runs: Runs, names: Sequence[str]) -> tuple[F64, npt.NDArray[np.bool_],
-                                                                    F64]:
+    def evaluate(self, runs: Runs, names: Sequence[str] | None = None
+                 ) -> tuple[F64, npt.NDArray[np.bool_], F64]:
         """Per parameter set: the statistic, whether the claim holds, and its margin
         (distance inside the rule, negative outside, in units of ``scale``, clipped to
         [-1, 1])."""
-        x = self.statistic(runs, names)
-        holds = (x >= self.lo) & (x <= self.hi) & np.isfinite(x)
-        margin = np.minimum(x - self.lo, self.hi - x) / self.scale
+        x = self.statistic(runs, self.participants if names is None else names)
+        with np.errstate(invalid="ignore"):
+            holds = (x >= self.lo) & (x <= self.hi) & np.isfinite(x)
+            margin = np.minimum(x - self.lo, self.hi - x) / self.scale
         margin = np.where(np.isfinite(x), np.clip(margin, -1.0, 1.0), -1.0)
         return x, holds, margin
 
@@ -184,72 +189,102 @@ MIDDLE_FOUR: Final = ("S3", "S4", "S5", "S10")
 MIDDLE: Final = (*MIDDLE_FOUR, "S12")
 LONG: Final = ("S1", "S9")
 
-CLAIMS: Final[tuple[Claim, ...]] = (
-    Claim("short-nods", "short group without No-utterances: the robot learned to nod to "
-          "yo and ka", "Sec. III-D-1", SHORT_YES,
-          "median P(nod) for Yes-utterances with yo and with ka at the end (the lower)",
-          lambda r, n: np.minimum(_median("nod_yo_yes")(r, n), _median("nod_ka_yes")(r, n)),
-          lo=LEARNED),
-    Claim("short-ne-split", "short group without No-utterances: the ne state split in 2 of "
-          "4 participants", "Sec. III-D-1", SHORT_YES,
-          "fraction of sessions with a ne split (motion or speech)", _fraction("ne_split"),
-          lo=0.25, hi=0.75),
-    Claim("short-nee-after-split", "short group: where ne split, the robot learned to "
-          "respond nee to Yes-utterances", "Sec. III-D-1", SHORT_YES,
-          "median P(nee | ne, Yes) at the end, sessions with a ne split",
-          _median_where("nee_ne_yes", "ne_split", True), lo=0.5),
-    Claim("short-no-nee-unsplit", "short group: without a ne split, regular responses "
-          "(nee) were not learned", "Sec. III-D-1", SHORT_YES,
-          "median P(nee | ne) at the end, sessions without a ne split",
-          _median_where("nee_ne_yes", "ne_split", False), hi=LEARNED - 1e-9),
-    Claim("short-memory", "short group: each fruit memorized with its name and with "
-          "'looks tasty' as corresponding pairs", "Sec. III-D-1", SHORT,
-          "median of the lowest P(consistent) of the four true pairs, at the end",
-          _median("true_pairs"), lo=0.5),
-    Claim("middle-wrong-pairs", "middle group: apple and 'banana' (and vice versa) "
-          "memorized as corresponding pairs", "Sec. III-D-2", MIDDLE,
-          "median of the lower P(consistent) of the two untrue pairs, at the end",
-          _median("wrong_consistent"), lo=0.5),
-    Claim("middle-no-ka-split", "middle group: 4 of 5 could not split ka (motion)",
-          "Sec. III-D-2", MIDDLE_FOUR, "fraction of sessions with a ka motion split",
-          _fraction("ka_split"), hi=0.5),
-    Claim("middle-ka-unlearned", "middle group: the robot could not learn to nod to Yes- "
-          "and shake to No-questions", "Sec. III-D-2", MIDDLE_FOUR,
-          "median ka_score at the end", _median("ka"), hi=LEARNED - 1e-9),
-    Claim("S12-all-split", "S12: every particle's state split, in motion and in speech",
-          "Sec. III-D-2", ("S12",), "fraction of sessions with all six splits",
-          _fraction("all_split"), lo=0.5),
-    Claim("S12-ka-68", "S12: ka not learned after 68 utterances", "Sec. III-D-2, Fig. 8",
-          ("S12",), "median ka_score at turn 68", _median("ka@68"), hi=LEARNED - 1e-9),
-    Claim("S1-ka-68", "S1: ka almost learned at 68 utterances", "Sec. III-D-3, Fig. 9",
-          ("S1",), "median ka_score at turn 68", _median("ka@68"), lo=ALMOST),
-    Claim("S1-ka-94", "S1: ka completely learned by the end (94)", "Sec. III-D-3, Fig. 9",
-          ("S1",), "median ka_score at turn 94", _median("ka@94"), lo=LEARNED),
-    Claim("S9-ka-105", "S9: ka learned by the end (105)", "Sec. III-D-3, Fig. 10", ("S9",),
-          "median ka_score at turn 105", _median("ka@105"), lo=LEARNED),
-    Claim("S1-ahead-S9", "S1 (tightened) ahead of S9 (not) at 68 utterances",
-          "Sec. III-D-3, Figs. 9-10", ("S1", "S9"),
-          "lower end of the 90 % paired-bootstrap interval of mean ka_score@68, S1 - S9",
-          _paired_lower("ka@68"), lo=0.0, kind="each"),
-    Claim("S9-like-S12", "S9 and S12 roughly equal at 68 utterances", "Sec. III-D-3",
-          ("S9", "S12"), "|median ka_score@68 of S9 - of S12|", _median_gap("ka@68"),
-          hi=0.15, kind="each"),
-    Claim("S1-ahead-S12", "S1 almost learned at 68 where S12 had not", "Sec. III-D-3",
-          ("S1", "S12"),
-          "lower end of the 90 % paired-bootstrap interval of mean ka_score@68, S1 - S12",
-          _paired_lower("ka@68"), lo=0.0, kind="each"),
-    Claim("long-not-banana", "long group: finally learned that an apple is NOT 'banana'",
-          "Sec. III-D-3", LONG,
-          "median of the lower P(inconsistent) of the two untrue pairs, at the end",
-          _median("wrong_inconsistent"), lo=0.5),
-    Claim("long-all-particles", "long group: all sentence-final particles learned almost "
-          "correctly", "Sec. III-D-3", LONG,
-          "median of the lowest of P(nod | yo, ne, ka Yes-state), P(shake | ka No-state)",
-          _median("all_particles"), lo=ALMOST),
-    Claim("S1-four-tightenings", "S1 tightened the evaluation four times",
-          "Sec. III-C", ("S1",), "median number of situations tightened",
-          _median("tightenings"), lo=4.0, scale=4.0),
-    Claim("tightening-seen", "tightening emerged in S1, S3, S4, S7 and S11", "Sec. III-C",
-          ("S1", "S3", "S4", "S7", "S11"), "fraction of their sessions with a tightening",
-          lambda r, n: np.mean(_pool(r, n, "tightenings") >= 1, axis=1), lo=0.5),
+_CLAIMS: Final[tuple[Claim, ...]] = (
+    Claim("S1-none-nee-six", "For example, given a Yes-utterance with ka by S1, the robot "
+          "responded with no action and a nee utterance six times.", "Sec. III-C", ("S1",),
+          "median number of Yes-utterances with ka answered with no motion and nee",
+          medians("none_nee_ka_yes"), lo=4.0, hi=8.0, scale=2.0),
+    Claim("short-nods", "In the case of four participants who did not make No-utterances, "
+          "the robot learned to nod to yo and ka.", "Sec. III-D-1", SHORT_YES,
+          "lowest participant median of P(nod) for Yes-utterances with yo and with ka "
+          "at the end", each(lambda r, n: np.minimum(median_of(r, n, "nod_yo_yes"),
+                                                     median_of(r, n, "nod_ka_yes"))),
+          lo=DOES),
+    Claim("S8-S11-ne-split", "Regarding ne, the state space reconstruction occurred in 2 of "
+          "4 participants (S8 and S11)", "Sec. III-D-1", ("S8", "S11"),
+          "lower of S8's and S11's share of sessions with a ne split (motion or speech)",
+          fractions("ne_split"), lo=0.5),
+    Claim("S2-S7-ne-unsplit", "Regarding ne, the state space reconstruction occurred in 2 "
+          "of 4 participants (S8 and S11)", "Sec. III-D-1", ("S2", "S7"),
+          "higher of S2's and S7's share of sessions with a ne split", fractions(
+              "ne_split", "max"), hi=0.5),
+    Claim("short-nee-after-split", "when reconstruction occurred, learning proceeded to "
+          "respond nee to Yes-utterances.", "Sec. III-D-1", SHORT_YES,
+          "median P(nee | ne, Yes) at the end over the sessions with a ne split",
+          _median_where("nee_ne_yes", "ne_split", True), lo=DOES),
+    Claim("short-no-nee-unsplit", "Otherwise, regular responses were not learned.",
+          "Sec. III-D-1", SHORT_YES,
+          "median P(nee | ne, Yes) at the end over the sessions without a ne split",
+          _median_where("nee_ne_yes", "ne_split", False), hi=DOES),
+    Claim("short-memory", "In the case of these five participants, the robot memorized "
+          "each fruit and its name as a corresponding pair, and each fruit and \"looks "
+          "tasty\" also as a corresponding pair.", "Sec. III-D-1", SHORT,
+          "lowest participant median of the lowest P(consistent) of the four true pairs",
+          medians("true_pairs"), lo=DOES),
+    Claim("middle-wrong-pairs", "the robot incorrectly memorized the image recognition "
+          "result of an apple and the word \"banana\" as a corresponding pair and vice "
+          "versa.", "Sec. III-D-2", MIDDLE,
+          "lowest participant median of the lower P(consistent) of the two untrue pairs",
+          medians("wrong_consistent"), lo=DOES),
+    Claim("middle-no-ka-split", "4 out of 5 participants could not perform the state space "
+          "reconstruction with action reinforcement learning for the sentence-final "
+          "particle ka.", "Sec. III-D-2", MIDDLE_FOUR,
+          "median over seeds of how many of S3, S4, S5, S10 had a ka motion split",
+          _none_of("ka_split"), hi=0.0),
+    Claim("middle-ka-by-frequency", "Therefore, as a reaction for ka, learning progressed "
+          "to do a nod or a head shake according to the frequency of Yes- and "
+          "No-utterances. The robot could not learn to nod at Yes-utterances and to shake "
+          "its head at No-utterances.", "Sec. III-D-2", MIDDLE_FOUR,
+          "lowest participant share of sessions whose ka motion favours the more frequent "
+          "label's response (nod for Yes, shake for No) and whose ka_score stays below "
+          "0.9", fractions("ka_by_frequency"), lo=0.5),
+    Claim("S12-all-split", "for Participant S12, the robot succeeded in performing the "
+          "state space reconstruction for all the final particles in both the action "
+          "reinforcement learning and speech reinforcement learning.", "Sec. III-D-2",
+          ("S12",), "share of sessions with all six splits", fractions("all_split"),
+          lo=0.5),
+    Claim("S12-ka-68", "However, learning of appropriate responses to Yes-utterances and "
+          "No-utterances with the particle ka did not advance as shown in Fig. 8.",
+          "Sec. III-D-2, Fig. 8", ("S12",), "median ka_score at turn 68",
+          medians("ka@68"), hi=LEARNED - 1e-9),
+    Claim("long-all-particles", "They succeeded in letting the robot learn all "
+          "sentence-final particles and content words almost correctly.", "Sec. III-D-3",
+          LONG, "lowest participant median of the lowest of P(nod | yo, ne, ka "
+          "Yes-state), P(nee | ne Yes-state), P(shake | ka No-state), P(consistent) of "
+          "the true pairs and P(inconsistent) of the untrue pairs", medians(
+              "all_particles_words"), lo=ALMOST),
+    Claim("long-not-banana", "eventually they let the robot learn correctly that an apple "
+          "is NOT a \"banana\" etc.", "Sec. III-D-3", LONG,
+          "lowest participant median of the lower P(inconsistent) of the two untrue "
+          "pairs", medians("wrong_inconsistent"), lo=DOES),
+    Claim("S1-ka-94", "Fig. 9 demonstrates that the robot completely learned the actions "
+          "for the sentence-final particle ka.", "Sec. III-D-3, Fig. 9", ("S1",),
+          "median ka_score at turn 94", medians("ka@94"), lo=LEARNED),
+    Claim("S1-ka-68", "Learning was almost completed even at the point of 68 utterances",
+          "Sec. III-D-3, Fig. 9", ("S1",), "median ka_score at turn 68",
+          medians("ka@68"), lo=ALMOST),
+    Claim("S1-ahead-S12", "Learning was almost completed even at the point of 68 "
+          "utterances at which S12 in the middle duration group could not complete "
+          "learning (cf. Fig. 8).", "Sec. III-D-3", ("S1", "S12"),
+          "the smaller of: the lower end of the 90 % paired-bootstrap interval of mean "
+          "ka_score@68, S1 - S12; S1's median ka_score@68 - 0.8 (both > 0)",
+          _ahead_and_almost("ka@68"), lo=AHEAD),
+    Claim("S1-ahead-S9", "The other participant S9 did not tighten the evaluation on the "
+          "way. Learning thus was relatively slow (Fig. 10).", "Sec. III-D-3, Figs. 9-10",
+          ("S1", "S9"), "lower end of the 90 % paired-bootstrap interval of mean "
+          "ka_score@68, S1 - S9 (> 0)", _paired_lower("ka@68"), lo=AHEAD),
+    Claim("S9-like-S12", "Looking at the point of 68 utterances where S12 finished the "
+          "interaction, we can see that the progress of learning of S9 and S12 was roughly "
+          "equal.", "Sec. III-D-3", ("S9", "S12"),
+          "|median ka_score@68 of S9 - of S12|, where both ka states split by turn 68 in "
+          "at least half of the sessions (else inf)",
+          _equal_after_split("ka@68", "ka_split@68"), hi=ROUGHLY),
+    Claim("S9-ka-105", "However, S9 succeeded in learning because the interaction was "
+          "continued for a sufficiently long time.", "Sec. III-D-3, Fig. 10", ("S9",),
+          "median ka_score at turn 105", medians("ka@105"), lo=LEARNED),
 )
+
+#: Every claim with its half: by the order in the paper, alternately fit and held-out.
+CLAIMS: Final[tuple[Claim, ...]] = tuple(
+    Claim(**{**c.__dict__, "half": "fit" if i % 2 == 0 else "held-out"})
+    for i, c in enumerate(_CLAIMS))

@@ -1,236 +1,310 @@
-"""Fit what the paper does not report: a grid search for the best replication score.
+"""Infer what the paper leaves out: search the declared unknowns for the best fit-half score.
 
-``dalog fit`` searches the learner parameters the paper leaves open (switching:
-``recall_threshold``, ``memory_update``, ``q_init``; stepwise: ``split_threshold``,
-``split_init``, ``memory_update``, ``consistency``, ``q_init``; ``alpha`` and ``tau``
-only within :data:`BANDS` around the paper's 0.1 and 0.16, and only when asked) for the
-parameter set whose simulated participants come closest to the paper:
+``dalog fit`` searches, per experiment, every unknown of ``dalog/data/unknowns.json`` (or
+``--unknowns FILE``) together: the learner parameters the paper does not report and the
+teacher behaviours its personas had to guess (reward rule, particle mix, No-utterances,
+tightenings; :mod:`dalog.teachers.unknowns`), each shared by a duration group. The space
+mixes choices, integers and continuous ranges, so the search is optuna's TPE sampler
+(seeded: the same arguments give the same trials), ``trials`` evaluations per experiment.
+alpha and tau stay at the paper's 0.1 and 0.16 unless ``free_alpha_tau`` (a second,
+labelled fit), and then only within :data:`BANDS`.
 
-* Experiment 1 (switching): the number of Table II cells inside the simulated 5-95 %
-  interval (:mod:`dalog.replication.replicate`);
-* Experiment 2 (stepwise): the number of Sec. III-D claims that hold
-  (:mod:`dalog.replication.claims`).
+What is maximised, on the **fit half** only:
 
-**Held-out participants.** The score that chooses is the *fit* half's (odd-numbered
-participants); the *held-out* half (even-numbered) is only reported. The split was fixed
-before any simulation (docs/MODEL.md); nothing in a persona or a default was chosen by
-looking at the held-out half. Ties on the fit score go to the smaller mean |median -
-paper| over the fit half's cells (Experiment 1) or the larger mean claim margin
-(Experiment 2), then to the first set in grid order.
+* Experiment 1: the CRPS skill of Table II against the mismatched-participant null
+  (:mod:`dalog.replication.scores`) over the odd-numbered participants;
+* Experiment 2: the claims of the fit half (:data:`dalog.replication.claims.CLAIMS`, every
+  other claim in the paper's order) that hold, plus a quarter of their mean margin (which
+  breaks ties and guides the search between counts).
 
-The fit runs on seeds ``first_seed ..`` (default 1000 .. 1049), apart from the seeds of
-``dalog replicate`` (0 ..), so the report's replication under the fitted parameters is
-on fresh seeds. The **sensitivity** table gives the score as each grid parameter moves
-alone, the others at the best set.
+A candidate is **refused** when it moves any persona check
+(:mod:`dalog.replication.persona_checks`: what the paper reports of the teachers) further
+from the paper than the personas as written are: a check that holds as written must
+hold, one that fails must not fail by more (its margin may not fall). The fit may fill in
+what the paper leaves out, never contradict what it says.
 
-Grid syntax as ``dalog sweep``: ``NAME=A:B:N`` or ``NAME=V1,V2,...``. Bad grids (unknown
-name, a value out of range, an empty list, too many sets or too much work) are one-line
-errors before any simulation.
+The held-out half (even-numbered participants; the other claims) is only reported. The
+fit runs on seeds ``first_seed ..`` (default 1000 .. 1049), apart from ``dalog
+replicate``'s (0 ..). Every optimum on the edge of its range is flagged. The
+**sensitivity** table moves each unknown alone across its range, the others at the best.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Final
 
+import msgspec
 import numpy as np
 import numpy.typing as npt
 
 from dalog.errors import ParameterError
 from dalog.events import ParamValue
-from dalog.learners import get as get_learner
-from dalog.replay.sweep import GridAxis, combinations, parse_grid, typed_grid
+from dalog.learners import params_from_mapping
 from dalog.replication.replicate import (
     HALVES,
     Half,
     check_claims,
+    check_personas,
     check_seeds,
-    claim_score,
     describe_params,
     run,
     table2,
 )
 from dalog.run.parallel import Executor, make_executor
-from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamSets, grid
+from dalog.run.progress import progress as progress_bar
+from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamSets
 from dalog.teachers.persona import builtin_personas, participant_names
+from dalog.teachers.unknowns import Unknown, Unknowns, Value, apply, learner_values, load_unknowns
 
 F64 = npt.NDArray[np.float64]
-I64 = npt.NDArray[np.int64]
 
-#: Where alpha and tau may go: within 20 % of the paper's values (0.1 and 0.16).
+#: Where alpha and tau may go in the labelled second fit: within 20 % of the paper's.
 BANDS: Final[Mapping[str, tuple[float, float]]] = {"alpha": (0.08, 0.12),
                                                    "tau": (0.128, 0.192)}
-DEFAULT_GRIDS: Final[Mapping[int, tuple[str, ...]]] = {
-    1: ("recall_threshold=0.1:0.7:13", "memory_update=always,memorize_only",
-        "q_init=-0.4:0.4:9"),
-    2: ("split_threshold=0.5:0.95:10", "split_init=copy,zero", "memory_update=target,both",
-        "consistency=sample,greedy", "q_init=-0.4:0.4:5"),
-}
 DEFAULT_SEEDS: Final = 50
 DEFAULT_FIRST_SEED: Final = 1000
-MAX_SETS: Final = 100_000
+DEFAULT_TRIALS: Final = 300
+MAX_TRIALS: Final = 100_000
+SAMPLER_SEED: Final = 21
 #: The most session-turns one fit may simulate (about an hour on two cores).
 MAX_WORK: Final = 5 * 10**9
+#: A refused candidate's score: below any real one.
+REFUSED: Final = -1000.0
+SENSITIVITY_POINTS: Final = 5
 
 
 @dataclass(frozen=True)
 class Score:
-    """One parameter set's score, per half and in total (and out of how many)."""
+    """One candidate's scores: the objective's fit and held-out values and the counts."""
 
-    fit: int
-    held_out: int
-    total: int
-    of: tuple[int, int, int]
+    fit: float
+    held_out: float
+    total: float
+    detail: str
+    refused: str = ""
+    #: Experiment 2: every claim's statistic and whether it holds.
+    claims: Mapping[str, tuple[float, bool]] = field(default_factory=dict)
 
     def __str__(self) -> str:
-        return (f"fit {self.fit}/{self.of[0]}, held-out {self.held_out}/{self.of[1]}, "
-                f"total {self.total}/{self.of[2]}")
+        if self.refused:
+            return f"refused ({self.refused})"
+        return self.detail
+
+
+@dataclass(frozen=True)
+class Trial:
+    values: dict[str, Value]
+    score: Score
 
 
 @dataclass(frozen=True)
 class ExperimentFit:
-    """The grid search of one experiment."""
+    """The search of one experiment."""
 
     experiment: int
     learner: str
-    axes: tuple[GridAxis, ...]
-    grid: ParamSets  # P sets, the last is the defaults
-    fit: I64
-    held_out: I64
-    total: I64
-    tiebreak: F64  # larger is better
-    of: tuple[int, int, int]
+    space: tuple[Unknown, ...]
+    trials: tuple[Trial, ...]
+    default: Score
     best: int
+    sensitivity: tuple[tuple[str, Value, Score, bool], ...]
+    label: str
 
-    @property
-    def sets(self) -> int:
-        return self.grid.size - 1
+    def best_values(self) -> dict[str, Value]:
+        return self.trials[self.best].values
 
-    def score(self, j: int) -> Score:
-        return Score(int(self.fit[j]), int(self.held_out[j]), int(self.total[j]), self.of)
+    def best_score(self) -> Score:
+        return self.trials[self.best].score
 
-    def best_params(self) -> dict[str, ParamValue]:
-        return self.grid.row(self.best)
-
-    def default_score(self) -> Score:
-        return self.score(self.grid.size - 1)
-
-    def sensitivity(self) -> list[tuple[str, ParamValue, Score, bool]]:
-        """(parameter, value, score, is the best's value) as each axis moves alone."""
-        sizes = [len(a.values) for a in self.axes]
-        strides = [math.prod(sizes[i + 1:]) for i in range(len(sizes))]
-        digits = [(self.best // st) % n for st, n in zip(strides, sizes, strict=True)]
+    def edges(self) -> list[tuple[str, Value, str]]:
+        """(unknown, best value, "low"/"high") for every optimum on its range's edge."""
+        vals = self.best_values()
         out = []
-        for i, ax in enumerate(self.axes):
-            for k in range(sizes[i]):
-                j = self.best + (k - digits[i]) * strides[i]
-                out.append((ax.name, self.grid.row(j)[ax.name], self.score(j), k == digits[i]))
+        for u in self.space:
+            side = u.edge(vals[u.name])
+            if side is not None:
+                out.append((u.name, vals[u.name], side))
         return out
 
 
-def _bounded_items(items: Sequence[str]) -> None:
-    """A range's N is checked before numpy allocates it."""
-    for item in items:
-        _, _, spec = item.partition("=")
-        parts = spec.split(":")
-        if len(parts) == 3:
-            try:
-                n = int(parts[2].strip())
-            except ValueError:
-                continue  # parse_grid names the error
-            if n > MAX_SETS:
-                raise ParameterError(f"grid {item!r}: {n:,} values exceed the limit of "
-                                     f"{MAX_SETS:,} parameter sets")
+# --------------------------------------------------------------------------- space
 
 
-def _axes_for(experiment: int, items: Sequence[str]) -> tuple[GridAxis, ...]:
-    learner = EXPERIMENT_LEARNER[experiment]
-    fields = set(get_learner(learner).params_type.__struct_fields__)
-    axes = [a for a in parse_grid(items) if a.name in fields]
-    if not axes:
-        raise ParameterError(f"the grid names no parameter of the {learner} learner "
-                             f"(experiment {experiment}); its parameters: "
-                             f"{', '.join(sorted(fields))}")
-    typed = typed_grid(axes, learner)
-    for ax in axes:
-        band = BANDS.get(ax.name)
-        if band is not None:
-            bad = [v for v in typed[ax.name] if not band[0] <= float(v) <= band[1]]
-            if bad:
-                raise ParameterError(
-                    f"grid '{ax.name}': {bad[0]} is outside the band [{band[0]:g}, "
-                    f"{band[1]:g}] around the paper's value that fit may search")
-    return tuple(GridAxis(a.name, tuple(typed[a.name]), a.is_range) for a in axes)
+def _alpha_tau(experiment: int) -> tuple[Unknown, ...]:
+    return tuple(Unknown(name=f"e{experiment}.{k}", experiment=experiment,  # type: ignore[arg-type]
+                         kind="learner", param=k, range=band,
+                         source="the paper's value, within 20 % (the labelled second fit)")
+                 for k, band in BANDS.items())
 
 
-def plan(experiments: Sequence[int], grid: Sequence[str], seeds: int, first_seed: int
-         ) -> dict[int, tuple[GridAxis, ...]]:
-    """The axes of every experiment, validated with all bounds, before any work."""
-    check_seeds(seeds, first_seed)
-    if not experiments:
-        raise ParameterError("no experiment to fit")
-    _bounded_items(grid)
-    every = set().union(*(get_learner(lrn).params_type.__struct_fields__
-                          for lrn in EXPERIMENT_LEARNER.values()))
-    for ax in parse_grid(grid):
-        if ax.name not in every:
-            raise ParameterError(f"unknown parameter '{ax.name}': valid names are "
-                                 f"{', '.join(sorted(every))}")
-    out: dict[int, tuple[GridAxis, ...]] = {}
-    for e in experiments:
-        if e not in EXPERIMENT_LEARNER:
-            raise ParameterError(f"unknown experiment {e} (experiments: 1, 2)")
-        out[e] = _axes_for(e, grid or DEFAULT_GRIDS[e])
-        sets = combinations(out[e])
-        if sets > MAX_SETS:
-            raise ParameterError(f"the grid of experiment {e} has {sets:,} parameter sets; "
-                                 f"the limit is {MAX_SETS:,}")
-        turns = sum(p.turns for p in builtin_personas().values() if p.experiment == e)
-        if sets * seeds * turns > MAX_WORK:
-            raise ParameterError(
-                f"experiment {e}: {sets:,} sets x {seeds:,} seeds x {turns:,} turns is "
-                f"{sets * seeds * turns:,} session-turns, above the limit of {MAX_WORK:,}")
+def space_of(unknowns: Unknowns, experiment: int, free_alpha_tau: bool = False
+             ) -> tuple[Unknown, ...]:
+    """The unknowns one experiment's fit searches (an empty space is an error)."""
+    out = unknowns.of(experiment)
+    for u in out:
+        if u.kind == "learner" and u.param in BANDS:
+            raise ParameterError(f"unknown '{u.name}': field 'param' is '{u.param}', which "
+                                 "stays at the paper's value (free it with "
+                                 "--free-alpha-tau, within 20 %)")
+    if free_alpha_tau:
+        out = (*out, *_alpha_tau(experiment))
+    if not out:
+        raise ParameterError(f"experiment {experiment}: the unknowns declare nothing to "
+                             "search (an empty search space)")
     return out
 
 
-def _grid(learner: str, axes: Sequence[GridAxis]) -> ParamSets:
-    """Every combination (the last axis fastest), then the defaults as the last set."""
-    sets = grid(learner, {a.name: list(a.values) for a in axes})
-    default = ParamSets.from_dicts(learner, [{}])
-    return ParamSets(learner, {k: np.concatenate([v, default.values[k]])
-                                 for k, v in sets.values.items()})
+def _resolve(space: Sequence[Unknown], values: Mapping[str, Value]) -> dict[Unknown, Value]:
+    return {u: values[u.name] for u in space if u.name in values}
 
 
-def fit_experiment(experiment: int, axes: Sequence[GridAxis], seeds: int, first_seed: int,
-                   executor: Executor, quiet: bool = True) -> ExperimentFit:
-    learner = EXPERIMENT_LEARNER[experiment]
-    params = _grid(learner, axes)
-    names = participant_names(experiment)
-    runs = run(names, {learner: params}, first_seed, seeds, executor, quiet=quiet,
-               label=f"fitting experiment {experiment}")
-    scores: dict[Half | None, I64] = {}
-    if experiment == 1:
-        t2 = table2(runs, names)
-        for half in (None, *HALVES):
-            scores[half] = t2.score(half)
-        tiebreak = -t2.error("fit")
-        of = (t2.size("fit"), t2.size("held-out"), t2.size())
-    else:
-        sizes = []
-        for half in (None, *HALVES):
-            checks = check_claims(runs, half)
-            scores[half] = claim_score(checks)
-            sizes.append(len(checks))
-            if half == "fit":
-                tiebreak = np.mean([c.margin for c in checks], axis=0)
-        of = (sizes[1], sizes[2], sizes[0])
-    sets = params.size - 1
-    key = np.lexsort((np.arange(sets), -tiebreak[:sets], -scores["fit"][:sets]))
-    return ExperimentFit(experiment=experiment, learner=learner, axes=tuple(axes), grid=params,
-                         fit=scores["fit"], held_out=scores["held-out"], total=scores[None],
-                         tiebreak=tiebreak, of=of, best=int(key[0]))
+# --------------------------------------------------------------------------- scoring
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """Scores candidates of one experiment on fixed seeds (see the module doc); ``names``
+    restricts the simulation to some participants (:mod:`dalog.replication.reach`)."""
+
+    experiment: int
+    space: tuple[Unknown, ...]
+    seeds: int
+    first_seed: int
+    executor: Executor
+    #: persona check -> the lowest margin a candidate may have (min(written margin, 0))
+    anchors: Mapping[str, float]
+    names: tuple[str, ...] = ()
+
+    def runs(self, values: Mapping[str, Value]) -> dict[str, dict[str, F64]]:
+        lrn = EXPERIMENT_LEARNER[self.experiment]
+        vals = _resolve(self.space, values)
+        params = params_from_mapping(lrn, learner_values(vals, self.experiment)).to_dict()
+        names = self.names or participant_names(self.experiment)
+        personas = {n: apply(builtin_personas()[n], vals) for n in names}
+        return run(names, {lrn: ParamSets.from_dicts(lrn, [params])}, self.first_seed,
+                   self.seeds, self.executor, personas=personas)
+
+    def broken(self, runs: Mapping[str, Mapping[str, F64]]) -> tuple[list[str],
+                                                                      dict[str, float]]:
+        """The persona checks a candidate moves away from the paper (of those its
+        simulated participants allow), and every check's margin."""
+        margins = {c.claim.key: float(c.margin[0]) for c in check_personas(runs)}
+        return sorted(k for k, floor in self.anchors.items()
+                      if k in margins and margins[k] < floor - 1e-12), margins
+
+    def score(self, values: Mapping[str, Value]) -> tuple[Score, dict[str, float]]:
+        runs = self.runs(values)
+        broken, margins = self.broken(runs)
+        claims = {}
+        if self.experiment == 1:
+            t = table2(runs, participant_names(1))
+            fit_, held, total = (float(t.skill_value(h)[0]) for h in ("fit", "held-out", None))
+            c = t.cell_scores().counts()
+            detail = (f"skill fit {fit_:.3f}, held-out {held:.3f}, all {total:.3f}; inside "
+                      f"{c['inside']}/{c['cells']} ({c['sharp']} sharp, {c['wide']} wide)")
+        else:
+            got: dict[Half | None, tuple[int, int, float]] = {}
+            claims = {k.claim.key: (float(k.value[0]), bool(k.holds[0]))
+                      for k in check_claims(runs)}
+            for half in (None, *HALVES):
+                checks = check_claims(runs, half)
+                got[half] = (sum(int(k.holds[0]) for k in checks), len(checks),
+                             float(np.mean([k.margin[0] for k in checks])) if checks else 0.0)
+            fit_ = got["fit"][0] + 0.25 * got["fit"][2]
+            held = got["held-out"][0] + 0.25 * got["held-out"][2]
+            total = float(got[None][0])
+            detail = (f"claims fit {got['fit'][0]}/{got['fit'][1]}, held-out "
+                      f"{got['held-out'][0]}/{got['held-out'][1]}, all "
+                      f"{got[None][0]}/{got[None][1]}")
+        if broken:
+            return Score(REFUSED, held, total, detail,
+                         refused="moves persona checks away from the paper: "
+                                 + ", ".join(broken), claims=claims), margins
+        return Score(fit_, held, total, detail, claims=claims), margins
+
+
+# --------------------------------------------------------------------------- search
+
+
+def suggest(trial: object, u: Unknown) -> Value:
+    import optuna
+
+    assert isinstance(trial, optuna.trial.BaseTrial)
+    if u.choices:
+        out: Value = trial.suggest_categorical(u.name, list(u.choices))
+        return out
+    assert u.range is not None
+    if u.integer:
+        return trial.suggest_int(u.name, int(u.range[0]), int(u.range[1]))
+    return trial.suggest_float(u.name, u.range[0], u.range[1])
+
+
+def _grid_points(u: Unknown) -> list[Value]:
+    if u.choices:
+        return list(u.choices)
+    assert u.range is not None
+    lo, hi = u.range
+    if u.integer:
+        return list(range(int(lo), int(hi) + 1))
+    return [float(x) for x in np.round(np.linspace(lo, hi, SENSITIVITY_POINTS), 6)]
+
+
+def fit_experiment(experiment: int, space: tuple[Unknown, ...], *, trials: int, seeds: int,
+                   first_seed: int, executor: Executor, label: str,
+                   quiet: bool = True) -> ExperimentFit:
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    ev0 = Evaluator(experiment, space, seeds, first_seed, executor, {})
+    default, written = ev0.score({})
+    ev = Evaluator(experiment, space, seeds, first_seed, executor,
+                    {k: min(m, 0.0) for k, m in written.items()})
+    default = Score(default.fit, default.held_out, default.total, default.detail,
+                    claims=default.claims)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        sampler = optuna.samplers.TPESampler(seed=SAMPLER_SEED + experiment,
+                                             multivariate=True,
+                                             n_startup_trials=max(10, trials // 10))
+    study = optuna.create_study(direction="maximize", sampler=sampler)
+    done: list[Trial] = []
+    points = [(u, v) for u in space for v in _grid_points(u)]
+    with progress_bar(trials + len(points), f"fitting experiment {experiment}",
+                      quiet=quiet) as advance:
+        for _ in range(trials):
+            trial = study.ask()
+            values = {u.name: suggest(trial, u) for u in space}
+            score, _ = ev.score(values)
+            study.tell(trial, score.fit)
+            done.append(Trial(values, score))
+            advance(1)
+        best = max(range(len(done)), key=lambda j: (done[j].score.fit, -j))
+        sens = []
+        for u, v in points:
+            vals = {**done[best].values, u.name: v}
+            sens.append((u.name, v, ev.score(vals)[0], v == done[best].values[u.name]))
+            advance(1)
+    return ExperimentFit(experiment=experiment, learner=EXPERIMENT_LEARNER[experiment],
+                         space=space, trials=tuple(done), default=default, best=best,
+                         sensitivity=tuple(sens), label=label)
+
+
+# --------------------------------------------------------------------------- result
+
+
+class FitFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A fit's result as a file (``dalog fit --save``; ``dalog replicate --fit``)."""
+
+    label: str
+    seeds: int
+    first_seed: int
+    trials: int
+    values: dict[str, Value]
 
 
 @dataclass(frozen=True)
@@ -238,60 +312,148 @@ class FitResult:
     seeds: int
     first_seed: int
     experiments: tuple[ExperimentFit, ...]
+    label: str = "the fit"
 
-    def best_overrides(self) -> dict[str, ParamValue]:
-        """The fitted parameters as ``--set`` overrides (per learner, no clash: alpha,
-        tau and q_init of a learner only come from its own experiment)."""
-        out: dict[str, ParamValue] = {}
+    def values(self) -> dict[str, Value]:
+        """Every experiment's best values by unknown name."""
+        out: dict[str, Value] = {}
         for e in self.experiments:
-            out.update({k: v for k, v in e.best_params().items()
-                        if k not in ("alpha", "tau", "q_init")})
+            out.update(e.best_values())
         return out
 
     def learner_params(self) -> dict[str, dict[str, ParamValue]]:
-        return {e.learner: e.best_params() for e in self.experiments}
+        return {e.learner: params_from_mapping(e.learner, {
+            u.param: e.best_values()[u.name] for u in e.space if u.kind == "learner"})
+            .to_dict() for e in self.experiments}
+
+    def to_file(self) -> FitFile:
+        trials = self.experiments[0].trials if self.experiments else ()
+        return FitFile(label=self.label, seeds=self.seeds, first_seed=self.first_seed,
+                       trials=len(trials), values=self.values())
 
     def markdown(self, heading: str = "##") -> str:
         h3 = heading + "#"
-        out = [f"{heading} Fit of the parameters the paper does not report\n",
+        out = [f"{heading} Fit of what the paper does not report ({self.label})\n",
                f"Seeds {self.first_seed}..{self.first_seed + self.seeds - 1} per participant "
-               "and parameter set. The fit half is the odd-numbered participants (it chooses "
-               "the set); the held-out half, the even-numbered, is only reported (split "
-               "fixed before any simulation).\n"]
+               "and candidate; optuna TPE (seeded). Fit half: odd-numbered participants "
+               "(Table II) and every other claim in the paper's order (Experiment 2); the "
+               "held-out half is only reported. A candidate that moves a persona check "
+               "further from the paper than the written personas is refused.\n"]
         for e in self.experiments:
-            what = ("Table II cells inside the 5-95 % interval" if e.experiment == 1
-                    else "Sec. III-D claims that hold")
+            what = ("CRPS skill of Table II, fit half" if e.experiment == 1
+                    else "claims of the fit half that hold + mean margin / 4")
+            refused = sum(1 for t in e.trials if t.score.refused)
             out.append(f"{h3} Experiment {e.experiment} ({e.learner} learner): {what}\n")
-            out.append(f"Grid: {', '.join(f'{a.name} ({len(a.values)})' for a in e.axes)} = "
-                       f"{e.sets:,} parameter sets.\n")
-            out.append(f"- best: {describe_params(e.best_params())}\n"
-                       f"- best's score: {e.score(e.best)}\n"
-                       f"- defaults' score: {e.default_score()}\n"
-                       f"- the best fit-half score in the grid: {int(e.fit[:-1].max())}; "
-                       f"the best held-out score in the grid (not used to choose): "
-                       f"{int(e.held_out[:-1].max())}\n")
-            out.append("Sensitivity (each parameter alone, the others at the best set):\n")
-            rows = ["| parameter | value | fit | held-out | total |", "|---|---|---:|---:|---:|"]
-            for name, value, sc, mark in e.sensitivity():
+            out.append(f"{len(e.trials)} trials over {len(e.space)} unknowns ({refused} "
+                       "refused).\n")
+            out.append(f"- personas as written, default learner: {e.default}\n"
+                       f"- best (trial {e.best + 1}): {e.best_score()}\n")
+            rows = ["| unknown | kind | range | best | edge |", "|---|---|---|---|---|"]
+            edges = {n: side for n, _, side in e.edges()}
+            for u in e.space:
+                rng = (", ".join(u.choices) if u.choices else
+                       f"[{u.range[0]:g}, {u.range[1]:g}]" if u.range else "")
+                v = e.best_values()[u.name]
+                shown = f"{v:.3g}" if isinstance(v, float) else str(v)
+                rows.append(f"| {u.name} | {u.kind}{'' if not u.param else ': ' + u.param} | "
+                            f"{rng} | {shown} | {edges.get(u.name, '')} |")
+            out.append("\n".join(rows) + "\n")
+            if edges:
+                out.append("On the edge of its range: " + ", ".join(
+                    f"{n} ({side})" for n, side in edges.items()) + " (docs/MODEL.md says "
+                    "why each range ends where it does).\n")
+            out.append("Sensitivity (each unknown alone, the others at the best):\n")
+            rows = ["| unknown | value | fit | held-out | scores |", "|---|---|---:|---:|---|"]
+            for name, value, sc, mark in e.sensitivity:
                 v = f"{value:g}" if isinstance(value, float) else str(value)
-                rows.append(f"| {name} | {'**' + v + '**' if mark else v} | {sc.fit} | "
-                            f"{sc.held_out} | {sc.total} |")
+                fit_ = "refused" if sc.refused else f"{sc.fit:.3f}"
+                rows.append(f"| {name} | {'**' + v + '**' if mark else v} | {fit_} | "
+                            f"{sc.held_out:.3f} | {sc} |")
             out.append("\n".join(rows) + "\n")
         return "\n".join(out)
 
 
-def fit(*, experiments: Sequence[int] = (1, 2), grid: Sequence[str] = (),
-        seeds: int = DEFAULT_SEEDS, first_seed: int = DEFAULT_FIRST_SEED,
+def plan(experiments: Sequence[int], unknowns: Unknowns, trials: int, seeds: int,
+         first_seed: int, free_alpha_tau: bool) -> dict[int, tuple[Unknown, ...]]:
+    """Every experiment's space, validated with all bounds, before any work."""
+    check_seeds(seeds, first_seed)
+    if not experiments:
+        raise ParameterError("no experiment to fit")
+    if not 1 <= trials <= MAX_TRIALS:
+        raise ParameterError(f"--trials must be in [1, {MAX_TRIALS:,}], got {trials}")
+    out: dict[int, tuple[Unknown, ...]] = {}
+    for e in experiments:
+        if e not in EXPERIMENT_LEARNER:
+            raise ParameterError(f"unknown experiment {e} (experiments: 1, 2)")
+        out[e] = space_of(unknowns, e, free_alpha_tau)
+        turns = sum(p.turns for p in builtin_personas().values() if p.experiment == e)
+        sens = sum(len(_grid_points(u)) for u in out[e])
+        work = (trials + sens + 1) * seeds * turns
+        if work > MAX_WORK:
+            raise ParameterError(f"experiment {e}: {trials + sens + 1:,} candidates x "
+                                 f"{seeds:,} seeds x {turns:,} turns is {work:,} "
+                                 f"session-turns, above the limit of {MAX_WORK:,}")
+    return out
+
+
+def fit(*, experiments: Sequence[int] = (1, 2), unknowns: str | Path | None = None,
+        trials: int = DEFAULT_TRIALS, seeds: int = DEFAULT_SEEDS,
+        first_seed: int = DEFAULT_FIRST_SEED, free_alpha_tau: bool = False,
         jobs: int | None = None, cluster: str | None = None, quiet: bool = True,
         executor: Executor | None = None) -> FitResult:
-    """Grid-search every experiment in ``experiments`` (see the module doc)."""
-    axes = plan(experiments, grid, seeds, first_seed)
+    """Search every experiment in ``experiments`` (see the module doc)."""
+    table = load_unknowns(unknowns)
+    spaces = plan(experiments, table, trials, seeds, first_seed, free_alpha_tau)
+    label = ("alpha and tau free within 20 %" if free_alpha_tau
+             else "alpha 0.1 and tau 0.16 as in the paper")
     own = executor is None
     ex = make_executor(jobs, cluster) if executor is None else executor
     try:
-        results = tuple(fit_experiment(e, axes[e], seeds, first_seed, ex, quiet)
-                        for e in experiments)
+        results = tuple(fit_experiment(e, spaces[e], trials=trials, seeds=seeds,
+                                       first_seed=first_seed, executor=ex, label=label,
+                                       quiet=quiet) for e in experiments)
     finally:
         if own:
             ex.close()
-    return FitResult(seeds=seeds, first_seed=first_seed, experiments=results)
+    return FitResult(seeds=seeds, first_seed=first_seed, experiments=results, label=label)
+
+
+def read_fit(path: str | Path, unknowns: Unknowns | None = None) -> tuple[
+        FitFile, dict[Unknown, Value]]:
+    """A saved fit and its values resolved against the unknowns (one-line errors)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ParameterError(f"{p}: cannot read fit file: {exc.strerror}") from None
+    try:
+        ff = msgspec.json.decode(raw, type=FitFile)
+    except (msgspec.ValidationError, msgspec.DecodeError) as exc:
+        raise ParameterError(f"{p}: not a fit file: {exc}") from None
+    return ff, resolve_values(ff.values, unknowns, str(p))
+
+
+def resolve_values(values: Mapping[str, Value], unknowns: Unknowns | None = None,
+                   where: str = "<fit>") -> dict[Unknown, Value]:
+    """Values by unknown name -> by declared unknown (alpha and tau of the labelled fit
+    included), each checked against its range or choices."""
+    table = unknowns or load_unknowns()
+    by = {**table.by_name(), **{u.name: u for e in (1, 2) for u in _alpha_tau(e)}}
+    out: dict[Unknown, Value] = {}
+    for name, v in values.items():
+        if name not in by:
+            raise ParameterError(f"{where}: field 'values.{name}' names no declared unknown")
+        u = by[name]
+        if u.choices and v not in u.choices:
+            raise ParameterError(f"{where}: field 'values.{name}' is {v!r}, not one of "
+                                 f"{', '.join(u.choices)}")
+        if u.range is not None and (isinstance(v, str) or not (
+                math.isfinite(v) and u.range[0] <= v <= u.range[1])):
+            raise ParameterError(f"{where}: field 'values.{name}' is {v!r}, outside "
+                                 f"[{u.range[0]:g}, {u.range[1]:g}]")
+        out[u] = v
+    return out
+
+
+def describe_values(values: Mapping[str, Value]) -> str:
+    return describe_params(values)

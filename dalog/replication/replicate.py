@@ -2,32 +2,33 @@
 
 :func:`replicate` simulates each built-in participant (P1-P14 with the switching
 learner, S1-S12 with the stepwise learner) over ``seeds`` seeds with the batch closed loop
-(:mod:`dalog.teachers.batch`) and sets the paper's numbers beside the simulated ones:
+(:mod:`dalog.teachers.batch`), optionally under declared unknowns set to values (a fit's,
+:mod:`dalog.teachers.unknowns`), and sets the paper's numbers beside the simulated ones:
 
-* **Experiment 1**, every Table II cell: the paper's value, the simulated median over
-  seeds and its 5-95 % interval; the cell is *inside* when the paper's value lies in that
-  interval (:func:`table2`).
-* **Experiment 2**, every claim of Sec. III-D as a check with its numbers
-  (:data:`dalog.replication.claims.CLAIMS`).
+* **Experiment 1**, every Table II cell: the paper's value, the simulated median and its
+  5-95 % interval, and the proper scores (:mod:`dalog.replication.scores`). The headline
+  is the CRPS skill against the mismatched-participant null with its bootstrap interval
+  over seeds; *inside* (the paper's value in the interval) is a secondary count, always
+  with its sharp and wide hits (:func:`table2`).
+* **Experiment 2**, every claim (:data:`dalog.replication.claims.CLAIMS`), each quoting
+  the sentence it tests; and, apart and not scored, the persona checks
+  (:mod:`dalog.replication.persona_checks`).
 
-The **score** is the number of Table II cells inside and of claims that hold. Each is
-also given per **half** of the participants, the split used by ``dalog fit`` (fixed
-before any result was seen, docs/MODEL.md): the *fit* half is the odd-numbered
-participants (P1, P3, ..., S1, S3, ...), the *held-out* half the even-numbered. A claim
-about a group is evaluated on the group's members within a half; a claim comparing
-participants of both halves counts only in the total.
+**Halves** (fixed before any fit, docs/MODEL.md): Table II's *fit* half is the
+odd-numbered participants, the *held-out* half the even-numbered; the claims' halves
+alternate in the order of the paper (:attr:`Claim.half`).
 
 Seeds ``first_seed .. first_seed + seeds - 1``; the same arguments give the same report
-byte for byte, whatever ``--jobs``. :meth:`Replication.markdown` writes that report
-(:func:`replication_markdown`, at the end of this module: it was a module of its own that
-imported this one back).
+byte for byte, whatever ``--jobs`` (:func:`dalog.replication.report.markdown`).
 """
 
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Final, Literal
 
 import numpy as np
@@ -39,10 +40,14 @@ from dalog.events import ParamValue
 from dalog.learners import get as get_learner
 from dalog.learners import params_from_mapping
 from dalog.replication import claims as cl
+from dalog.replication import measures as ms
+from dalog.replication import scores as sc
+from dalog.replication.persona_checks import PERSONA_CHECKS
 from dalog.run.parallel import Executor, make_executor
 from dalog.run.progress import progress
 from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamSets, simulate_batch
-from dalog.teachers.persona import TABLE2_CELLS, builtin_personas, participant_names
+from dalog.teachers.persona import TABLE2_CELLS, Persona, builtin_personas, participant_names
+from dalog.teachers.unknowns import Unknown, Value, apply, learner_values
 
 F64 = npt.NDArray[np.float64]
 Half = Literal["fit", "held-out"]
@@ -52,20 +57,18 @@ MAX_SEEDS: Final = 100_000
 LEVEL: Final = 0.9
 TABLE2_COLUMNS: Final = {"participant": pl.String(), "cell": pl.String(),
                          "paper": pl.Float64(), "median": pl.Float64(),
-                         "lo": pl.Float64(), "hi": pl.Float64()}
+                         "lo": pl.Float64(), "hi": pl.Float64(), "crps": pl.Float64(),
+                         "null_crps": pl.Float64(), "interval_score": pl.Float64(),
+                         "percentile": pl.Float64()}
 
 
 def half_of(name: str) -> Half:
-    """The half of a participant: odd number -> fit, even -> held-out (decided before
-    any simulation, docs/MODEL.md)."""
+    """The Table II half of a participant: odd number -> fit, even -> held-out (decided
+    before any simulation, docs/MODEL.md)."""
     m = re.search(r"(\d+)$", name)
     if m is None:
         raise ParameterError(f"participant '{name}' has no number to assign it to a half")
     return "fit" if int(m.group(1)) % 2 else "held-out"
-
-
-def members(names: Sequence[str], half: Half | None) -> tuple[str, ...]:
-    return tuple(n for n in names if half is None or half_of(n) == half)
 
 
 def check_seeds(seeds: int, first_seed: int) -> None:
@@ -102,32 +105,33 @@ def learner_params(overrides: Mapping[str, object], experiments: Sequence[int] =
 class Task:
     """One persona's sessions: every parameter set of ``params`` x the seeds."""
 
-    persona: str
+    persona: Persona
     params: ParamSets
     first_seed: int
     seeds: int
 
 
 def run_task(task: Task) -> dict[str, F64]:
-    """The measures (:func:`dalog.replication.claims.measures`) of one persona's sessions."""
-    persona = builtin_personas()[task.persona]
-    res = simulate_batch(persona, task.params.learner, task.params,
+    """The measures (:func:`dalog.replication.measures.measures`) of one persona's
+    sessions."""
+    res = simulate_batch(task.persona, task.params.learner, task.params,
                          np.arange(task.first_seed, task.first_seed + task.seeds),
-                         checkpoints=cl.CHECKPOINTS)
-    return cl.measures(res)
+                         checkpoints=ms.CHECKPOINTS, trace=task.params.learner == "stepwise")
+    return ms.measures(res)
 
 
 def run(names: Sequence[str], params: Mapping[str, ParamSets], first_seed: int,
-        seeds: int, executor: Executor, *, quiet: bool = True, label: str = "simulating"
-        ) -> dict[str, dict[str, F64]]:
-    """Measures of every persona in ``names`` (results in the order of ``names``)."""
-    per = builtin_personas()
-    tasks = [Task(n, params[EXPERIMENT_LEARNER[per[n].experiment or 1]], first_seed, seeds)
-             for n in names]
+        seeds: int, executor: Executor, *, quiet: bool = True, label: str = "simulating",
+        personas: Mapping[str, Persona] | None = None) -> dict[str, dict[str, F64]]:
+    """Measures of every persona in ``names`` (results in the order of ``names``);
+    ``personas`` replaces built-in ones by name (the personas under fitted unknowns)."""
+    per = {**builtin_personas(), **(personas or {})}
+    tasks = [Task(per[n], params[EXPERIMENT_LEARNER[per[n].experiment or 1]], first_seed,
+                  seeds) for n in names]
     out: dict[str, dict[str, F64]] = {}
     with progress(len(tasks), label, quiet=quiet) as advance:
-        for task, result in zip(tasks, executor.map(run_task, tasks), strict=True):
-            out[task.persona] = result
+        for name, result in zip(names, executor.map(run_task, tasks), strict=True):
+            out[name] = result
             advance(1)
     return out
 
@@ -138,7 +142,9 @@ def run(names: Sequence[str], params: Mapping[str, ParamSets], first_seed: int,
 @dataclass(frozen=True)
 class Table2:
     """Per (participant, cell): the paper's value and, per parameter set, the median and
-    the 5-95 % interval over seeds (arrays (P, cells))."""
+    the 5-95 % interval over seeds (arrays (P, cells)), and the seeds' values themselves
+    (``samples``, (P, cells, seeds); NaN pads a participant with fewer recorded sessions)
+    for the proper scores (:mod:`dalog.replication.scores`)."""
 
     participants: tuple[str, ...]
     cells: tuple[str, ...]
@@ -146,15 +152,19 @@ class Table2:
     median: F64
     lo: F64
     hi: F64
+    samples: F64
 
     @property
     def inside(self) -> npt.NDArray[np.bool_]:
         return (self.lo <= self.paper) & (self.paper <= self.hi)
 
+    def mask(self, half: Half | None = None) -> npt.NDArray[np.bool_]:
+        return np.asarray([half is None or half_of(p) == half for p in self.participants],
+                          dtype=np.bool_)
+
     def score(self, half: Half | None = None) -> npt.NDArray[np.int64]:
         """Cells inside, per parameter set (all participants, or one half's)."""
-        mask = np.asarray([half is None or half_of(p) == half for p in self.participants])
-        out: npt.NDArray[np.int64] = self.inside[:, mask].sum(axis=1)
+        out: npt.NDArray[np.int64] = self.inside[:, self.mask(half)].sum(axis=1)
         return out
 
     def size(self, half: Half | None = None) -> int:
@@ -162,29 +172,62 @@ class Table2:
 
     def error(self, half: Half | None = None) -> F64:
         """Mean |median - paper| over the half's cells, per parameter set."""
-        mask = np.asarray([half is None or half_of(p) == half for p in self.participants])
-        out: F64 = np.abs(self.median - self.paper)[:, mask].mean(axis=1)
+        out: F64 = np.abs(self.median - self.paper)[:, self.mask(half)].mean(axis=1)
+        return out
+
+    def cell_scores(self, j: int = 0) -> sc.CellScores:
+        """Parameter set ``j``'s proper scores of every cell."""
+        return sc.cell_scores(self.samples[j], self.paper, self.participants, self.cells)
+
+    def skill_value(self, half: Half | None = None) -> F64:
+        """The CRPS skill against the mismatched null over the half's cells, per parameter
+        set (no bootstrap: what ``dalog fit`` maximises)."""
+        return np.asarray([sc.skill_value(self.samples[j], self.paper, self.participants,
+                                          self.cells, self.mask(half))
+                           for j in range(self.samples.shape[0])])
+
+    def skills(self, j: int = 0) -> dict[str, sc.Skill]:
+        """Parameter set ``j``'s skill with its bootstrap interval: ``all``, per half
+        (``fit``, ``held-out``) and per Table II column."""
+        model, null = sc.resampled(self.samples[j], self.paper, self.participants,
+                                   self.cells)
+        out = {"all": sc.skill_of(model, null)}
+        for half in HALVES:
+            if self.mask(half).any():
+                out[half] = sc.skill_of(model, null, self.mask(half))
+        cells = np.asarray(self.cells)
+        for c in dict.fromkeys(self.cells):
+            out[c] = sc.skill_of(model, null, cells == c)
         return out
 
     def frame(self, j: int = 0) -> pl.DataFrame:
-        """Parameter set ``j``'s rows: participant, cell, paper, median, lo, hi."""
+        """Parameter set ``j``'s rows: participant, cell, paper, median, lo, hi, and the
+        proper scores (crps, null_crps, interval_score, percentile)."""
+        cs = self.cell_scores(j)
         return pl.DataFrame({"participant": list(self.participants), "cell": list(self.cells),
                              "paper": self.paper, "median": self.median[j], "lo": self.lo[j],
-                             "hi": self.hi[j]}, schema=TABLE2_COLUMNS)
+                             "hi": self.hi[j], "crps": cs.crps, "null_crps": cs.null,
+                             "interval_score": cs.interval, "percentile": cs.percentile},
+                            schema=TABLE2_COLUMNS)
 
 
 def table2(runs: Mapping[str, Mapping[str, F64]], names: Sequence[str]) -> Table2:
     """Table II's cells of the Experiment 1 personas in ``names``."""
     per = builtin_personas()
     rows = [(n, c) for n in names for c in TABLE2_CELLS if c in per[n].paper]
-    tail = (1 - LEVEL) / 2
-    q = {(n, c): np.quantile(runs[n][c], [tail, 0.5, 1 - tail], axis=1) for n, c in rows}
+    width = max(runs[n][c].shape[1] for n, c in rows)
+    sets = max(runs[n][c].shape[0] for n, c in rows)
+    samples = np.full((sets, len(rows), width), np.nan)
+    for i, (n, c) in enumerate(rows):
+        x = runs[n][c]
+        samples[:, i, :x.shape[1]] = x
+    with warnings.catch_warnings():  # a cell no session has: NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        q = np.nanquantile(samples, [(1 - LEVEL) / 2, 0.5, 1 - (1 - LEVEL) / 2], axis=2)
     return Table2(
         participants=tuple(n for n, _ in rows), cells=tuple(c for _, c in rows),
         paper=np.asarray([per[n].paper[c] for n, c in rows]),
-        median=np.stack([q[r][1] for r in rows], axis=1),
-        lo=np.stack([q[r][0] for r in rows], axis=1),
-        hi=np.stack([q[r][2] for r in rows], axis=1))
+        median=q[1], lo=q[0], hi=q[2], samples=samples)
 
 
 @dataclass(frozen=True)
@@ -200,17 +243,23 @@ class ClaimCheck:
     margin: F64
 
 
-def check_claims(runs: Mapping[str, Mapping[str, F64]], half: Half | None = None
-                 ) -> list[ClaimCheck]:
-    """Every claim evaluable within ``half`` (None: all participants)."""
+def check_claims(runs: Mapping[str, Mapping[str, F64]], half: Half | None = None,
+                 claims: Sequence[cl.Claim] = cl.CLAIMS) -> list[ClaimCheck]:
+    """Every claim of ``half`` (None: all) whose participants were simulated."""
     out = []
-    for claim in cl.CLAIMS:
-        names = claim.names_in(None if half is None else members(claim.participants, half))
-        if not names or any(n not in runs for n in names):
+    for claim in claims:
+        if (half is not None and claim.half != half) or any(
+                n not in runs for n in claim.participants):
             continue
-        value, holds, margin = claim.evaluate(runs, names)
-        out.append(ClaimCheck(claim, half, names, value, holds, margin))
+        value, holds, margin = claim.evaluate(runs)
+        out.append(ClaimCheck(claim, claim.half, claim.participants, value, holds, margin))
     return out
+
+
+def check_personas(runs: Mapping[str, Mapping[str, F64]]) -> list[ClaimCheck]:
+    """The persona checks (:mod:`dalog.replication.persona_checks`) whose participants
+    were simulated; not part of any score."""
+    return check_claims(runs, None, PERSONA_CHECKS)
 
 
 def claim_score(checks: Sequence[ClaimCheck]) -> npt.NDArray[np.int64]:
@@ -220,27 +269,42 @@ def claim_score(checks: Sequence[ClaimCheck]) -> npt.NDArray[np.int64]:
     return out
 
 
-# --------------------------------------------------------------------------- report
+# --------------------------------------------------------------------------- result
 
 
 @dataclass(frozen=True)
 class Replication:
-    """One parameter set's replication (see the module doc)."""
+    """One parameter set's replication (see the module doc); the report is
+    :func:`dalog.replication.report.markdown`."""
 
     seeds: int
     first_seed: int
     params: Mapping[str, Mapping[str, ParamValue]]
     table: Table2 | None
     claims: Mapping[Half | None, list[ClaimCheck]] = field(default_factory=dict)
+    persona_checks: list[ClaimCheck] = field(default_factory=list)
     label: str = "default parameters"
 
+    @cached_property
+    def skills(self) -> dict[str, sc.Skill]:
+        """Table II's CRPS skill with its bootstrap interval (:meth:`Table2.skills`)."""
+        return self.table.skills() if self.table is not None else {}
+
     def table2_frame(self) -> pl.DataFrame:
-        """Table II rows (participant, cell, paper, median, lo, hi); empty without Exp. 1."""
+        """Table II rows (participant, cell, paper, median, lo, hi, proper scores); empty
+        without Exp. 1."""
         return self.table.frame() if self.table is not None else pl.DataFrame(
             schema=TABLE2_COLUMNS)
 
+    def counts(self, half: Half | None = None) -> dict[str, int]:
+        """Table II hits: inside, sharp, wide, cells (of a half of the participants)."""
+        if self.table is None:
+            return {}
+        return self.table.cell_scores().counts(self.table.mask(half))
+
     def scores(self) -> dict[str, tuple[int, int]]:
-        """(score, out of) for ``table2`` and ``claims``, overall and per half."""
+        """(score, out of) for ``table2`` (cells inside) and ``claims``, overall and per
+        half."""
         out: dict[str, tuple[int, int]] = {}
         for half in (None, *HALVES):
             tag = "" if half is None else f" ({half})"
@@ -254,151 +318,88 @@ class Replication:
     def score_line(self) -> str:
         s = self.scores()
         parts = []
-        if "table2" in s:
-            parts.append(f"Table II cells inside the simulated 5-95 % interval: "
-                         f"{s['table2'][0]}/{s['table2'][1]}")
+        if self.table is not None:
+            k, c = self.skills["all"], self.counts()
+            parts.append(f"Table II CRPS skill against the mismatched-participant null: {k} "
+                         f"(90 % bootstrap over seeds); inside the 5-95 % interval "
+                         f"{c['inside']}/{c['cells']} ({c['sharp']} sharp: narrower than "
+                         f"{sc.SHARP:g}; {c['wide']} wide: wider than {sc.WIDE:g})")
         if "claims" in s:
-            parts.append(f"Experiment 2 claims that hold: {s['claims'][0]}/{s['claims'][1]}")
+            fit_, held = s.get("claims (fit)", (0, 0)), s.get("claims (held-out)", (0, 0))
+            parts.append(f"Experiment 2 claims that hold: {s['claims'][0]}/{s['claims'][1]} "
+                         f"(fit half {fit_[0]}/{fit_[1]}, held-out half {held[0]}/{held[1]})")
         return "; ".join(parts)
 
     def summary(self) -> str:
         """The score, per half, and which claims hold (a few lines)."""
-        s = self.scores()
         lines = [f"Replication under {self.label}, {self.seeds} seeds: {self.score_line()}"]
-        halves = [f"{k}: {v[0]}/{v[1]}" for k, v in s.items() if "(" in k]
-        if halves:
-            lines.append("  by half: " + "; ".join(halves))
+        if self.table is not None:
+            lines.append("  Table II skill by half: " + "; ".join(
+                f"{h} {self.skills[h]}" for h in HALVES if h in self.skills))
         checks = self.claims.get(None, [])
         if checks:
             lines.append("  claims reproduced: " + (", ".join(
                 c.claim.key for c in checks if c.holds[0]) or "none"))
             lines.append("  not reproduced: " + (", ".join(
                 c.claim.key for c in checks if not c.holds[0]) or "none"))
+        if self.persona_checks:
+            bad = [c.claim.key for c in self.persona_checks if not c.holds[0]]
+            lines.append(f"  persona checks (not scored): "
+                         f"{len(self.persona_checks) - len(bad)}/{len(self.persona_checks)} "
+                         f"hold" + (f"; failing: {', '.join(bad)}" if bad else ""))
         return "\n".join(lines)
-
-    def markdown(self, heading: str = "##") -> str:
-        return replication_markdown(self, heading)
 
 
 def replicate(*, seeds: int = DEFAULT_SEEDS, first_seed: int = 0,
               overrides: Mapping[str, object] | None = None,
               experiments: Sequence[int] = (1, 2), jobs: int | None = None,
               cluster: str | None = None, quiet: bool = True,
-              executor: Executor | None = None, label: str = "default parameters"
-              ) -> Replication:
-    """Every participant persona of ``experiments`` over ``seeds`` seeds, scored."""
+              executor: Executor | None = None, label: str | None = None,
+              values: Mapping[Unknown, Value | None] | None = None) -> Replication:
+    """Every participant persona of ``experiments`` over ``seeds`` seeds, scored.
+    ``values``: declared unknowns set (:mod:`dalog.teachers.unknowns`: the personas and
+    learner parameters of a fit; ``overrides`` win over its learner values). ``label``
+    names the parameters in the report (default: "default parameters", or the overrides
+    given)."""
     check_seeds(seeds, first_seed)
     for e in experiments:
         if e not in EXPERIMENT_LEARNER:
             raise ParameterError(f"unknown experiment {e} (experiments: 1, 2)")
+    vals = dict(values or {})
     params = learner_params(overrides or {}, experiments)
+    for e in experiments:
+        lrn = EXPERIMENT_LEARNER[e]
+        given = {k: v for k, v in (overrides or {}).items() if k in params[lrn]}
+        params[lrn] = params_from_mapping(lrn, {**learner_values(vals, e), **given}).to_dict()
     arrays = {lrn: ParamSets.from_dicts(lrn, [p]) for lrn, p in params.items()}
     names = [n for e in experiments for n in participant_names(e)]
+    personas = {n: apply(builtin_personas()[n], vals) for n in names} if vals else None
     own = executor is None
     ex = make_executor(jobs, cluster) if executor is None else executor
     try:
-        runs = run(names, arrays, first_seed, seeds, ex, quiet=quiet, label="replicating")
+        runs = run(names, arrays, first_seed, seeds, ex, quiet=quiet, label="replicating",
+                   personas=personas)
     finally:
         if own:
             ex.close()
+    return score_runs(runs, experiments, seeds=seeds, first_seed=first_seed, params=params,
+                      label=label or ("the parameters " + describe_params(overrides)
+                                      if overrides else "default parameters"))
+
+
+def score_runs(runs: Mapping[str, Mapping[str, F64]], experiments: Sequence[int], *,
+               seeds: int, first_seed: int, params: Mapping[str, Mapping[str, ParamValue]],
+               label: str) -> Replication:
+    """A :class:`Replication` of simulated measures (parameter set 0)."""
     table = table2(runs, participant_names(1)) if 1 in experiments else None
     checks: dict[Half | None, list[ClaimCheck]] = {}
     if 2 in experiments:
         for half in (None, *HALVES):
             checks[half] = check_claims(runs, half)
     return Replication(seeds=seeds, first_seed=first_seed, params=params, table=table,
-                       claims=checks, label=label)
+                       claims=checks, persona_checks=check_personas(runs), label=label)
 
 
 def describe_params(params: Mapping[str, Any]) -> str:
     return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in params.items())
-
-
-# ------------------------------------------------------------------ the report as markdown
-
-
-def _cell(text: str) -> str:
-    """Text safe inside a markdown table cell."""
-    return text.replace("|", "\\|")
-
-
-def _num(x: float) -> str:
-    return "n/a" if not np.isfinite(x) else f"{x:.3g}"
-
-
-def _table2(table: Table2) -> str:
-    by: dict[str, dict[str, str]] = {}
-    inside = table.inside[0]
-    for i, (p, c) in enumerate(zip(table.participants, table.cells, strict=True)):
-        mark = "**in**" if inside[i] else "out"
-        by.setdefault(p, {})[c] = (f"{table.paper[i]:.3f} / {table.median[0, i]:.3f} "
-                                   f"[{table.lo[0, i]:.3f}, {table.hi[0, i]:.3f}] {mark}")
-    cells = [c for c in TABLE2_CELLS if c in table.cells]
-    lines = ["| participant | half | " + " | ".join(cells) + " |",
-             "|---|---|" + "---|" * len(cells)]
-    for p, row in by.items():
-        lines.append(f"| {p} | {half_of(p)} | " + " | ".join(row.get(c, "") for c in cells)
-                     + " |")
-    per_cell = ["| cell | inside |", "|---|---:|"]
-    for c in cells:
-        idx = [i for i, x in enumerate(table.cells) if x == c]
-        per_cell.append(f"| {c} | {int(inside[idx].sum())}/{len(idx)} |")
-    return "\n".join(lines) + "\n\nCells inside, per column:\n\n" + "\n".join(per_cell) + "\n"
-
-
-def _claims(checks: list[ClaimCheck]) -> str:
-    lines = ["| claim | paper | source | participants | measure | simulated | rule | holds |",
-             "|---|---|---|---|---|---:|---|---|"]
-    for c in checks:
-        lines.append(f"| {c.claim.key} | {_cell(c.claim.text)} | {c.claim.source} | "
-                     f"{', '.join(c.names)} | {_cell(c.claim.measure)} | "
-                     f"{_num(float(c.value[0]))} | {c.claim.rule} | "
-                     f"{'**yes**' if c.holds[0] else 'no'} |")
-    return "\n".join(lines) + "\n"
-
-
-def replication_markdown(rep: Replication, heading: str = "##") -> str:
-    """The whole report of one parameter set."""
-    s = rep.scores()
-    h2, h3 = heading, heading + "#"
-    out = [f"{h2} Replication under {rep.label}\n",
-           f"{rep.seeds} seeds per participant persona (seeds {rep.first_seed}.."
-           f"{rep.first_seed + rep.seeds - 1}); "
-           + "; ".join(f"{lrn}: {describe_params(p)}" for lrn, p in rep.params.items()) + ".\n",
-           f"**Score**: {rep.score_line()}.\n"]
-    halves = [f"{k}: {v[0]}/{v[1]}" for k, v in s.items() if "(" in k]
-    if halves:
-        out.append("By half (fit = odd-numbered participants, held-out = even-numbered): "
-                   + "; ".join(halves) + ".\n")
-    if rep.table is not None:
-        out.append(f"{h3} Experiment 1: Table II (switching learner)\n")
-        out.append("Each cell: the paper's probability / the simulated median [5 %, 95 %] "
-                   "over seeds at the end of the session; **in** when the paper's value "
-                   "lies in the interval.\n")
-        out.append(_table2(rep.table))
-    checks = rep.claims.get(None, [])
-    if checks:
-        out.append(f"{h3} Experiment 2: the claims of Sec. III-D (stepwise learner)\n")
-        out.append("ka_score = min(P(nod | state of a Yes-question), P(shake | state of a "
-                   "No-question)); learned >= 0.9, almost learned >= 0.8 "
-                   "(dalog.replication.claims).\n")
-        out.append(_claims(checks))
-        held = [c.claim.key for c in checks if c.holds[0]]
-        failed = [c.claim.key for c in checks if not c.holds[0]]
-        out.append(f"Reproduced ({len(held)}): {', '.join(held) or 'none'}.  \n"
-                   f"Not reproduced ({len(failed)}): {', '.join(failed) or 'none'}.\n")
-    if rep.table is not None:
-        t = rep.table
-        inside = t.inside[0]
-        gap = np.maximum(np.maximum(t.lo[0] - t.paper, t.paper - t.hi[0]), 0.0)
-        near = int(((gap > 0) & (gap <= 0.01)).sum())
-        far = [f"{p} {c} (paper {t.paper[i]:.3f}, simulated {t.median[0, i]:.3f} "
-               f"[{t.lo[0, i]:.3f}, {t.hi[0, i]:.3f}])"
-               for i, (p, c) in enumerate(zip(t.participants, t.cells, strict=True))
-               if gap[i] > 0.1]
-        out.append(f"Table II: {int(inside.sum())} of {inside.size} cells reproduced "
-                   f"(inside the 90 % interval), {inside.size - int(inside.sum())} not; of "
-                   f"those, {near} miss the interval by at most 0.01 and {len(far)} by more "
-                   f"than 0.1: {'; '.join(far) or 'none'}.\n")
-    return "\n".join(out)

@@ -238,12 +238,26 @@ def test_replication_panel_per_cell_with_paper_and_interval() -> None:
     visible = [ax for ax in fig.axes if ax.get_visible()]
     assert len(visible) == 2
     titles = [ax.get_title(loc="left") for ax in visible]
-    assert titles == ["yo.memorize (1/2 inside)", "ne.nee (1/2 inside)"]
+    assert titles == ["yo.memorize (1/2 inside, 1 sharp)", "ne.nee (1/2 inside, 1 sharp)"]
     paper = [ln for ln in visible[0].get_lines() if ln.get_label() == "paper (Table II)"]
     assert xy(paper[0]) == [(0, pytest.approx(0.003)), (1, pytest.approx(0.133))]
     assert [t.get_text() for t in visible[0].get_xticklabels()] == ["P1", "P2"]
     assert legend_labels(fig) == ["paper (Table II)", "simulated: median, 5-95 % interval"]
-    assert "2 of 4 cells inside" in fg.caption_of(fig)
+    assert "2 of 4 cells inside the interval (2 sharp" in fg.caption_of(fig)
+
+
+def test_replication_shows_wide_intervals_apart_and_the_skill() -> None:
+    """A [0, 1] interval holds the paper's value but is drawn grey and counted wide; with
+    the proper-score columns the titles and caption give the CRPS skill."""
+    frame = replication_frame().with_columns(
+        lo=pl.Series([0.0, 0.8, 0.0, 0.01]), hi=pl.Series([0.2, 0.99, 1.0, 0.3]),
+        crps=pl.Series([0.02, 0.03, 0.3, 0.1]), null_crps=pl.Series([0.2, 0.4, 0.3, 0.2]))
+    fig = fg.replication(frame)
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    assert visible[0].get_title(loc="left") == "yo.memorize (2/2 inside, 1 sharp; skill 0.36)"
+    assert "simulated, interval wider than 0.5" in legend_labels(fig)
+    assert "1 wide: wider than 0.5, in grey" in fg.caption_of(fig)
+    assert "CRPS skill against the mismatched-participant null 0.591" in fg.caption_of(fig)
 
 
 def test_replication_table_is_checked() -> None:

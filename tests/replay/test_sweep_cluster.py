@@ -95,7 +95,7 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_fit_on_a_local_cluster_reports_what_jobs_1_reports(tmp_path: Path) -> None:
-    args = ["fit", "-e", "2", "--grid", "split_threshold=0.7,0.9", "--seeds", "4", "--quiet"]
+    args = ["fit", "-e", "2", "--trials", "3", "--seeds", "4", "--quiet"]
     outs = []
     for opts in (["--jobs", "1"], ["--cluster", "local"]):
         out = tmp_path / f"f{len(outs)}.md"

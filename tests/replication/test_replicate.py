@@ -1,4 +1,4 @@
-"""dalog replicate and dalog fit: scores, halves, reproducibility, bad input."""
+"""dalog replicate: scores, halves, persona checks, reproducibility, bad input."""
 
 from __future__ import annotations
 
@@ -13,9 +13,11 @@ import pytest
 
 from dalog.errors import ParameterError
 from dalog.replication import claims as cl
-from dalog.replication.fit import BANDS, fit, plan
 from dalog.replication.replicate import half_of, learner_params, replicate, table2
+from dalog.replication.report import markdown
 from dalog.run.parallel import Serial, make_executor
+from dalog.teachers.persona import TABLE2_CELLS
+from dalog.teachers.unknowns import builtin_unknowns
 
 DALOG = [sys.executable, "-m", "dalog"]
 ENV = {**os.environ, "CI": "1", "COLUMNS": "200"}
@@ -41,34 +43,44 @@ def test_a_replication_is_the_same_report_bit_for_bit_whatever_the_executor() ->
         b = replicate(seeds=6, first_seed=3, executor=ex)
     finally:
         ex.close()
-    assert a.markdown() == b.markdown()
+    assert markdown(a) == markdown(b)
     assert a.table2_frame().equals(b.table2_frame())
     c = replicate(seeds=6, first_seed=4, executor=Serial())
-    assert c.markdown() != a.markdown()
+    assert markdown(c) != markdown(a)
 
 
-def test_table2_rows_and_the_score_agree() -> None:
+def test_table2_rows_scores_and_the_counts_agree() -> None:
     rep = replicate(seeds=8, experiments=(1,), executor=Serial())
     df = rep.table2_frame()
     assert df.schema == pl.Schema({"participant": pl.String(), "cell": pl.String(),
                                    "paper": pl.Float64(), "median": pl.Float64(),
-                                   "lo": pl.Float64(), "hi": pl.Float64()})
+                                   "lo": pl.Float64(), "hi": pl.Float64(),
+                                   "crps": pl.Float64(), "null_crps": pl.Float64(),
+                                   "interval_score": pl.Float64(),
+                                   "percentile": pl.Float64()})
     assert df.height == 84 and df["participant"].n_unique() == 14
     row = df.filter((pl.col("participant") == "P2") & (pl.col("cell") == "ne nee")).row(
         0, named=True)
     assert row["paper"] == 0.004 and row["lo"] <= row["median"] <= row["hi"]
     inside = int(df.select(((pl.col("lo") <= pl.col("paper")) & (pl.col("paper")
                                                                   <= pl.col("hi"))).sum()).item())
-    assert rep.scores()["table2"] == (inside, 84)
+    assert rep.scores()["table2"] == (inside, 84) and rep.counts()["inside"] == inside
+    sharp = df.filter((pl.col("lo") <= pl.col("paper")) & (pl.col("paper") <= pl.col("hi"))
+                      & (pl.col("hi") - pl.col("lo") < 0.3)).height
+    assert rep.counts()["sharp"] == sharp
     fit_half = df.filter(pl.col("participant").str.extract(r"(\d+)").cast(pl.Int64) % 2 == 1)
     assert rep.scores()["table2 (fit)"][1] == fit_half.height == 42
-    assert "Experiment 2" not in rep.markdown()
+    k = rep.skills["all"]
+    assert k.value == pytest.approx(1 - df["crps"].mean() / df["null_crps"].mean())
+    assert k.lo <= k.value <= k.hi and set(rep.skills) >= {"fit", "held-out", "yo none"}
+    text = markdown(rep)
+    assert "Experiment 2" not in text and "CRPS skill" in text and str(k) in text
 
 
 def test_table2_quantiles_are_over_seeds() -> None:
     """Median and 5-95 % of 21 seeds' values 0.00, 0.05, ..., 1.00: 0.5, 0.05, 0.95."""
     x = np.linspace(0, 1, 21)[None, :]
-    runs = {"P1": {c: x for c in cl.TABLE2_CELLS}}
+    runs = {"P1": {c: x for c in TABLE2_CELLS}}
     t = table2(runs, ["P1"])
     assert t.median[0] == pytest.approx([0.5] * 6)
     assert t.lo[0] == pytest.approx([0.05] * 6) and t.hi[0] == pytest.approx([0.95] * 6)
@@ -76,16 +88,41 @@ def test_table2_quantiles_are_over_seeds() -> None:
     assert t.inside[0].tolist() == [False, False, False, True, False, False]
 
 
-def test_a_claim_is_evaluated_on_a_half_only_with_its_participants() -> None:
-    claim = next(c for c in cl.CLAIMS if c.key == "S9-like-S12")
-    assert claim.names_in(None) == ("S9", "S12")
-    assert claim.names_in(("S1", "S9")) == ()  # S12 is held out: not evaluable here
-    pooled = next(c for c in cl.CLAIMS if c.key == "short-nods")
-    assert pooled.names_in(("S7", "S11", "S1")) == ("S7", "S11")
-    runs = {"S9": {"ka@68": np.asarray([[0.2, 0.3, 0.4]])},
-            "S12": {"ka@68": np.asarray([[0.1, 0.2, 0.9]])}}
-    value, holds, margin = claim.evaluate(runs, ("S9", "S12"))
-    assert value[0] == pytest.approx(0.1) and holds[0] and margin[0] == pytest.approx(0.05)
+def test_claims_are_split_into_halves_by_claim() -> None:
+    rep = replicate(seeds=4, experiments=(2,), executor=Serial())
+    fit_keys = {c.claim.key for c in rep.claims["fit"]}
+    held = {c.claim.key for c in rep.claims["held-out"]}
+    assert fit_keys == {c.key for c in cl.CLAIMS if c.half == "fit"}
+    assert not fit_keys & held and len(fit_keys | held) == len(cl.CLAIMS)
+    assert {c.claim.key for c in rep.persona_checks} >= {"S12-sixteen", "short-yes-only"}
+    assert "P2-fig3a-walk" not in {c.claim.key for c in rep.persona_checks}  # no Exp. 1
+
+
+def test_the_personas_do_what_the_paper_reports_of_the_teachers() -> None:
+    rep = replicate(seeds=10, executor=Serial())
+    held = {c.claim.key: bool(c.holds[0]) for c in rep.persona_checks}
+    for key in ("P2-fig3a-walk", "P2-fig3a-no-ne-first", "short-yes-only", "S6-one-no",
+                "S12-sixteen", "middle-fewer-than-S12", "S1-S12-yes-early",
+                "tightening-not-others", "long-no-from-beginning"):
+        assert held[key], key
+
+
+def test_a_set_replication_is_headed_by_what_was_set() -> None:
+    rep = replicate(seeds=2, experiments=(2,), overrides={"split_threshold": "0.7"},
+                    executor=Serial())
+    assert markdown(rep).startswith("## Replication under the parameters split_threshold=0.7")
+    assert rep.params["stepwise"]["split_threshold"] == 0.7
+
+
+def test_fitted_values_change_the_personas_and_the_learner() -> None:
+    u = builtin_unknowns().by_name()
+    base = replicate(seeds=4, experiments=(2,), executor=Serial())
+    moved = replicate(seeds=4, experiments=(2,), executor=Serial(),
+                      values={u["e2.long.ka_share"]: 0.7, u["e2.split_threshold"]: 0.6})
+    assert moved.params["stepwise"]["split_threshold"] == 0.6
+    a = {c.claim.key: float(c.value[0]) for c in base.claims[None]}
+    b = {c.claim.key: float(c.value[0]) for c in moved.claims[None]}
+    assert a["S1-ka-94"] != b["S1-ka-94"]
 
 
 def test_overrides_go_to_the_learners_that_have_them() -> None:
@@ -96,64 +133,13 @@ def test_overrides_go_to_the_learners_that_have_them() -> None:
         learner_params({"speed": "1"})
 
 
-def test_fit_chooses_by_the_fit_half_and_reports_both() -> None:
-    res = fit(experiments=(1,), grid=["recall_threshold=0.2,0.4", "memory_update=always"],
-              seeds=6, executor=Serial())
-    (e,) = res.experiments
-    assert e.sets == 2 and e.grid.size == 3  # the defaults come last
-    best = e.best
-    assert e.fit[best] == e.fit[:2].max()
-    if e.fit[0] == e.fit[1]:
-        assert e.tiebreak[best] == e.tiebreak[:2].max()
-    assert e.score(best).of == (42, 42, 84)
-    assert e.total[best] == e.fit[best] + e.held_out[best]
-    sens = e.sensitivity()
-    assert [(n, v) for n, v, _, _ in sens] == [("recall_threshold", 0.2),
-                                               ("recall_threshold", 0.4),
-                                               ("memory_update", "always")]
-    assert [m for *_, m in sens] == [best == 0, best == 1, True]
-    text = res.markdown()
-    assert "held-out" in text and "Sensitivity" in text
-
-
-def test_fit_is_the_same_whatever_the_executor() -> None:
-    args = {"experiments": (2,), "grid": ["split_threshold=0.7,0.9"], "seeds": 4}
-    ex = make_executor(2)
-    try:
-        assert fit(**args, executor=ex).markdown() == fit(**args,  # type: ignore[arg-type]
-                                                          executor=Serial()).markdown()
-    finally:
-        ex.close()
-
-
-@pytest.mark.parametrize(("grid", "message"), [
-    (["recall_threshold="], "no values"),
-    (["recall_threshold=0.1:0.5:0"], "at least 1"),
-    (["recall_threshold=0:1.5:4"], "recall_threshold"),
-    (["alpha=0.05,0.1"], "outside the band [0.08, 0.12]"),
-    (["tau=0.3"], "outside the band"),
-    (["speed=1,2"], "unknown parameter 'speed'"),
-    (["split_threshold=0.5:0.9:1000000000"], "exceed the limit"),
-    (["recall_threshold=0.1:0.9:400", "q_init=-0.5:0.5:400"], "160,000 parameter sets"),
-    (["split_init=copy"], "names no parameter of the switching learner"),
-])
-def test_bad_grids_are_refused_before_any_work(grid: list[str], message: str) -> None:
-    with pytest.raises(ParameterError, match=message.replace("[", r"\[").replace("(", r"\(")):
-        plan((1,), grid, 50, 1000)
-    assert BANDS["alpha"] == (0.08, 0.12)
-
-
-def test_too_much_work_is_refused() -> None:
-    with pytest.raises(ParameterError, match="session-turns"):
-        plan((1,), ["recall_threshold=0.1:0.9:1000", "q_init=-0.5:0.5:50"], 100, 0)
-
-
 def test_cli_replicate_writes_report_and_table(tmp_path: Path) -> None:
     out, table = tmp_path / "r.md", tmp_path / "t.parquet"
     proc = _run("replicate", "--seeds", "4", "-e", "1", "-o", str(out), "--table", str(table),
                 "--jobs", "1")
     assert proc.returncode == 0, proc.stderr
-    assert "Table II cells inside" in proc.stdout and out.read_text() in proc.stdout + "\n"
+    assert "CRPS skill against the mismatched-participant null" in proc.stdout
+    assert out.read_text() in proc.stdout + "\n"
     assert pl.read_parquet(table).height == 84
 
 
@@ -163,9 +149,10 @@ def test_cli_replicate_writes_report_and_table(tmp_path: Path) -> None:
     (["replicate", "--set", "speed=2"], "unknown parameter 'speed'"),
     (["replicate", "--set", "alpha=7"], "alpha"),
     (["replicate", "-e", "3"], "unknown experiment 3"),
-    (["fit", "--grid", "recall_threshold=0:2:3"], "recall_threshold"),
-    (["fit", "-e", "1", "--grid", "alpha=0.5"], "outside the band"),
-    (["fit", "-e", "1", "--grid", "q_init=-1:1:1000000000"], "exceed the limit"),
+    (["fit", "--trials", "0"], "--trials"),
+    (["fit", "--trials", str(10**6)], "--trials must be in [1, 100,000]"),
+    (["fit", "--unknowns", "/nonexistent/u.json"], "cannot read unknowns file"),
+    (["replicate", "--fit", "/nonexistent/f.json"], "cannot read fit file"),
     (["replicate", "-o", "/nonexistent/dir/r.md"], "does not exist"),
     (["fit", "-o", "/nonexistent/dir/f.md"], "does not exist"),
 ])
