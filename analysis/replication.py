@@ -10,8 +10,10 @@ under no setting in the declared ranges), in one report.
    tau 0.16, chosen on the fit half (odd-numbered participants; every other claim).
 3. ``dalog replicate`` under the fit, on the seeds of 1 (not the fit's); for every claim
    that holds neither as written nor under the fit, a search aimed at it alone
-   (``--reach-trials`` candidates, :mod:`dalog.replication.reach`): reachable alone, or
-   out of reach within the declared ranges with the best value reached.
+   (``--reach-trials`` candidates, :mod:`dalog.replication.reach`), and one for S1-ka-94
+   and S9-ka-105 together; each best setting is simulated again on the seeds of 1:
+   reachable alone, or out of reach within the declared ranges with the best value
+   reached.
 4. The labelled second fit with alpha and tau free within 20 %, and its replication.
 
 Writes ``replication.md``, the Table II rows (with the proper scores) as
@@ -34,7 +36,7 @@ from _common import run
 
 from dalog.replication.claims import CLAIMS
 from dalog.replication.fit import FitResult, fit, resolve_values
-from dalog.replication.reach import reach
+from dalog.replication.reach import confirm, reach
 from dalog.replication.replicate import Replication, replicate
 from dalog.replication.report import markdown
 from dalog.replication.simulation_files import write_frame, write_text
@@ -42,6 +44,8 @@ from dalog.replication.verdict import missing, summary_table, verdict
 from dalog.run.parallel import Executor, make_executor
 
 QUICK_TRIALS = 6
+#: The headline of Experiment 2, searched together: S1 and S9 learned ka by their ends.
+HEADLINE = ("S1-ka-94", "S9-ka-105")
 
 
 def _under(fr: FitResult, seeds: int, ex: Executor, label: str) -> Replication:
@@ -63,9 +67,10 @@ def build(seeds: int, fit_seeds: int, trials: int, jobs: int | None, out: Path,
         fitted = _under(headline, seeds, ex, "the fit (alpha 0.1, tau 0.16)")
         by = {c.key: c for c in CLAIMS}
         (e2,) = [e for e in headline.experiments if e.experiment == 2]
-        reaches = reach([by[k] for k in missing(written, fitted)], e2.space,
-                        trials=reach_trials, seeds=fit_seeds, first_seed=headline.first_seed,
-                        executor=ex)
+        groups = [[by[k]] for k in missing(written, fitted)] + [[by[k] for k in HEADLINE]]
+        reaches = confirm(reach(groups, e2.space, trials=reach_trials, seeds=fit_seeds,
+                                first_seed=headline.first_seed, executor=ex),
+                          e2.space, seeds=seeds, first_seed=0, executor=ex)
         t3 = time.perf_counter()
         free = fit(trials=trials, seeds=fit_seeds, executor=ex, free_alpha_tau=True)
         fitted_free = _under(free, seeds, ex, "the second fit (alpha and tau free within "

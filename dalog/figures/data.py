@@ -448,6 +448,10 @@ def correct_action_for(block_spec: Mapping[str, str], particle: str, label: str)
 # --------------------------------------------------------------------------- replication
 
 
+#: The proper-score columns ``dalog replicate --table`` adds (kept when present).
+REPLICATION_SCORES: Final = ("crps", "null_crps")
+
+
 def replication_frame(data: pl.DataFrame) -> pl.DataFrame:
     """``data`` checked against :data:`REPLICATION_SCHEMA` (one row per Table II cell),
     cast, in input order; DalogError naming what is missing or wrong."""
@@ -491,4 +495,11 @@ def read_replication(path: str) -> pl.DataFrame:
             raise DalogError(f"{p}: expected a .parquet or .csv replication table")
     except (pl.exceptions.PolarsError, OSError) as exc:
         raise DalogError(f"{p}: {str(exc).splitlines()[0]}") from None
-    return replication_frame(df)
+    out = replication_frame(df)
+    scores = [c for c in REPLICATION_SCORES if c in df.columns]
+    if len(scores) == len(REPLICATION_SCORES):  # the proper scores, when the table has them
+        try:
+            out = out.with_columns(df.select(pl.col(c).cast(pl.Float64) for c in scores))
+        except pl.exceptions.PolarsError as exc:
+            raise DalogError(f"{p}: {str(exc).splitlines()[0]}") from None
+    return out

@@ -119,27 +119,27 @@ def verdict(written: Replication, fitted: Replication, fit: FitResult,
     if not only_fit:
         lines.append("- none")
     out.append("\n".join(lines) + "\n")
-    aimed = {r.claim.key: r for r in reaches}
-    alone = [k for k in (*never, *elsewhere) if k in aimed and aimed[k].holds]
+    aimed = {r.claims[0].key: r for r in reaches if len(r.claims) == 1}
+    joint = [r for r in reaches if len(r.claims) > 1]
+    alone = [k for k in (*never, *elsewhere) if k in aimed and aimed[k].confirmed]
     out_of_reach = [k for k in (*never, *elsewhere) if k not in alone]
     if alone:
         lines = [f"**2b. Reproducible alone, not together with the fit's other claims**, "
-                 f"{len(alone)} (a search aimed at the claim alone found a setting):"]
+                 f"{len(alone)} (a search aimed at the claim alone found a setting, and it "
+                 "holds again on the replication's seeds):"]
         for k in alone:
             r = aimed[k]
             lines.append(f"- {r.line()}; with "
                          + ", ".join(f"{n} = {_fmt(v)}" for n, v in r.values.items()))
         out.append("\n".join(lines) + "\n")
-    lines = [f"**3. Not reproduced under any setting tried in the declared ranges**, "
-             f"{len(out_of_reach)}:"]
+    lines = [f"**3. Not reproduced under any setting tried in the declared ranges** (or "
+             f"reached only on the search's own seeds), {len(out_of_reach)}:"]
     for k in out_of_reach:
         c = claims[k]
         if k in aimed:
             r = aimed[k]
-            lines.append(f"- {k}: {c.measure} {c.rule}; as written {_fmt(a[k][0])}, under "
-                         f"the fit {_fmt(b[k][0])}; a search aimed at it alone "
-                         f"({r.trials} candidates, {r.refused} refused) reached at best "
-                         f"{_fmt(r.value)}")
+            lines.append(f"- {k}: {c.measure}; as written {_fmt(a[k][0])}, under the fit "
+                         f"{_fmt(b[k][0])}; a search aimed at it alone: {r.line()}")
         else:
             best, trial = _best_reached(e2, k, c.lo, c.hi) if e2 is not None else (np.nan, 0)
             lines.append(f"- {k}: {c.measure} {c.rule}; as written {_fmt(a[k][0])}, under "
@@ -148,6 +148,13 @@ def verdict(written: Replication, fitted: Replication, fit: FitResult,
     if not out_of_reach:
         lines.append("- none")
     out.append("\n".join(lines) + "\n")
+    if joint:
+        lines = ["**Searched together** (one setting for all of them, on the smallest of "
+                 "their margins):"]
+        for r in joint:
+            lines.append(f"- {r.line()}; with " + ", ".join(
+                f"{n} = {_fmt(v)}" for n, v in r.values.items()))
+        out.append("\n".join(lines) + "\n")
     out.append(follow_up(fit, heading))
     return "\n".join(out)
 

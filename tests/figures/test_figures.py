@@ -452,3 +452,14 @@ def test_walk_of_one_session_is_the_analysis_walk() -> None:
     fixed = data.walk_of(tables(corrected, file="c.mcap"), "c.mcap")
     assert fixed.filter(pl.col("particle") == "ne").rows() == [
         ("c.mcap", "ne", 2, -1, 1, "no")]
+
+
+def test_a_replication_table_file_keeps_its_proper_scores(tmp_path: Path) -> None:
+    from dalog.figures.data import read_replication
+
+    frame = replication_frame().with_columns(crps=pl.lit(0.1), null_crps=pl.lit(0.2))
+    frame.write_parquet(tmp_path / "r.parquet")
+    got = read_replication(str(tmp_path / "r.parquet"))
+    assert got["crps"].to_list() == [0.1] * 4 and "null_crps" in got.columns
+    replication_frame().write_parquet(tmp_path / "plain.parquet")
+    assert "crps" not in read_replication(str(tmp_path / "plain.parquet")).columns

@@ -152,3 +152,25 @@ def test_the_report_of_a_fitted_replication_names_the_fit(tmp_path: Path) -> Non
                     executor=Serial(), label="the fit")
     assert markdown(rep).startswith("## Replication under the fit")
     assert rep.params["stepwise"]["split_threshold"] == res.values()["e2.split_threshold"]
+
+
+def test_a_search_aimed_at_a_claim_reports_what_its_best_setting_gives() -> None:
+    """Re-simulating the best setting on the search's own seeds gives the same statistic
+    (the search reports what it simulated); on other seeds it is simulated afresh."""
+    from dalog.replication.claims import CLAIMS
+    from dalog.replication.reach import confirm, reach, space_for
+
+    by = {c.key: c for c in CLAIMS}
+    u = builtin_unknowns().by_name()
+    space = (u["e2.long.ka_share"], u["e2.middle.ka_share"])
+    assert space_for([by["S9-ka-105"]], space) == (u["e2.long.ka_share"],)
+    (one, both) = reach([[by["S9-ka-105"]], [by["S1-ka-94"], by["S9-ka-105"]]], space,
+                        trials=4, seeds=3, first_seed=1000, executor=Serial())
+    assert set(one.values) == {"e2.long.ka_share"} and len(both.stats) == 2
+    assert one.holds == (one.stats[0] >= 0.9)
+    same = confirm([one], space, seeds=3, first_seed=1000, executor=Serial())[0]
+    assert same.fresh is not None and same.fresh[0] == one.stats
+    other = confirm([both], space, seeds=3, first_seed=0, executor=Serial())[0]
+    assert other.fresh_seeds == "seeds 0..2" and "the same setting on seeds 0..2" in \
+        other.line()
+    assert both.key == "S1-ka-94 + S9-ka-105"
