@@ -32,6 +32,8 @@ TRUE_PAIRS: Final = ("apple_apple", "banana_banana", "apple_tasty", "banana_tast
 WRONG_PAIRS: Final = ("apple_banana", "banana_apple")
 #: Fig. 3(a): the ne walk just before the first No-utterance with ne (turn 44).
 FIG3A_TURN: Final = 43
+#: The one tightening the paper describes (S1, Sec. III-C).
+DOCUMENTED_TIGHTENING: Final = ("yes", "ka", "none", "nee")
 
 
 def _ka_score(res: ClosedLoopResult, at: int | None) -> F64:
@@ -62,6 +64,11 @@ def teacher_measures(res: ClosedLoopResult) -> dict[str, F64]:
         "teacher.ne_no_before_44": (ne & no & (t <= FIG3A_TURN)).any(axis=1)
         .astype(np.float64),
     }
+    # S1's documented tightening (Sec. III-C): + for no motion with nee to a Yes-utterance
+    # with ka, then -; its count of + (-1: the persona has no such tightening)
+    after = [t.after for t in res.persona.tightenings
+             if t.situation() == DOCUMENTED_TIGHTENING]
+    out["teacher.documented_after"] = np.full(len(res.seeds), float(after[0] if after else -1))
     full = {k: np.broadcast_to(v, shape).copy() for k, v in out.items()}
     if "tightened" in res.arrays:
         full["teacher.tightenings"] = (res.arrays["tightened"] >= 0).sum(axis=-1).astype(

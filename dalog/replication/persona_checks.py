@@ -60,6 +60,12 @@ PERSONA_CHECKS: Final[tuple[Claim, ...]] = (
           "participants, S1, S3, S4, S7, and S11, out of 12 participants.", "Sec. III-C",
           NOT_TIGHTENED, "highest share of the other participants' sessions with a "
           "tightening", fractions("teacher.tightenings", "max"), hi=0.0),
+    Claim("S1-documented-tightening", "given a Yes-utterance with ka by S1, the robot "
+          "responded with no action and a nee utterance six times. While S1 gave a positive "
+          "reward on the first three occasions, gave a negative reward on the remaining "
+          "three occasions", "Sec. III-C", ("S1",), "the + S1 gives to no motion with nee "
+          "after a Yes-utterance with ka before it punishes it (-1: never rewarded)",
+          medians("teacher.documented_after"), lo=3.0, hi=3.0),
     Claim("S1-four-tightenings", "For S1 who gave a large number of utterances, we "
           "observed the emergence of tightening four times.", "Sec. III-C", ("S1",),
           "S1's median number of situations tightened", medians("teacher.tightenings"),

@@ -123,6 +123,8 @@ PERSONA_CASES: dict[str, tuple[dict[str, dict[str, np.ndarray]],
                               merge(every(("S2", "S5", "S6", "S8", "S9", "S10", "S12"),
                                           **{"teacher.tightenings": m(0)}),
                                     {"S9": {"teacher.tightenings": m(1)}})),
+    "S1-documented-tightening": ({"S1": {"teacher.documented_after": m(3)}},
+                                 {"S1": {"teacher.documented_after": m(-1)}}),
     "S1-four-tightenings": ({"S1": {"teacher.tightenings": m(4)}},
                             {"S1": {"teacher.tightenings": m(2)}}),
 }

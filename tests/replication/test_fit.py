@@ -57,6 +57,7 @@ def test_strict_for_s1_is_refused_it_removes_the_documented_tightening(
               executor=Serial())
     (e,) = res.experiments
     by = {v: sc for n, v, sc, _ in e.sensitivity}
+    assert "S1-documented-tightening" in by["strict"].refused
     assert "S1-four-tightenings" in by["strict"].refused
     assert not by["lenient"].refused and e.best_values()["e2.long.reward"] == "lenient"
 

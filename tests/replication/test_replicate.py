@@ -103,7 +103,8 @@ def test_the_personas_do_what_the_paper_reports_of_the_teachers() -> None:
     held = {c.claim.key: bool(c.holds[0]) for c in rep.persona_checks}
     for key in ("P2-fig3a-walk", "P2-fig3a-no-ne-first", "short-yes-only", "S6-one-no",
                 "S12-sixteen", "middle-fewer-than-S12", "S1-S12-yes-early",
-                "tightening-not-others", "long-no-from-beginning"):
+                "tightening-not-others", "long-no-from-beginning",
+                "S1-documented-tightening"):
         assert held[key], key
 
 
