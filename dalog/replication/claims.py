@@ -163,6 +163,9 @@ class Claim:
     hi: float = np.inf
     scale: float = 1.0  # of the statistic, for the margin
     half: Half = "fit"
+    #: Persona checks: whether a fit must respect it (False where the check counts what
+    #: the teacher did in response to the robot, which the learner moves too).
+    binding: bool = True
 
     @property
     def rule(self) -> str:

@@ -17,9 +17,10 @@ What is maximised, on the **fit half** only:
   other claim in the paper's order) that hold, plus a quarter of their mean margin (which
   breaks ties and guides the search between counts).
 
-A candidate is **refused** when it moves any persona check
-(:mod:`dalog.replication.persona_checks`: what the paper reports of the teachers) further
-from the paper than the personas as written are: a check that holds as written must
+A candidate is **refused** when it moves any binding persona check
+(:mod:`dalog.replication.persona_checks`: what the paper reports of the teachers; not the
+tightening counts, which the robot moves too) further from the paper than the personas as
+written are: a check that holds as written must
 hold, one that fails must not fail by more (its margin may not fall). The fit may fill in
 what the paper leaves out, never contradict what it says.
 
@@ -193,7 +194,8 @@ class Evaluator:
                                                                       dict[str, float]]:
         """The persona checks a candidate moves away from the paper (of those its
         simulated participants allow), and every check's margin."""
-        margins = {c.claim.key: float(c.margin[0]) for c in check_personas(runs)}
+        margins = {c.claim.key: float(c.margin[0]) for c in check_personas(runs)
+                   if c.claim.binding}
         return sorted(k for k, floor in self.anchors.items()
                       if k in margins and margins[k] < floor - 1e-12), margins
 

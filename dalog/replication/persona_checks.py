@@ -4,7 +4,10 @@ These sentences describe what a participant did (how many No-utterances, when, h
 they tightened), not what the robot learned. A persona either does it by construction
 (its script sets the count) or by its declared unknowns; either way the check says
 whether the persona, as simulated, does what the paper reports, and it does **not**
-count towards the model's score (:mod:`dalog.replication.claims`). The same
+count towards the model's score (:mod:`dalog.replication.claims`). A check is *binding*
+on ``dalog fit`` (no candidate may move it further from the paper) unless it counts what
+the teacher did in response to the robot (how many tightenings fired: a tightening fires
+when the robot shows the response often enough, so the learner moves it too). The same
 :class:`~dalog.replication.claims.Claim` type and rules, on the ``teacher.*`` measures
 (:func:`dalog.replication.measures.teacher_measures`).
 """
@@ -55,7 +58,7 @@ PERSONA_CHECKS: Final[tuple[Claim, ...]] = (
     Claim("tightening-seen", "The emergence of tightening was seen in 5 participants, S1, "
           "S3, S4, S7, and S11, out of 12 participants.", "Sec. III-C", TIGHTENED,
           "lowest share of their sessions with a tightening",
-          fractions("teacher.tightenings"), lo=0.5),
+          fractions("teacher.tightenings"), lo=0.5, binding=False),
     Claim("tightening-not-others", "The emergence of tightening was seen in 5 "
           "participants, S1, S3, S4, S7, and S11, out of 12 participants.", "Sec. III-C",
           NOT_TIGHTENED, "highest share of the other participants' sessions with a "
@@ -69,5 +72,5 @@ PERSONA_CHECKS: Final[tuple[Claim, ...]] = (
     Claim("S1-four-tightenings", "For S1 who gave a large number of utterances, we "
           "observed the emergence of tightening four times.", "Sec. III-C", ("S1",),
           "S1's median number of situations tightened", medians("teacher.tightenings"),
-          lo=4.0, hi=4.0, scale=4.0),
+          lo=4.0, hi=4.0, scale=4.0, binding=False),
 )

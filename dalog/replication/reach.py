@@ -5,8 +5,9 @@ does not reproduce may still be reachable on its own. :func:`reach` searches, fo
 claim (or group of claims searched together, on the smallest of their margins), the
 unknowns that touch it (the learner's, and the persona unknowns of the
 participants it names) for the largest margin of that claim alone, with the fit's rule
-that no candidate may move a persona check of those participants further from the paper
-than the personas as written. It simulates only the claim's participants.
+that no candidate may move a binding persona check further from the paper than the
+personas as written (it simulates every participant, so that the checks spanning groups
+are evaluated; :func:`confirm` simulates only the claim's participants).
 
 This is a report of what the declared ranges allow, not a fit: it uses every claim, the
 held-out ones included, and nothing it finds is used to choose a default, a range or the
@@ -99,12 +100,12 @@ def reach(groups: Sequence[Sequence[Claim]], space: Sequence[Unknown], *,
     out = []
     for k, group in enumerate(groups):
         claims = tuple(group)
-        names = _participants(claims)
         sub = space_for(claims, space)
-        base = Evaluator(2, sub, seeds, first_seed, executor, {}, names)
+        # every participant: a persona check may span groups (tightening-not-others)
+        base = Evaluator(2, sub, seeds, first_seed, executor, {})
         _, written = base.broken(base.runs({}))
         ev = Evaluator(2, sub, seeds, first_seed, executor,
-                       {n: min(m, 0.0) for n, m in written.items()}, names)
+                       {n: min(m, 0.0) for n, m in written.items()})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             sampler = optuna.samplers.TPESampler(seed=SAMPLER_SEED + k, multivariate=True,

@@ -51,14 +51,15 @@ def test_the_best_is_the_highest_fit_half_score_that_was_not_refused(tmp_path: P
 
 def test_strict_for_s1_is_refused_it_removes_the_documented_tightening(
         tmp_path: Path) -> None:
-    """Under 'strict' S1 cannot reward no motion with nee first, so it never tightens:
-    that moves S1-four-tightenings away from the paper, and the candidate is refused."""
+    """Under 'strict' S1 cannot reward no motion with nee first: that removes the
+    tightening the paper describes, and the candidate is refused (the tightening count,
+    which the robot moves too, is not binding)."""
     res = fit(experiments=(2,), unknowns=_small(tmp_path, REWARD), trials=6, seeds=6,
               executor=Serial())
     (e,) = res.experiments
     by = {v: sc for n, v, sc, _ in e.sensitivity}
     assert "S1-documented-tightening" in by["strict"].refused
-    assert "S1-four-tightenings" in by["strict"].refused
+    assert "S1-four-tightenings" not in by["strict"].refused
     assert not by["lenient"].refused and e.best_values()["e2.long.reward"] == "lenient"
 
 
