@@ -233,7 +233,7 @@ _CLAIMS: Final[tuple[Claim, ...]] = (
           "reconstruction with action reinforcement learning for the sentence-final "
           "particle ka.", "Sec. III-D-2", MIDDLE_FOUR,
           "median over seeds of how many of S3, S4, S5, S10 had a ka motion split",
-          _none_of("ka_split"), hi=0.0),
+          _none_of("ka_split"), hi=0.0, scale=4.0),
     Claim("middle-ka-by-frequency", "Therefore, as a reaction for ka, learning progressed "
           "to do a nod or a head shake according to the frequency of Yes- and "
           "No-utterances. The robot could not learn to nod at Yes-utterances and to shake "
