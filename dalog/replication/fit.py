@@ -20,9 +20,10 @@ What is maximised, on the **fit half** only:
 A candidate is **refused** when it moves any binding persona check
 (:mod:`dalog.replication.persona_checks`: what the paper reports of the teachers; not the
 tightening counts, which the robot moves too) further from the paper than the personas as
-written are: a check that holds as written must
-hold, one that fails must not fail by more (its margin may not fall). The fit may fill in
-what the paper leaves out, never contradict what it says.
+written are: a check that holds as written must hold, one that fails must not fail by
+more than :data:`TOLERANCE` (:func:`floors`). A refused candidate scores below every
+accepted one, the lower the further it moves the checks, so the search is led back. The
+fit may fill in what the paper leaves out, never contradict what it says.
 
 The held-out half (even-numbered participants; the other claims) is only reported. The
 fit runs on seeds ``first_seed ..`` (default 1000 .. 1049), apart from ``dalog
@@ -74,9 +75,21 @@ MAX_TRIALS: Final = 100_000
 SAMPLER_SEED: Final = 21
 #: The most session-turns one fit may simulate (about an hour on two cores).
 MAX_WORK: Final = 5 * 10**9
-#: A refused candidate's score: below any real one.
-REFUSED: Final = -1000.0
+#: A refused candidate's score: below any real one (less how far it moves the persona
+#: checks from the paper).
+REFUSED: Final = -100.0
 SENSITIVITY_POINTS: Final = 5
+#: How much further from the paper a persona check that already fails as written may go
+#: (margin units): a new schedule reshuffles the utterances, and a median over seeds
+#: moves with it.
+TOLERANCE: Final = 0.05
+
+
+def floors(written: Mapping[str, float]) -> dict[str, float]:
+    """The lowest margin a candidate may give each binding persona check: 0 for one the
+    personas as written pass, its written margin less :data:`TOLERANCE` for one they
+    fail."""
+    return {k: 0.0 if m >= 0 else m - TOLERANCE for k, m in written.items()}
 
 
 @dataclass(frozen=True)
@@ -224,7 +237,10 @@ class Evaluator:
                       f"{got['held-out'][0]}/{got['held-out'][1]}, all "
                       f"{got[None][0]}/{got[None][1]}")
         if broken:
-            return Score(REFUSED, held, total, detail,
+            # below every accepted candidate, and lower the further from the paper, so
+            # that the search is led back towards what the paper says
+            short = sum(self.anchors[k] - margins[k] for k in broken)
+            return Score(REFUSED - short, held, total, detail,
                          refused="moves persona checks away from the paper: "
                                  + ", ".join(broken), claims=claims), margins
         return Score(fit_, held, total, detail, claims=claims), margins
@@ -265,7 +281,7 @@ def fit_experiment(experiment: int, space: tuple[Unknown, ...], *, trials: int, 
     ev0 = Evaluator(experiment, space, seeds, first_seed, executor, {})
     default, written = ev0.score({})
     ev = Evaluator(experiment, space, seeds, first_seed, executor,
-                    {k: min(m, 0.0) for k, m in written.items()})
+                    floors(written))
     default = Score(default.fit, default.held_out, default.total, default.detail,
                     claims=default.claims)
     with warnings.catch_warnings():

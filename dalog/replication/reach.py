@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 from typing import Final
 
 from dalog.replication.claims import Claim
-from dalog.replication.fit import F64, Evaluator, suggest
+from dalog.replication.fit import F64, Evaluator, floors, suggest
 from dalog.replication.replicate import check_claims
 from dalog.run.parallel import Executor
 from dalog.teachers.unknowns import Unknown, Value
@@ -105,7 +105,7 @@ def reach(groups: Sequence[Sequence[Claim]], space: Sequence[Unknown], *,
         base = Evaluator(2, sub, seeds, first_seed, executor, {})
         _, written = base.broken(base.runs({}))
         ev = Evaluator(2, sub, seeds, first_seed, executor,
-                       {n: min(m, 0.0) for n, m in written.items()})
+                       floors(written))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             sampler = optuna.samplers.TPESampler(seed=SAMPLER_SEED + k, multivariate=True,

@@ -58,12 +58,19 @@ def test_ka_no_share_moves_ka_utterances_between_yes_and_no() -> None:
 
 def test_a_reward_rule_drops_the_tightenings_it_already_punishes() -> None:
     s1 = P["S1"]
+    rule = Unknown(name="r", experiment=2, kind="reward", group="long", personas=("S1",),
+                   choices=("lenient", "strict", "motion-only"), source="test")
     assert s1.reward == "lenient" and len(s1.tightenings) == 4
-    strict = apply(s1, {U["e2.long.reward"]: "strict"})
+    strict = apply(s1, {rule: "strict"})
     assert strict.reward == "strict" and strict.tightenings == ()
-    only = apply(s1, {U["e2.long.reward"]: "motion-only"})
+    only = apply(s1, {rule: "motion-only"})
     assert [t.situation() for t in only.tightenings] == [("yes", "ka", "nod", "nee"),
                                                           ("yes", "yo", "nod", "nee")]
+
+
+def test_s1s_rule_is_not_unknown_its_documented_tightening_needs_lenient() -> None:
+    assert U["e2.long.reward"].personas == ("S9",)
+    assert apply(P["S1"], {U["e2.long.reward"]: "strict"}) == P["S1"]
 
 
 def test_tightening_kinds_keep_the_documented_tightening() -> None:
