@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis bench soak clean venv view-png
+.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis assets bench soak clean venv view-png
 
 # Every Python dependency, of the package and of its dev extra, and the build backend,
 # at an exact version with its hashes (docs/DEPENDENCIES.md). pip refuses a file whose hash
@@ -75,6 +75,10 @@ recordings: $(STAMP)
 
 analysis: $(STAMP)
 	$(PY) analysis/run_all.py
+
+# dalog/data/nee.wav: the study station robot's nee, synthesised (dalog.record.drivers._behaviours).
+assets: $(STAMP)
+	$(PY) -m dalog.record.drivers._behaviours
 
 # docs/view.png: the dashboard of a recording by the headless viewer, after the data has
 # loaded (needs Debian's mesa-vulkan-drivers: apt-get install -y mesa-vulkan-drivers).
