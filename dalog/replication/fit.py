@@ -57,6 +57,7 @@ from dalog.replication.replicate import (
     run,
     table2,
 )
+from dalog.run.inputs import read_input
 from dalog.run.parallel import Executor, make_executor
 from dalog.run.progress import progress as progress_bar
 from dalog.teachers.batch import EXPERIMENT_LEARNER, ParamSets
@@ -440,10 +441,7 @@ def read_fit(path: str | Path, unknowns: Unknowns | None = None) -> tuple[
         FitFile, dict[Unknown, Value]]:
     """A saved fit and its values resolved against the unknowns (one-line errors)."""
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ParameterError(f"{p}: cannot read fit file: {exc.strerror}") from None
+    raw = read_input(p, "fit", ParameterError)
     try:
         ff = msgspec.json.decode(raw, type=FitFile)
     except (msgspec.ValidationError, msgspec.DecodeError) as exc:

@@ -32,6 +32,7 @@ import msgspec
 
 from dalog.errors import ParameterError
 from dalog.events import Label, Name, World
+from dalog.run.inputs import read_input
 from dalog.teachers.rules import RuleName, rule_reward
 from dalog.world import default_world, label
 from dalog.world.lexicon import Style
@@ -446,10 +447,7 @@ def load_persona(name_or_path: str | Path, overrides: Mapping[str, Any] | None =
         if not p.suffix and not p.exists():
             raise ParameterError(f"unknown persona '{key}' (known: "
                                  f"{', '.join(persona_names())}; or give a .json file)")
-        try:
-            raw = p.read_bytes()
-        except OSError as exc:
-            raise ParameterError(f"{p}: cannot read persona file: {exc.strerror}") from None
+        raw = read_input(p, "persona", ParameterError)
         try:
             data = msgspec.json.decode(raw)
         except msgspec.DecodeError as exc:

@@ -42,6 +42,7 @@ import msgspec
 
 from dalog.errors import ParameterError
 from dalog.events import ParamValue
+from dalog.run.inputs import read_input
 from dalog.teachers.persona import Counts, Persona, Phase, Tightening, builtin_personas
 from dalog.teachers.persona import with_overrides as _with
 from dalog.teachers.rules import RULES, rule_reward
@@ -355,8 +356,4 @@ def load_unknowns(path: str | Path | None = None) -> Unknowns:
     if path is None:
         return builtin_unknowns()
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ParameterError(f"{p}: cannot read unknowns file: {exc.strerror}") from None
-    return _decode(raw, str(p))
+    return _decode(read_input(p, "unknowns", ParameterError), str(p))

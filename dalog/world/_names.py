@@ -15,6 +15,7 @@ import msgspec
 
 from dalog.errors import WorldError
 from dalog.events import Label, Pair, World
+from dalog.run.inputs import read_input
 
 DEFAULT_WORLD_FILE = "world.json"
 
@@ -61,11 +62,7 @@ def load_world(path: str | Path | None = None) -> World:
     if path is None:
         return default_world()
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise WorldError(f"{p}: cannot read world file: {exc.strerror}") from None
-    return parse_world(data, str(p))
+    return parse_world(read_input(p, "world", WorldError), str(p))
 
 
 @cache

@@ -35,6 +35,7 @@ import msgspec
 
 from dalog.errors import ParseError, WorldError
 from dalog.events import Name, World
+from dalog.run.inputs import read_input
 from dalog.world import default_world
 
 DEFAULT_LEXICON_FILE: Final = "lexicon.json"
@@ -324,11 +325,7 @@ def load_lexicon(path: str | Path | None = None, world: World | None = None) -> 
         return default_lexicon() if world is None else validate_lexicon(
             default_lexicon(), world, f"dalog/data/{DEFAULT_LEXICON_FILE}")
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise WorldError(f"{p}: cannot read lexicon file: {exc.strerror}") from None
-    return parse_lexicon(data, str(p), world)
+    return parse_lexicon(read_input(p, "lexicon", WorldError), str(p), world)
 
 
 # --------------------------------------------------------------------------- parsing

@@ -25,6 +25,7 @@ import msgspec
 import numpy as np
 
 from dalog.errors import ParameterError
+from dalog.run.inputs import read_input
 
 MOTIONS: Final = ("nod", "shake", "none")
 SPEECHES: Final = ("nee", "none")
@@ -117,12 +118,7 @@ def load_behaviours(path: str | Path | None = None) -> Behaviours:
         raw = resources.files("dalog").joinpath("data", ROBOT_FILE).read_bytes()
         return _decode(raw, f"dalog/data/{ROBOT_FILE}")
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ParameterError(f"{p}: cannot read robot behaviours file: {exc.strerror}"
-                             ) from None
-    return _decode(raw, str(p))
+    return _decode(read_input(p, "robot behaviours", ParameterError), str(p))
 
 
 def metadata(b: Behaviours) -> dict[str, str]:
