@@ -73,25 +73,20 @@ def table2_cells(table: Table2) -> str:
     return "\n".join(lines) + "\n"
 
 
-def claims_table(checks: list[ClaimCheck]) -> str:
-    lines = ["| claim | half | the paper says | source | participants | measure | simulated "
-             "| rule | holds |", "|---|---|---|---|---|---|---:|---|---|"]
+def claims_table(checks: list[ClaimCheck], *, first: str = "claim", halves: bool = True
+                 ) -> str:
+    """One row per claim (or persona check: ``first="check"``, no half column)."""
+    half = ["half"] if halves else []
+    head = [first, *half, "the paper says", "source", "participants", "measure", "simulated",
+            "rule", "holds"]
+    align = ["---"] * len(head)
+    align[head.index("simulated")] = "---:"
+    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(align) + "|"]
     for c in checks:
-        lines.append(f"| {c.claim.key} | {c.claim.half} | \"{_cell(c.claim.quote)}\" | "
-                     f"{c.claim.source} | {', '.join(c.names)} | {_cell(c.claim.measure)} | "
-                     f"{_num(float(c.value[0]))} | {c.claim.rule} | "
-                     f"{'**yes**' if c.holds[0] else 'no'} |")
-    return "\n".join(lines) + "\n"
-
-
-def _persona_table(checks: list[ClaimCheck]) -> str:
-    lines = ["| check | the paper says | source | participants | measure | simulated | rule "
-             "| holds |", "|---|---|---|---|---|---:|---|---|"]
-    for c in checks:
-        lines.append(f"| {c.claim.key} | \"{_cell(c.claim.quote)}\" | {c.claim.source} | "
-                     f"{', '.join(c.names)} | {_cell(c.claim.measure)} | "
-                     f"{_num(float(c.value[0]))} | {c.claim.rule} | "
-                     f"{'**yes**' if c.holds[0] else 'no'} |")
+        row = [c.claim.key, *([c.claim.half] if halves else []), f'"{_cell(c.claim.quote)}"',
+               c.claim.source, ", ".join(c.names), _cell(c.claim.measure),
+               _num(float(c.value[0])), c.claim.rule, "**yes**" if c.holds[0] else "no"]
+        lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -131,5 +126,5 @@ def markdown(rep: Replication, heading: str = "##") -> str:
         out.append(f"{h3} Persona checks (what the teachers did; not in the score)\n")
         out.append("What the paper reports of the participants themselves, checked on the "
                    "personas as simulated (dalog.replication.persona_checks).\n")
-        out.append(_persona_table(rep.persona_checks))
+        out.append(claims_table(rep.persona_checks, first="check", halves=False))
     return "\n".join(out)
