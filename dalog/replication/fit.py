@@ -53,7 +53,6 @@ from dalog.replication.replicate import (
     check_claims,
     check_personas,
     check_seeds,
-    describe_params,
     run,
     table2,
 )
@@ -99,7 +98,6 @@ class Score:
 
     fit: float
     held_out: float
-    total: float
     detail: str
     refused: str = ""
     #: Experiment 2: every claim's statistic and whether it holds.
@@ -219,21 +217,21 @@ class Evaluator:
         claims = {}
         if self.experiment == 1:
             t = table2(runs, participant_names(1))
-            fit_, held, total = (float(t.skill_value(h)[0]) for h in ("fit", "held-out", None))
-            c = t.cell_scores().counts()
+            cs = t.cell_scores()
+            fit_, held, total = (cs.skill(t.mask(h)) for h in ("fit", "held-out", None))
+            c = cs.counts()
             detail = (f"skill fit {fit_:.3f}, held-out {held:.3f}, all {total:.3f}; inside "
                       f"{c['inside']}/{c['cells']} ({c['sharp']} sharp, {c['wide']} wide)")
         else:
             got: dict[Half | None, tuple[int, int, float]] = {}
-            claims = {k.claim.key: (float(k.value[0]), bool(k.holds[0]))
-                      for k in check_claims(runs)}
+            every = check_claims(runs)  # once: the paired claims bootstrap
+            claims = {k.claim.key: (float(k.value[0]), bool(k.holds[0])) for k in every}
             for half in (None, *HALVES):
-                checks = check_claims(runs, half)
+                checks = [k for k in every if half is None or k.claim.half == half]
                 got[half] = (sum(int(k.holds[0]) for k in checks), len(checks),
                              float(np.mean([k.margin[0] for k in checks])) if checks else 0.0)
             fit_ = got["fit"][0] + 0.25 * got["fit"][2]
             held = got["held-out"][0] + 0.25 * got["held-out"][2]
-            total = float(got[None][0])
             detail = (f"claims fit {got['fit'][0]}/{got['fit'][1]}, held-out "
                       f"{got['held-out'][0]}/{got['held-out'][1]}, all "
                       f"{got[None][0]}/{got[None][1]}")
@@ -241,10 +239,10 @@ class Evaluator:
             # below every accepted candidate, and lower the further from the paper, so
             # that the search is led back towards what the paper says
             short = sum(self.anchors[k] - margins[k] for k in broken)
-            return Score(REFUSED - short, held, total, detail,
+            return Score(REFUSED - short, held, detail,
                          refused="moves persona checks away from the paper: "
                                  + ", ".join(broken), claims=claims), margins
-        return Score(fit_, held, total, detail, claims=claims), margins
+        return Score(fit_, held, detail, claims=claims), margins
 
 
 # --------------------------------------------------------------------------- search
@@ -280,11 +278,9 @@ def fit_experiment(experiment: int, space: tuple[Unknown, ...], *, trials: int, 
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     ev0 = Evaluator(experiment, space, seeds, first_seed, executor, {})
-    default, written = ev0.score({})
+    default, written = ev0.score({})  # no anchors: never refused
     ev = Evaluator(experiment, space, seeds, first_seed, executor,
                     floors(written))
-    default = Score(default.fit, default.held_out, default.total, default.detail,
-                    claims=default.claims)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         sampler = optuna.samplers.TPESampler(seed=SAMPLER_SEED + experiment,
@@ -469,7 +465,3 @@ def resolve_values(values: Mapping[str, Value], unknowns: Unknowns | None = None
                                  f"[{u.range[0]:g}, {u.range[1]:g}]")
         out[u] = v
     return out
-
-
-def describe_values(values: Mapping[str, Value]) -> str:
-    return describe_params(values)

@@ -156,7 +156,7 @@ class Table2:
 
     @property
     def inside(self) -> npt.NDArray[np.bool_]:
-        return (self.lo <= self.paper) & (self.paper <= self.hi)
+        return sc.inside(self.paper, self.lo, self.hi)
 
     def mask(self, half: Half | None = None) -> npt.NDArray[np.bool_]:
         return np.asarray([half is None or half_of(p) == half for p in self.participants],
@@ -168,23 +168,11 @@ class Table2:
         return out
 
     def size(self, half: Half | None = None) -> int:
-        return sum(half is None or half_of(p) == half for p in self.participants)
-
-    def error(self, half: Half | None = None) -> F64:
-        """Mean |median - paper| over the half's cells, per parameter set."""
-        out: F64 = np.abs(self.median - self.paper)[:, self.mask(half)].mean(axis=1)
-        return out
+        return int(self.mask(half).sum())
 
     def cell_scores(self, j: int = 0) -> sc.CellScores:
         """Parameter set ``j``'s proper scores of every cell."""
         return sc.cell_scores(self.samples[j], self.paper, self.participants, self.cells)
-
-    def skill_value(self, half: Half | None = None) -> F64:
-        """The CRPS skill against the mismatched null over the half's cells, per parameter
-        set (no bootstrap: what ``dalog fit`` maximises)."""
-        return np.asarray([sc.skill_value(self.samples[j], self.paper, self.participants,
-                                          self.cells, self.mask(half))
-                           for j in range(self.samples.shape[0])])
 
     def skills(self, j: int = 0) -> dict[str, sc.Skill]:
         """Parameter set ``j``'s skill with its bootstrap interval: ``all``, per half

@@ -99,9 +99,17 @@ def interval_of(samples: npt.ArrayLike, level: float = LEVEL) -> tuple[F64, F64]
     return lo, hi
 
 
+def inside(paper: npt.ArrayLike, lo: npt.ArrayLike, hi: npt.ArrayLike
+           ) -> npt.NDArray[np.bool_]:
+    """Whether each paper value lies in its interval (a *hit*)."""
+    x = np.asarray(paper)
+    out: npt.NDArray[np.bool_] = (np.asarray(lo) <= x) & (x <= np.asarray(hi))
+    return out
+
+
 def mismatched(samples: npt.ArrayLike, paper: npt.ArrayLike, participant: Sequence[str],
-               column: Sequence[str], score: str = "crps") -> F64:
-    """The null score of every cell: its paper value scored against each *other*
+               column: Sequence[str]) -> F64:
+    """The null CRPS of every cell: its paper value scored against each *other*
     participant's samples of the same column, averaged (NaN where no other has it)."""
     s = np.asarray(samples, dtype=np.float64)
     x = np.asarray(paper, dtype=np.float64)
@@ -113,11 +121,7 @@ def mismatched(samples: npt.ArrayLike, paper: npt.ArrayLike, participant: Sequen
         if len(rows) < 2:
             continue
         # (own row i, other row j): x_i scored under row j's samples
-        if score == "crps":
-            pair = crps(s[rows][None, :, :], x[rows][:, None])
-        else:
-            lo, hi = interval_of(s[rows])
-            pair = interval_score(lo[None, :], hi[None, :], x[rows][:, None])
+        pair = crps(s[rows][None, :, :], x[rows][:, None])
         other = who[rows][:, None] != who[rows][None, :]
         out[rows] = np.where(other, pair, 0.0).sum(axis=1) / other.sum(axis=1)
     return out
@@ -151,12 +155,16 @@ class CellScores:
     crps: F64
     null: F64
     interval: F64
-    interval_null: F64
     percentile: F64
 
     @property
     def inside(self) -> npt.NDArray[np.bool_]:
-        return (self.lo <= self.paper) & (self.paper <= self.hi)
+        return inside(self.paper, self.lo, self.hi)
+
+    def skill(self, mask: npt.ArrayLike | None = None) -> float:
+        """The CRPS skill over the cells of ``mask`` (no bootstrap: what ``dalog fit``
+        maximises)."""
+        return skill_of(self.crps[None, :], self.null[None, :], mask).value
 
     @property
     def width(self) -> F64:
@@ -185,7 +193,6 @@ def cell_scores(samples: npt.ArrayLike, paper: npt.ArrayLike, participant: Seque
         median=median, crps=crps(s, x),
         null=mismatched(s, x, participant, column),
         interval=interval_score(lo, hi, x),
-        interval_null=mismatched(s, x, participant, column, "interval"),
         percentile=percentile(s, x))
 
 

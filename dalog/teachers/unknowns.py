@@ -49,10 +49,6 @@ from dalog.teachers.rules import RULES, rule_reward
 
 Kind = Literal["ka_share", "ka_no_share", "reward", "tightening_targets",
                "tightening_after", "early_no_weight", "early_until", "learner"]
-KINDS: Final[tuple[str, ...]] = ("ka_share", "ka_no_share", "reward", "tightening_targets",
-                                 "tightening_after", "early_no_weight", "early_until",
-                                 "learner")
-CHOICE_KINDS: Final = ("reward", "tightening_targets")
 APPLY_ORDER: Final = ("ka_share", "ka_no_share", "early_until", "early_no_weight",
                       "tightening_targets", "tightening_after", "reward", "learner")
 UNKNOWNS_FILE: Final = "unknowns.json"
@@ -85,10 +81,6 @@ class Unknown(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=T
 
     def __hash__(self) -> int:  # the dict field makes the generated hash fail
         return hash(self.name)
-
-    @property
-    def is_choice(self) -> bool:
-        return bool(self.choices)
 
     def values(self) -> tuple[Value, ...]:
         """The ends of the range (or every choice): what validation tries."""
