@@ -22,7 +22,7 @@ import numpy.typing as npt
 from dalog.teachers.batch import ClosedLoopResult
 from dalog.teachers.persona import TABLE2_CELLS
 from dalog.teachers.rules import MOTIONS, SPEECHES
-from dalog.teachers.schedule import schedule
+from dalog.teachers.schedule import Schedule, schedule
 
 F64 = npt.NDArray[np.float64]
 
@@ -41,9 +41,8 @@ def _ka_score(res: ClosedLoopResult, at: int | None) -> F64:
                       res.used("motion", "ka", "no", "shake", at))
 
 
-def teacher_measures(res: ClosedLoopResult) -> dict[str, F64]:
-    """What the persona's schedule and tightenings did, per session (P, S)."""
-    sch = schedule(res.persona, res.world, res.seeds)
+def teacher_measures(res: ClosedLoopResult, sch: Schedule) -> dict[str, F64]:
+    """What the persona's schedule ``sch`` and tightenings did, per session (P, S)."""
     shape = (res.params.size, len(res.seeds))
     turns = res.persona.turns
     no = sch.no
@@ -76,11 +75,10 @@ def teacher_measures(res: ClosedLoopResult) -> dict[str, F64]:
     return full
 
 
-def _none_nee_ka_yes(res: ClosedLoopResult) -> F64:
+def _none_nee_ka_yes(res: ClosedLoopResult, sch: Schedule) -> F64:
     """Per session: the Yes-utterances with ka answered with no motion and nee."""
     if "trace_motion" not in res.arrays:
         return np.full((res.params.size, len(res.seeds)), np.nan)
-    sch = schedule(res.persona, res.world, res.seeds)
     ka = (sch.particle == res.world.particles.index("ka")) & ~sch.no  # (S, T)
     motion = res.arrays["trace_motion"].reshape(res.params.size, len(res.seeds), -1)
     speech = res.arrays["trace_speech"].reshape(res.params.size, len(res.seeds), -1)
@@ -93,7 +91,7 @@ def measures(res: ClosedLoopResult) -> dict[str, F64]:
     """The numbers the checks read, per session (P, S) (see the module doc)."""
     if res.learner == "switching":
         return {**{cell: res.prob(b, p, a) for cell, (b, p, a) in TABLE2_CELLS.items()},
-                **teacher_measures(res)}
+                **teacher_measures(res, schedule(res.persona, res.world, res.seeds))}
     out: dict[str, F64] = {f"ka@{t}": _ka_score(res, t) for t in CHECKPOINTS}
     out["ka"] = _ka_score(res, None)
     split = {(b, p): res.split(b, p) for b in ("motion", "speech") for p in ("yo", "ne", "ka")}
@@ -122,6 +120,7 @@ def measures(res: ClosedLoopResult) -> dict[str, F64]:
     want = 0 if ka is None else int(np.sign(ka.yes - ka.no))
     out["ka_by_frequency"] = ((lean == want) & (want != 0)
                               & (out["ka"] < 0.9)).astype(np.float64)
-    out["none_nee_ka_yes"] = _none_nee_ka_yes(res)
-    out |= teacher_measures(res)
+    sch = schedule(res.persona, res.world, res.seeds)  # once for both
+    out["none_nee_ka_yes"] = _none_nee_ka_yes(res, sch)
+    out |= teacher_measures(res, sch)
     return out
