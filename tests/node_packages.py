@@ -8,6 +8,7 @@ newer than the last install, and returns the folder of the scripts. A machine wi
 
 from __future__ import annotations
 
+import fcntl
 import shutil
 import subprocess
 from pathlib import Path
@@ -28,9 +29,12 @@ def installed() -> Path:
         pytest.skip(NO_NODE)
     stamp = NODE_DIR / "node_modules" / ".dalog-installed"
     lock = NODE_DIR / "package-lock.json"
-    if not stamp.exists() or stamp.stat().st_mtime < lock.stat().st_mtime:
-        proc = subprocess.run([NPM, "ci", "--no-audit", "--no-fund", "--loglevel=error"],
-                              cwd=NODE_DIR, capture_output=True, text=True, timeout=600)
-        assert proc.returncode == 0, f"npm ci failed: {proc.stderr[-2000:]}"
-        stamp.touch()
+    # one installer at a time: the test workers of `make test` may all get here at once
+    with open(NODE_DIR / ".install.lock", "w") as guard:
+        fcntl.flock(guard, fcntl.LOCK_EX)
+        if not stamp.exists() or stamp.stat().st_mtime < lock.stat().st_mtime:
+            proc = subprocess.run([NPM, "ci", "--no-audit", "--no-fund", "--loglevel=error"],
+                                  cwd=NODE_DIR, capture_output=True, text=True, timeout=600)
+            assert proc.returncode == 0, f"npm ci failed: {proc.stderr[-2000:]}"
+            stamp.touch()
     return NODE_DIR

@@ -27,7 +27,7 @@ def schemas(
     Example: [bold]dalog schemas --check[/bold]
     """
     from dalog.events import schemas as schemas_io
-    from dalog.events.codec import expected_schema_files
+    from dalog.events.schemas import expected_schema_files
 
     d = directory or schemas_io.default_schema_dir()
     if write:

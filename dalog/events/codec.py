@@ -41,7 +41,7 @@ def decode(cls: type[ev.Event], data: bytes) -> ev.Event:
 
 
 @cache
-def json_schema(cls: type[ev.Event]) -> dict[str, Any]:
+def json_schema(cls: type[msgspec.Struct]) -> dict[str, Any]:
     """The JSON Schema of an event type with the object at the root and ``$defs`` kept.
 
     ``msgspec.json.schema`` returns ``{"$ref": "#/$defs/X", "$defs": {...}}``; MCAP's
@@ -66,19 +66,14 @@ def json_schema(cls: type[ev.Event]) -> dict[str, Any]:
     return schema
 
 
-def schema_bytes(cls: type[ev.Event]) -> bytes:
+def schema_bytes(cls: type[msgspec.Struct]) -> bytes:
     """The schema as stored in MCAP and in ``schemas/`` (stable, sorted keys, indented)."""
     return (json.dumps(json_schema(cls), indent=2, sort_keys=True) + "\n").encode()
 
 
-def schema_filename(cls: type[ev.Event]) -> str:
+def schema_filename(cls: type[msgspec.Struct]) -> str:
     """File name under ``schemas/``: versioned, e.g. ``dalog.Decision.v1.schema.json``."""
     return f"{ev.schema_name(cls)}.v{ev.SCHEMA_VERSION}.schema.json"
-
-
-def expected_schema_files() -> dict[str, bytes]:
-    """Every file ``schemas/`` must hold, by name."""
-    return {schema_filename(t): schema_bytes(t) for t in ev.EVENT_TYPES}
 
 
 class SchemaDriftError(DalogError):

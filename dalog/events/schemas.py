@@ -4,9 +4,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dalog.events.codec import SchemaDriftError, expected_schema_files
+import msgspec
+
+from dalog import events as ev
+from dalog.events.codec import SchemaDriftError, schema_bytes, schema_filename
+from dalog.events.side import DALOG_SIDE_TYPES
 
 SCHEMA_GLOB = "dalog.*.schema.json"
+
+
+def expected_schema_files() -> dict[str, bytes]:
+    """Every file ``schemas/`` must hold, by name: the events' and dalog's side streams'
+    (:mod:`dalog.events.side`)."""
+    types: tuple[type[msgspec.Struct], ...] = (*ev.EVENT_TYPES, *DALOG_SIDE_TYPES)
+    return {schema_filename(t): schema_bytes(t) for t in types}
 
 
 def default_schema_dir() -> Path:

@@ -285,7 +285,7 @@ def kind_of(cls: type[Event]) -> str:
     return tag
 
 
-def schema_name(cls: type[Event]) -> str:
+def schema_name(cls: type[msgspec.Struct]) -> str:
     """The versioned schema name of an event type, e.g. ``dalog.Decision``."""
     return f"dalog.{cls.__name__}"
 

@@ -213,11 +213,13 @@ class ChunkWriter:
         if len(self.chunk) > self.chunk_size:
             self.end_chunk()
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, sequence: int) -> None:
-        """A message with publish time = log time (the caller checked the field ranges)."""
+    def add_message(self, channel_id: int, log_time: int, data: bytes, sequence: int,
+                    publish_time: int | None = None) -> None:
+        """A message with publish time = log time unless given (the caller checked the
+        field ranges)."""
         chunk = self.chunk
         rec = r.PACK_MESSAGE(r.OP_MESSAGE, 22 + len(data), channel_id, sequence, log_time,
-                             log_time) + data
+                             log_time if publish_time is None else publish_time) + data
         entries = self.index.get(channel_id)
         if entries is None:
             entries = self.index[channel_id] = []

@@ -34,6 +34,7 @@ from typing import IO, Final, cast
 
 from dalog import events as ev
 from dalog.errors import FileFormatError, ProtocolError
+from dalog.events.side import SIDE_TOPICS
 from dalog.mcap import _records as r
 from dalog.mcap._source import Source, name_of, open_path
 from dalog.mcap._typed import (
@@ -192,6 +193,15 @@ class Recording:
         need few of a topic's messages, e.g. the last Q snapshots of a long session."""
         return cast(Iterator[Message | RawMessage], self._messages(True, skip, warn=warn))
 
+    def side_messages(self, topics: Container[str] = SIDE_TOPICS, *, warn: bool = True
+                      ) -> Iterator[RawMessage]:
+        """The messages of the side streams on ``topics`` (default: all), undecoded, in
+        write order (:meth:`RawMessage.decode_side` decodes one). The events are still read
+        and checked, so a file is accepted or refused as by every other reader."""
+        for item in self._messages(True, topics, warn=warn):
+            if type(item) is RawMessage and item.is_side:
+                yield item
+
     def events(self, *, warn: bool = True) -> Iterator[ev.Event]:
         """Every event in write order (an unfinished file warns once, at the end)."""
         return cast(Iterator[ev.Event], self._messages(False, (), warn=warn))
@@ -254,7 +264,9 @@ class Recording:
                 check.gap()
             try:
                 if type(item) is RawMessage:
-                    if item.topic in DERIVED_TOPICS:
+                    if item.topic in SIDE_TOPICS:
+                        pass  # a side stream: beside the protocol, never in it
+                    elif item.topic in DERIVED_TOPICS:
                         derived_topic(item.topic)
                     else:  # an input: decoded to be checked (inputs are few and small)
                         event(self._decoded(item))

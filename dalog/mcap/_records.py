@@ -45,6 +45,7 @@ _U16U64: Final = struct.Struct("<HQ").unpack_from
 _CHUNK_HEAD: Final = struct.Struct("<QQQI").unpack_from
 #: For the typed reader's hot path: a schema's id, a channel's ids, a message's head.
 U16: Final = _U16
+U64: Final = _U64
 U16X2: Final = struct.Struct("<HH").unpack_from
 MESSAGE_HEAD: Final = struct.Struct("<HIQ").unpack_from  # channel id, sequence, log time
 

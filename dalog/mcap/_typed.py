@@ -16,7 +16,7 @@ import msgspec
 
 from dalog import events as ev
 from dalog.errors import FileFormatError
-from dalog.events import codec, upcast
+from dalog.events import codec, side, upcast
 from dalog.mcap import _records as r
 from dalog.mcap import limits
 from dalog.mcap.decode import fast_decoder
@@ -44,6 +44,21 @@ class RawMessage(NamedTuple):
     log_time_ns: int
     data: bytes
     schema: str
+    #: the MCAP publish time (read for side streams, whose capture time it is; else -1)
+    publish_time_ns: int = -1
+
+    @property
+    def is_side(self) -> bool:
+        """True for a message of a side stream (:mod:`dalog.events.side`)."""
+        return self.schema in side.STREAMS
+
+    def decode_side(self) -> side.Side:
+        """A side stream's message decoded and validated; FileFormatError if it fails."""
+        try:
+            return side.decode(self.schema, self.data)
+        except msgspec.DecodeError as exc:
+            raise FileFormatError(f"topic {self.topic}: message fails schema {self.schema}: "
+                                  f"{exc}") from None
 
     def decode(self) -> Message:
         """The message decoded and validated like any other; FileFormatError if it fails."""
@@ -83,7 +98,7 @@ def _depth_checked(decode: Callable[[bytes], ev.Event]) -> Callable[[bytes], ev.
 
 class _Channel(NamedTuple):
     topic: str
-    decode: Callable[[bytes], Any]
+    decode: Callable[[bytes], Any] | None  # None: a side stream (never decoded here)
     schema: str
 
 
@@ -164,6 +179,9 @@ class Reading:
             raise error(f"channel {cid} has no known schema (id {sid})", at, topic, chunk)
         schema, schema_encoding = known_schema
         cls = codec.TYPES_BY_SCHEMA.get(schema)
+        if cls is None and schema in side.STREAMS:
+            self.side_channel(cid, topic, encoding, schema, schema_encoding, at, chunk)
+            return
         if cls is None:
             raise error(f"not a dalog recording: schema {schema!r} on topic {topic}", at,
                         None, chunk)
@@ -187,6 +205,23 @@ class Reading:
         if chunk is None:
             self.top_channels.add(cid)
 
+    def side_channel(self, cid: int, topic: str, encoding: str, schema: str,
+                     schema_encoding: str, at: int, chunk: int | None) -> None:
+        """A channel of a side stream (:mod:`dalog.events.side`): on its own topic, JSON."""
+        error = self.rec._error
+        want = side.STREAMS[schema].topic
+        if topic != want:
+            raise error(f"schema {schema} belongs on topic {want}", at, topic, chunk)
+        if schema_encoding != SCHEMA_ENCODING or encoding != MESSAGE_ENCODING:
+            raise error(f"side stream {schema} must be {MESSAGE_ENCODING} with a "
+                        f"{SCHEMA_ENCODING} schema", at, topic, chunk)
+        known = self.channels.get(cid)
+        if known is not None and (known.topic, known.schema) != (topic, schema):
+            raise error(f"channel id {cid} redefined", at, topic, chunk)
+        self.channels[cid] = _Channel(topic, None, schema)
+        if chunk is None:
+            self.top_channels.add(cid)
+
     def run(self) -> Iterator[Message | ev.Event | RawMessage]:
         rec, scanner, full, skip = self.rec, self.scanner, self.full, self.skip
         channels = self.channels
@@ -204,7 +239,7 @@ class Reading:
         seq_checked = not rec.lenient
 
         def message(data: bytes, body: int, end: int, at: int, chunk: int | None
-                    ) -> Message | ev.Event | RawMessage:
+                    ) -> Message | ev.Event | RawMessage | None:
             """One message record (top level or in a chunk at byte ``chunk``)."""
             nonlocal last_seq, count
             if not 22 <= end - body <= max_message:
@@ -217,6 +252,11 @@ class Reading:
                 raise error(f"message on undefined channel {cid}", at, chunk=chunk)
             topic, decode, schema = ch
             count += 1
+            if decode is None:  # a side stream: raw if asked for, else passed over
+                if topic not in skip:
+                    return None
+                return RawMessage(topic, log_time, data[body + 22:end], schema,
+                                  r.U64(data, body + 14)[0])
             if topic in skip:
                 return RawMessage(topic, log_time, data[body + 22:end], schema)
             try:
@@ -242,7 +282,8 @@ class Reading:
                     self.header(buf, body, end)
                 continue
             if op == op_message:
-                yield message(buf, body, end, at, None)
+                if (m := message(buf, body, end, at, None)) is not None:
+                    yield m
             elif op == op_chunk:
                 ipos = 0
                 while ipos < end:
@@ -254,7 +295,8 @@ class Reading:
                     if iend > end:
                         raise error("record extends past its chunk", ipos, chunk=at)
                     if iop == op_message:
-                        yield message(buf, ibody, iend, ipos, at)
+                        if (m := message(buf, ibody, iend, ipos, at)) is not None:
+                            yield m
                     elif iop in definitions:
                         self.define(iop, buf, ibody, iend, ipos, at)
                     elif known_only:

@@ -50,7 +50,7 @@ from dalog.errors import (
     ParameterError,
     ProtocolError,
 )
-from dalog.events import codec
+from dalog.events import codec, side
 from dalog.mcap import _records as r
 from dalog.mcap import limits
 from dalog.mcap._chunks import ChunkWriter
@@ -129,11 +129,16 @@ class RecordingWriter:
         (:mod:`dalog.reduce.check`); off only for events already checked.
     inputs
         Files ``target`` must not be (by inode): a command's own inputs.
+    side
+        Schema names of the side streams (:mod:`dalog.events.side`) the file will carry:
+        durable mode defines their channels in the first group with the events' (a
+        stream not named here is defined in the group of its first message).
     """
 
     def __init__(self, target: Target, *, mode: Mode, fsync: bool = False,
                  overwrite: bool = False, validate: bool = True,
-                 inputs: Sequence[str | os.PathLike[str]] = ()) -> None:
+                 inputs: Sequence[str | os.PathLike[str]] = (), side: Sequence[str] = ()
+                 ) -> None:
         if mode not in ("durable", "bulk"):
             raise ParameterError(f"unknown recording mode {mode!r} (durable or bulk)")
         self.name = name_of(target)
@@ -147,6 +152,8 @@ class RecordingWriter:
                                                ChunkWriter]] = {}
         self._last_seq = -1
         self.messages_written = 0
+        self._side_planned = tuple(side)
+        self._side: dict[str, int] = {}  # side schema name -> channel
         self._atomic: fsio.AtomicFile | None = None
         self._fd = -1  # the live file (durable mode, path target)
         self._live: fsio.LiveFile | None = None
@@ -261,6 +268,61 @@ class RecordingWriter:
         self._kinds[cls] = (channel, fast_validator(cls))
         return channel
 
+    def _side_channel(self, name: str) -> int:
+        channel = self._side.get(name)
+        if channel is None:
+            stream = side.STREAMS[name]
+            schema_id = self._sink.register_schema(name, SCHEMA_ENCODING,
+                                                   side.schema_bytes(name))
+            channel = self._side[name] = self._sink.register_channel(
+                stream.topic, MESSAGE_ENCODING, schema_id)
+        return channel
+
+    def write_side(self, message: side.Side, log_time_ns: int,
+                   publish_time_ns: int | None = None) -> None:
+        """Append one side-stream message (:mod:`dalog.events.side`): no ``seq``, never
+        checked against the turn protocol; in durable mode a group of its own (one
+        chunk, flushed, synced with ``fsync``). ``publish_time_ns``: a medium's capture
+        time (default: the log time)."""
+        stream = side.STREAM_OF.get(type(message))
+        if stream is None:
+            raise EventValidationError(f"{self.name}: {type(message).__name__} is not a "
+                                       "side stream")
+        self.write_side_raw(stream.schema, side.encode(message), log_time_ns,
+                            publish_time_ns)
+
+    def write_side_raw(self, schema: str, data: bytes, log_time_ns: int,
+                       publish_time_ns: int | None = None) -> None:
+        """:meth:`write_side` of a message already encoded (a copy: ``replay``)."""
+        if self._closed:
+            raise WriterClosedError(f"{self.name}: write after the recording was closed")
+        stream = side.STREAMS.get(schema)
+        if stream is None:
+            raise EventValidationError(f"{self.name}: {schema} is not a side stream")
+        publish = log_time_ns if publish_time_ns is None else publish_time_ns
+        for t in (log_time_ns, publish):
+            if type(t) is not int or not 0 <= t < 2**64:
+                raise EventValidationError(f"{self.name}: {stream.topic}: time {t!r} is not "
+                                           "an int in [0, 2**64)")
+        if len(data) > limits.MAX_MESSAGE_BYTES:
+            raise EventValidationError(f"{self.name}: {stream.topic}: message of {len(data)} "
+                                       f"bytes (limit {limits.MAX_MESSAGE_BYTES})")
+        sink = self._sink
+        with deferred():
+            saved, known = sink.state(), dict(self._side)
+            try:
+                sink.add_message(self._side_channel(schema), log_time_ns, data, 0, publish)
+                if self.mode == "durable":
+                    sink.flush(None)
+                    self._sync()
+            except OSError as exc:
+                if self.mode == "durable":
+                    sink.restore(saved)
+                    self._side = known
+                    self._cut_back(saved.pos)
+                raise self._write_error(exc) from None
+        self.messages_written += 1
+
     # ---- writing
 
     def write(self, event: ev.Event, log_time_ns: int) -> None:
@@ -359,6 +421,8 @@ class RecordingWriter:
                 # it still knows every channel)
                 for cls in ev.EVENT_TYPES:
                     self._channel(cls)
+                for name in self._side_planned:
+                    self._side_channel(name)
             for event, cls, data, seq, t in prepared:
                 sink.add_message(self._channel(cls), t, data, seq & 0xFFFFFFFF)
                 if cls is _SESSION_START:

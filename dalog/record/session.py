@@ -58,7 +58,9 @@ from typing import IO, Any, Literal
 
 from dalog import events as ev
 from dalog.errors import DalogError, StorageError
+from dalog.events import side
 from dalog.record.core import EndReason, SessionCore, check_input, make_session_start
+from dalog.record.media import MediaGate
 from dalog.run import fsio, signals
 from dalog.world.lexicon import Lexicon, load_lexicon
 
@@ -126,6 +128,10 @@ class Session:
         A port (0: any free one) on which a Foxglove WebSocket server publishes every
         event as it is recorded, bound to ``foxglove_host`` (default 127.0.0.1); needs
         the ``dalog[foxglove]`` extra.
+    side_streams
+        Schema names of the side streams the session will carry (``dalog.events.side``;
+        their channels are then defined in the file's first group). Notes, media status,
+        frames and sound may be recorded whatever this says.
     """
 
     def __init__(
@@ -136,6 +142,7 @@ class Session:
         lexicon_name: str = "", overwrite: bool = False, fsync: bool = False,
         clock: Callable[[], int] = time.time_ns, listeners: Sequence[Listener] = (),
         foxglove: int | None = None, foxglove_host: str = "127.0.0.1",
+        side_streams: Sequence[str] = (),
     ) -> None:
         from dalog.mcap import RecordingWriter
 
@@ -148,6 +155,7 @@ class Session:
         self._listeners = list(listeners)
         self.core = SessionCore(start, lexicon=lexicon or load_lexicon())
         self._decision_time: int | None = None
+        self.gate = MediaGate()
         self._broken: StorageError | None = None
         self._released = False
         self._stream: IO[bytes] | None = None
@@ -161,7 +169,8 @@ class Session:
                 self._file = _open_new(self.path, overwrite)
                 self._stream = os.fdopen(self._file.fd, "wb", buffering=0, closefd=False)
                 try:
-                    self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync)
+                    self._writer = RecordingWriter(self._stream, mode="durable", fsync=fsync,
+                                                   side=side_streams)
                 except OSError as exc:
                     raise _storage_error(self.path, exc, "write") from None
             if foxglove is not None:
@@ -178,6 +187,10 @@ class Session:
         except BaseException:
             self._release()
             raise
+
+    def now(self) -> int:
+        """The session's clock (ns): the log time an event written now gets."""
+        return self._clock()
 
     @property
     def seed(self) -> int:
@@ -215,6 +228,22 @@ class Session:
                         sys.stderr.write(f"dalog: a live listener failed and was dropped: "
                                          f"{type(exc).__name__}: {exc}\n")
                         break
+
+    def _side(self, message: side.Side, now: int | None = None,
+              capture: int | None = None) -> int:
+        """Write one side-stream message as its own group; returns its log time."""
+        with signals.deferred():
+            self._live()
+            if self.core.closed:
+                raise DalogError(f"{self.path}: the session has ended")
+            now = self._clock() if now is None else now
+            try:
+                self._writer.write_side(message, now, capture)
+            except OSError as exc:
+                self._broken = _storage_error(self.path, exc, "write")
+                self._release()
+                raise self._broken from None
+        return now
 
     def _live(self) -> None:
         if self._broken is not None:
@@ -307,6 +336,69 @@ class Session:
         assert isinstance(u, ev.Undo)
         return u
 
+    # -- side streams (dalog.events.side): beside the turns, never in a reducer ------
+    def note(self, text: str, *, kind: Literal["note", "abort"] = "note",
+             client: str = "") -> side.Note:
+        """A timestamped note of the experimenter (recorded at once, in this turn)."""
+        n = side.Note(turn=self.turn, text=text, kind=kind, client=client)
+        self._side(_checked_side(n))
+        return n
+
+    def abort(self, reason: str, *, client: str = "") -> None:
+        """End the session early: the reason as a note of kind ``abort``, then the
+        session end (``operator_quit``)."""
+        self.note(reason, kind="abort", client=client)
+        self.close("operator_quit")
+
+    def media_status(self, medium: side.Medium, state: side.MediaState, *,
+                     device: str = "", encoding: str = "", detail: str = "",
+                     client: str = "") -> side.MediaStatus:
+        """What became of a camera or microphone (a refusal is recorded; nothing ends)."""
+        m = side.MediaStatus(turn=self.turn, medium=medium, state=state, device=device,
+                             encoding=encoding, detail=detail, client=client)
+        self._side(_checked_side(m))
+        return m
+
+    def clock_sync(self, client: str, offset_ns: int, error_bound_ns: int,
+                   pings: int) -> None:
+        """A page's clock offset (server = page + ``offset_ns``), measured at connect."""
+        self._side(_checked_side(side.ClockSync(
+            turn=self.turn, client=client, offset_ns=offset_ns,
+            error_bound_ns=error_bound_ns, pings=pings)))
+
+    def speech_span(self, start_ns: int, end_ns: int, *, client: str = "") -> None:
+        """Where this turn's utterance is in the sound (server clock, ns)."""
+        if not 0 <= start_ns <= end_ns:
+            raise DalogError(f"a speech span from {start_ns} to {end_ns}: it must start "
+                             "at or after 0 and end at or after its start")
+        self._side(_checked_side(side.SpeechSpan(
+            turn=self.turn, start=side.Timestamp.of(start_ns),
+            end=side.Timestamp.of(end_ns), client=client)))
+
+    def frame(self, data: bytes, *, fmt: str = "jpeg", capture_ns: int | None = None
+              ) -> int:
+        """A camera frame (JPEG bytes, or an encoded video frame of ``fmt``) captured at
+        ``capture_ns`` (session clock; default: now), checked against
+        :mod:`dalog.record.media`'s bounds; returns its log time."""
+        now = self._clock()
+        self.gate.frame(data, fmt, now)
+        at = now if capture_ns is None else capture_ns
+        cls = side.CompressedImage if fmt == "jpeg" else side.CompressedVideo
+        return self._side(cls(timestamp=side.Timestamp.of(max(at, 0)), frame_id="camera",
+                              data=data, format=fmt), now, max(at, 0))
+
+    def audio(self, data: bytes, *, sample_rate: int, channels: int = 1,
+              capture_ns: int | None = None, fmt: str = "pcm-s16") -> int:
+        """A block of sound (interleaved little-endian 16-bit samples) whose first sample
+        was captured at ``capture_ns`` (session clock; default: now); returns its log
+        time."""
+        now = self._clock()
+        self.gate.audio(data, fmt, sample_rate, channels, now)
+        at = max(now if capture_ns is None else capture_ns, 0)
+        return self._side(side.RawAudio(timestamp=side.Timestamp.of(at), data=data,
+                                        format=fmt, sample_rate=sample_rate,
+                                        number_of_channels=channels), now, at)
+
     @property
     def can_undo(self) -> bool:
         """True while :meth:`undo` would be accepted."""
@@ -340,6 +432,18 @@ class Session:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close("completed" if exc_type is None else "interrupted")
+
+
+def _checked_side(message: side.SideMessage) -> side.Side:
+    """A dalog side message checked against its schema (string lengths) before writing."""
+    import msgspec
+
+    try:
+        checked: side.Side = msgspec.json.decode(msgspec.json.encode(message),
+                                                 type=type(message))  # type: ignore[assignment]
+    except msgspec.ValidationError as exc:
+        raise DalogError(f"{side.STREAM_OF[type(message)].topic}: {exc}") from None
+    return checked
 
 
 def _decision_of(events: Sequence[ev.Event]) -> ev.Decision:

@@ -48,6 +48,7 @@ import msgspec
 import dalog
 from dalog import events as ev
 from dalog.errors import DalogError, ParameterError
+from dalog.events.side import SIDE_TOPICS
 from dalog.learners import get as get_learner
 from dalog.learners.params import params_of
 from dalog.reduce.compare import (
@@ -327,6 +328,7 @@ def _summary(source: str, learner: str, turns: int, changed: dict[str, dict[str,
 
 
 _Q_TOPIC = ev.TOPICS[ev.QSnapshot]
+_SKIPPED = frozenset({_Q_TOPIC, *SIDE_TOPICS})
 
 
 class _Source:
@@ -340,12 +342,14 @@ class _Source:
         self._recording = open_recording(path)
         self._raw: collections.deque[RawMessage] = collections.deque(maxlen=64)
         self._blocks: tuple[str, ...] = ()
+        #: side-stream messages seen (copied through by a second pass when there are any)
+        self.side = 0
 
     def __iter__(self) -> Iterator[Timed]:
         from dalog.mcap import Message
 
         first = True
-        for m in self._recording.messages_skipping((_Q_TOPIC,)):
+        for m in self._recording.messages_skipping(_SKIPPED):
             if isinstance(m, Message):
                 if first and isinstance(m.event, ev.SessionStart):
                     with contextlib.suppress(DalogError):
@@ -354,6 +358,8 @@ class _Source:
                     self._raw = collections.deque(maxlen=max(len(self._blocks), 1))
                 first = False
                 yield m.event, m.log_time_ns
+            elif m.is_side:
+                self.side += 1
             else:
                 self._raw.append(m)
 
@@ -416,6 +422,11 @@ def replay_file(src: str | Path, dst: str | Path, *, overrides: Mapping[str, str
         # ``dalog verify``, which reads the file back through the validating reader).
         for e, t in replay:
             writer.write(e, t)
+        if source.side:  # the side streams, copied through after the events
+            from dalog.mcap import open_recording
+
+            for m in open_recording(src_p).side_messages():
+                writer.write_side_raw(m.schema, m.data, m.log_time_ns, m.publish_time_ns)
     return replay.summary(source.last_snapshots())
 
 

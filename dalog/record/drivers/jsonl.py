@@ -11,6 +11,22 @@ writing one JSON object per line to dalog's standard input::
     {"type": "undo"}                                    (takes back the last reward)
     {"type": "end"}
 
+and, beside the turns, the robot's side streams (``dalog.events.side``; never seen by a
+learner, each recorded at once in the current turn, no reply):
+
+    {"type": "note", "text": "the participant laughed"}
+    {"type": "frame", "data": "<base64 JPEG>", "time_ns": 1766400000000000000}
+    {"type": "audio", "data": "<base64 pcm-s16>", "sample_rate": 16000, "channels": 1,
+     "time_ns": 1766400000000000000}
+    {"type": "media", "medium": "camera", "state": "granted", "device": "head camera"}
+    {"type": "span", "start_ns": 1766400000000000000, "end_ns": 1766400001500000000}
+
+``time_ns`` is the capture time (Unix time, ns; default: when the line arrives) and a
+frame may say ``"format"`` (``jpeg``, default; or ``h264``, ``vp8``, ``vp9``, ``av1``);
+``span`` marks where the turn's utterance is in the sound. A frame or a block of sound
+outside the bounds of :mod:`dalog.record.media` (size, format, sample rate, rate) gets an
+error line, as any bad line does.
+
 and read one JSON object per line from dalog's standard output, flushed at once:
 
 * ``{"type": "ready", "file": "S13.mcap", "participant": "S13", "learner": "stepwise",
@@ -26,7 +42,7 @@ and read one JSON object per line from dalog's standard output, flushed at once:
   UTF-8, NUL bytes, nesting deeper than the decoder allows, numbers out of range), not an
   object of a known type, out of order (a reward before any decision), too long for its
   schema, or naming what the world does not know. Nothing is recorded for it and the
-  session goes on. A line longer than :data:`MAX_LINE` bytes (1 MiB) gets one error and
+  session goes on. A line longer than :data:`MAX_LINE` bytes (2 MiB) gets one error and
   the rest of it is discarded, so memory stays bounded whatever arrives;
 * ``{"type": "error", "line": 9, "message": "S13.mcap: cannot write it: No space left on
   device (ENOSPC)", "fatal": true}`` when the recording itself fails: the session is over
@@ -41,6 +57,8 @@ instead of text to be parsed. End of input without an ``end`` line ends the sess
 
 from __future__ import annotations
 
+import base64
+import binascii
 from collections.abc import Callable, Iterable, Iterator
 from typing import IO, Any, Final
 
@@ -54,7 +72,7 @@ from dalog.run.signals import fd_of, read_ready
 #: The longest line dalog reads (bytes, newline excluded); longer lines get an error and
 #: the rest of them is discarded. Every valid line is far shorter (a text is at most
 #: ``events.LIMITS["text"]`` characters).
-MAX_LINE: Final = 1 << 20
+MAX_LINE: Final = 2 << 20
 #: How much of standard input is read at a time (bytes).
 CHUNK: Final = 1 << 16
 
@@ -126,8 +144,68 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
         else:
             raise LineError("a correction's target is 'perception' or 'utterance'")
         return [] if d is None else [decision_message(d)]
+    if kind in _SIDE:
+        _SIDE[kind](session, msg)
+        return []
     raise LineError(f"unknown line type {_shown(kind)} (known: perception, utterance, reward, "
-                    "correction, undo, end)")
+                    "correction, undo, end, note, frame, audio, media, span)")
+
+
+def _bytes(msg: dict[str, Any], name: str) -> bytes:
+    try:
+        return base64.b64decode(_field(msg, name, str), validate=True)
+    except binascii.Error:
+        raise LineError(f"field '{name}' is not base64") from None
+
+
+def _time(msg: dict[str, Any], name: str, required: bool = False) -> int | None:
+    if name not in msg and not required:
+        return None
+    value = _field(msg, name, int)
+    if not 0 <= value < 2**63:
+        raise LineError(f"field '{name}' must be a time in ns in [0, 2**63)")
+    return int(value)
+
+
+def _note(session: Session, msg: dict[str, Any]) -> None:
+    session.note(_field(msg, "text", str))
+
+
+def _frame(session: Session, msg: dict[str, Any]) -> None:
+    fmt = msg.get("format", "jpeg")
+    if not isinstance(fmt, str):
+        raise LineError("field 'format' has the wrong type")
+    session.frame(_bytes(msg, "data"), fmt=fmt, capture_ns=_time(msg, "time_ns"))
+
+
+def _audio(session: Session, msg: dict[str, Any]) -> None:
+    channels = msg.get("channels", 1)
+    if not isinstance(channels, int) or isinstance(channels, bool):
+        raise LineError("field 'channels' has the wrong type")
+    session.audio(_bytes(msg, "data"), sample_rate=_field(msg, "sample_rate", int),
+                  channels=channels, capture_ns=_time(msg, "time_ns"))
+
+
+def _media(session: Session, msg: dict[str, Any]) -> None:
+    medium, state = msg.get("medium"), msg.get("state")
+    if medium not in ("camera", "microphone"):
+        raise LineError(f"a medium is camera or microphone (got {_shown(medium)})")
+    if state not in ("granted", "refused", "unavailable", "stopped"):
+        raise LineError(f"a medium's state is granted, refused, unavailable or stopped (got "
+                        f"{_shown(state)})")
+    session.media_status(medium, state, device=_optional_text(msg, "device"),
+                         encoding=_optional_text(msg, "encoding"),
+                         detail=_optional_text(msg, "detail"))
+
+
+def _span(session: Session, msg: dict[str, Any]) -> None:
+    start, end = _time(msg, "start_ns", True), _time(msg, "end_ns", True)
+    assert start is not None and end is not None
+    session.speech_span(start, end)
+
+
+_SIDE: Final[dict[str, Callable[[Session, dict[str, Any]], None]]] = {
+    "note": _note, "frame": _frame, "audio": _audio, "media": _media, "span": _span}
 
 
 def _optional_text(msg: dict[str, Any], name: str) -> str:
