@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis assets bench soak clean venv view-png
+.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis assets bench soak clean venv view-png browser study-png
 
 # Every Python dependency, of the package and of its dev extra, and the build backend,
 # at an exact version with its hashes (docs/DEPENDENCIES.md). pip refuses a file whose hash
@@ -85,6 +85,19 @@ assets: $(STAMP)
 view-png: $(STAMP)
 	CI=1 WGPU_BACKEND=vulkan $(DALOG) view recordings/tightening-stepwise.mcap \
 		--screenshot docs/view.png --window-size 1600x1000 --force
+
+# Debian's Chromium and ChromeDriver, for the study station's browser tests, and the
+# Japanese font of its participant page (apt-get: needs root; .ci/run calls this).
+browser:
+	@if command -v chromium >/dev/null && command -v chromedriver >/dev/null \
+		&& fc-list 2>/dev/null | grep -q "Noto Sans CJK"; then :; else \
+		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q \
+			chromium chromium-driver fonts-noto-cjk; fi
+
+# docs/study-participant.png and docs/study-console.png: both pages of a scripted session
+# in headless Chromium, as the participant and the experimenter see them.
+study-png: $(STAMP) browser
+	$(PY) tests/study/screenshots.py docs
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

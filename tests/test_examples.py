@@ -29,6 +29,7 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -126,8 +127,46 @@ def _feed(command: str) -> tuple[str, str]:
     return command, ""
 
 
+def _study_failure(command: str, cwd: Path) -> str:
+    """``dalog study`` as written (on a free port: ``--port 0`` added), driven by a
+    scripted console over its WebSocket: one turn, then End."""
+    from websockets.sync.client import connect
+
+    proc = subprocess.Popen(["bash", "-c", command + " --port 0"], cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    assert proc.stdout is not None
+    try:
+        url = ""
+        for line in proc.stdout:
+            if line.strip().startswith("console"):
+                url = line.split()[-1]
+                break
+        if not url:
+            return f"{command}: printed no console address\n{proc.communicate()[1]}"
+        with urllib.request.urlopen(url.removesuffix("console") + "session.json") as r:
+            sid = json.load(r)["sid"]
+        with connect(url.replace("http", "ws", 1).removesuffix("console") + "ws") as ws:
+            ws.send(json.dumps({"type": "hello", "sid": sid, "client": "c", "role": "console"}))
+            for seq, msg in enumerate([{"type": "perception", "object": "apple"},
+                                       {"type": "utterance", "text": "ringo da yo"},
+                                       {"type": "reward", "value": 1}, {"type": "end"}], 1):
+                ws.send(json.dumps({"sid": sid, "client": "c", "seq": seq, **msg}))
+                while json.loads(ws.recv(timeout=30)).get("type") != "ack":
+                    pass
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    if "Traceback" in err or "dalog: error" in err or proc.returncode or "1 turns" not in out:
+        return f"{command}: exit {proc.returncode}\n{out[-1000:]}\n{err[-2000:]}"
+    return ""
+
+
 def _failure(command: str, cwd: Path) -> str:
     """Why ``command`` failed in ``cwd`` ('' when it ran cleanly)."""
+    if command.startswith("dalog study"):
+        return _study_failure(command, cwd)
     command, stdin = _feed(command)
     proc = subprocess.run(["bash", "-c", command], cwd=cwd, input=stdin, text=True,
                           capture_output=True, env=ENV, timeout=300)

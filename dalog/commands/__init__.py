@@ -9,6 +9,6 @@ from __future__ import annotations
 from typing import Final
 
 VERBS: Final[tuple[str, ...]] = (
-    "record", "simulate", "replicate", "fit", "info", "verify", "replay", "diff", "sweep",
+    "record", "study", "simulate", "replicate", "fit", "info", "verify", "replay", "diff", "sweep",
     "view", "figure", "table", "export", "schemas", "recover",
 )

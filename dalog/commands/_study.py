@@ -1,0 +1,102 @@
+"""``dalog study``: a session run in the browser: the participant page and the console."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+STUDY_PORT = 8770
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(study)
+
+
+def study(
+    out: Annotated[Path, typer.Option("-o", "--out", help="The recording to write (.mcap).")],
+    participant: Annotated[str, typer.Option("--participant", "-p",
+                                             help="Participant id, e.g. S20.")],
+    learner: Annotated[str, typer.Option(help="Learner: switching or stepwise.")] = "stepwise",
+    seed: Annotated[int | None, typer.Option(
+        help="Seed of the learner's draws (default: a fresh one, recorded).")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", help="Learner parameter NAME=VALUE (repeatable), e.g. alpha=0.2.")] = None,
+    experiment: Annotated[str, typer.Option(help="Experiment name.")] = "",
+    operator: Annotated[str, typer.Option(help="Experimenter's name.")] = "",
+    world: Annotated[Path | None, typer.Option(help="A world file (default: the paper's).")]
+    = None,
+    lexicon: Annotated[Path | None, typer.Option(
+        help="A lexicon file (default: dalog's).")] = None,
+    robot: Annotated[Path | None, typer.Option(
+        help="The robot's behaviours config (default: dalog's robot.json).")] = None,
+    language: Annotated[str, typer.Option(
+        help="The participant page's language: ja or en (the page can switch).")] = "ja",
+    fps: Annotated[float, typer.Option(help="Camera frames a second.")] = 5.0,
+    video: Annotated[str, typer.Option(
+        help="How the page encodes the camera: auto (H.264 video where the browser can "
+        "encode it, tried at the start; else JPEG) or jpeg (a JPEG per frame).")] = "auto",
+    port: Annotated[int, typer.Option(help="The pages' port (0: any free one).")]
+    = STUDY_PORT,
+    bind: Annotated[str, typer.Option(
+        help="Address the pages are served on. Browsers give camera and microphone only "
+        "to a secure context: 127.0.0.1 or localhost, not a LAN address.")] = "127.0.0.1",
+    fsync: Annotated[bool, typer.Option(
+        help="Also sync every input and every medium's message to disk at once.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")]
+    = False,
+) -> None:
+    """Run a session in the browser: the robot on screen, the experimenter's console.
+
+    Example: [bold]dalog study -o S20.mcap -p S20[/bold]
+
+    Prints two local addresses: open the participant page on the participant's screen and
+    the console on the experimenter's. Every input is recorded the moment it is made;
+    camera frames and sound go into the same file. The session ends from the console
+    (End, or Abort with a reason); Ctrl-C and SIGTERM close it as interrupted.
+    """
+    from dalog.errors import ParameterError
+    from dalog.learners import parse_set
+    from dalog.record.drivers.study import run_study
+    from dalog.run import signals
+    from dalog.world import load_world
+    from dalog.world.lexicon import load_lexicon
+
+    if language not in ("ja", "en"):
+        raise ParameterError(f"--language {language!r}: ja or en")
+    if video not in ("auto", "jpeg"):
+        raise ParameterError(f"--video {video!r}: auto or jpeg")
+    if not 0.2 <= fps <= 30:
+        raise ParameterError(f"--fps {fps}: from 0.2 to 30 frames a second")
+    if bind not in ("127.0.0.1", "localhost", "::1"):
+        sys.stderr.write(f"dalog: warning: serving on {bind}: browsers give camera and "
+                         "microphone only to a secure context (127.0.0.1, localhost or "
+                         "https), so a page opened at this address records neither\n")
+    params = parse_set(set_ or [])
+    w = load_world(world)
+    lex = load_lexicon(lexicon, world=w)
+
+    def announce(participant_url: str, console_url: str) -> None:
+        sys.stdout.write(f"dalog study · {participant} · {out}\n"
+                         f"  participant page  {participant_url}\n"
+                         f"  console           {console_url}\n")
+        sys.stdout.flush()
+
+    with signals.terminate_like_interrupt():
+        try:
+            result = run_study(out, participant=participant, learner=learner,
+                               params=params, seed=seed, experiment=experiment,
+                               operator=operator, world=w, lexicon=lex,
+                               lexicon_name=str(lexicon or "dalog"), robot=robot, host=bind,
+                               port=port, language=language, camera_fps=fps, video=video,
+                               overwrite=force, fsync=fsync, announce=announce)
+        except KeyboardInterrupt:
+            sys.stdout.write(f"{out}: closed as interrupted\n")
+            raise
+    if result.failure is not None:
+        sys.stderr.write(f"dalog: error: {result.failure}\n")
+    sys.stdout.write(f"{out}: {result.turns} turns recorded ({result.reason})\n")
+    if result.failure is not None:
+        raise typer.Exit(1)
