@@ -16,9 +16,15 @@ def register(app: typer.Typer) -> None:
 
 
 def study(
-    out: Annotated[Path, typer.Option("-o", "--out", help="The recording to write (.mcap).")],
-    participant: Annotated[str, typer.Option("--participant", "-p",
-                                             help="Participant id, e.g. S20.")],
+    out: Annotated[Path | None, typer.Option(
+        "-o", "--out", help="The recording to write (.mcap).", show_default=False)] = None,
+    participant: Annotated[str | None, typer.Option(
+        "--participant", "-p", help="Participant id, e.g. S20.", show_default=False)] = None,
+    replay: Annotated[Path | None, typer.Option(
+        "--replay", help="Play a recorded session back in the two pages instead (nothing "
+        "is written).", show_default=False)] = None,
+    speed: Annotated[float, typer.Option(
+        help="--replay: how many times faster than recorded.")] = 1.0,
     learner: Annotated[str, typer.Option(help="Learner: switching or stepwise.")] = "stepwise",
     seed: Annotated[int | None, typer.Option(
         help="Seed of the learner's draws (default: a fresh one, recorded).")] = None,
@@ -56,6 +62,10 @@ def study(
     the console on the experimenter's. Every input is recorded the moment it is made;
     camera frames and sound go into the same file. The session ends from the console
     (End, or Abort with a reason); Ctrl-C and SIGTERM close it as interrupted.
+
+    [bold]--replay S20.mcap[/bold] plays a recorded session back in the same two pages
+    (read-only) at its own pace, from when a console opens: the robot's responses, the
+    plots, camera and sound.
     """
     from dalog.errors import ParameterError
     from dalog.learners import parse_set
@@ -64,6 +74,11 @@ def study(
     from dalog.world import load_world
     from dalog.world.lexicon import load_lexicon
 
+    if replay is not None:
+        _replay(replay, robot, bind, port, language, speed)
+        return
+    if out is None or participant is None:
+        raise ParameterError("give -o OUT.mcap and -p PARTICIPANT (or --replay FILE.mcap)")
     if language not in ("ja", "en"):
         raise ParameterError(f"--language {language!r}: ja or en")
     if video not in ("auto", "jpeg"):
@@ -100,3 +115,28 @@ def study(
     sys.stdout.write(f"{out}: {result.turns} turns recorded ({result.reason})\n")
     if result.failure is not None:
         raise typer.Exit(1)
+
+
+def _replay(path: Path, robot: Path | None, bind: str, port: int, language: str,
+            speed: float) -> None:
+    from dalog.errors import ParameterError
+    from dalog.record.drivers.study import replay_study
+    from dalog.run import signals
+
+    if not path.is_file():
+        raise ParameterError(f"{path}: no such recording")
+    if not 0.1 <= speed <= 100:
+        raise ParameterError(f"--speed {speed}: from 0.1 to 100")
+
+    def announce(participant_url: str, console_url: str) -> None:
+        sys.stdout.write(f"dalog study --replay {path}\n"
+                         f"  participant page  {participant_url}\n"
+                         f"  console           {console_url}\n")
+        sys.stdout.flush()
+
+    with signals.terminate_like_interrupt():
+        try:
+            replay_study(path, robot=robot, host=bind, port=port, language=language,
+                         speed=speed, announce=announce)
+        except KeyboardInterrupt:
+            sys.stdout.write(f"{path}: replay stopped\n")

@@ -17,6 +17,7 @@ The names below are the API the rest of dalog uses.
 from __future__ import annotations
 
 from dalog.mcap._indexed import indexed_message_count as indexed_message_count
+from dalog.mcap._indexed import summary_topics as summary_topics
 from dalog.mcap._reader import PROFILE as PROFILE
 from dalog.mcap._reader import DalogWarning as DalogWarning
 from dalog.mcap._reader import Message as Message
@@ -50,6 +51,7 @@ from dalog.mcap.recover import recover as recover
 __all__ = [
     # What indexed MCAP readers see in a file (indexed)
     "indexed_message_count",
+    "summary_topics",
     # the documented bounds of what dalog reads and writes (limits)
     "MAX_CHUNK_BYTES",
     "MAX_JSON_DEPTH",

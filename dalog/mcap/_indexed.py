@@ -27,3 +27,14 @@ def indexed_message_count(path: str | os.PathLike[str]) -> int:
     except Exception as exc:  # mcap's own errors, whatever they are
         raise FileFormatError(f"{os.fspath(path)}: mcap's indexed reader fails: "
                               f"{type(exc).__name__}: {exc}") from None
+
+
+def summary_topics(path: str | os.PathLike[str]) -> set[str] | None:
+    """The topics of a finished file's channels, from its summary alone (None: no
+    summary to read, e.g. an unfinished live file, or one mcap cannot read)."""
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # mcap's own errors: the caller reads the file linearly instead
+        return None
+    return None if summary is None else {c.topic for c in summary.channels.values()}

@@ -13,7 +13,8 @@ from pathlib import Path
 import msgspec
 
 from dalog import events as ev
-from dalog.mcap import open_recording
+from dalog.events.side import SIDE_TOPICS, RawAudio
+from dalog.mcap import Message, open_recording
 
 
 class SplitInfo(msgspec.Struct, frozen=True):
@@ -39,6 +40,8 @@ class RecordingInfo(msgspec.Struct, frozen=True):
     end_reason: str | None
     #: block -> state -> action -> selection probability, from each block's last snapshot
     final_probabilities: dict[str, dict[str, dict[str, float]]]
+    #: side streams (dalog.events.side): topic -> messages; "audio_s": seconds of sound
+    side: dict[str, float] = {}
 
 
 def summarize(
@@ -81,7 +84,26 @@ def summarize(
 def summarize_file(path: str | Path) -> RecordingInfo:
     """The summary of one recording (finished or not), read from its file."""
     rec = open_recording(path)
-    info = summarize((m.event for m in rec.messages()), file=str(path))
+    side_counts: Counter[str] = Counter()
+    seconds = 0.0
+
+    def events() -> Iterable[ev.Event]:
+        nonlocal seconds
+        for m in rec.messages_skipping(SIDE_TOPICS):
+            if isinstance(m, Message):
+                yield m.event
+                continue
+            side_counts[m.topic] += 1
+            if m.topic == "/audio":
+                audio = m.decode_side()
+                assert isinstance(audio, RawAudio)
+                seconds += len(audio.data) / 2 / max(audio.number_of_channels, 1) / max(
+                    audio.sample_rate, 1)
+
+    info = summarize(events(), file=str(path))
+    side: dict[str, float] = dict(side_counts)
+    if seconds:
+        side["audio_s"] = round(seconds, 3)
     # Whether the file is finished is only known once its stream has been read.
     return msgspec.structs.replace(info, finished=rec.finished,
-                                   trailing_bytes=rec.trailing_bytes)
+                                   trailing_bytes=rec.trailing_bytes, side=side)

@@ -18,6 +18,21 @@ from dalog.replay.files import DiffResult, ReplaySummary, VerifyResult
 from dalog.terminal import terminal_text
 
 
+def side_summary(side: dict[str, float]) -> str:
+    """``camera 330 frames, audio 66.0 s in 660 blocks, note 1, ...`` (dalog info)."""
+    words = {"/camera": "frames", "/note": "notes", "/media/status": "media states",
+             "/media/clock": "clock offsets", "/utterance/span": "speech spans"}
+    out = []
+    for topic, n in sorted(side.items()):
+        if topic == "audio_s":
+            continue
+        if topic == "/audio":
+            out.append(f"sound {side.get('audio_s', 0):.1f} s in {int(n)} blocks")
+        else:
+            out.append(f"{int(n)} {words.get(topic, topic)}")
+    return ", ".join(out)
+
+
 def _fmt_p(p: float) -> str:
     return f"{p:.3f}"
 
@@ -59,6 +74,8 @@ def info_renderable(info: RecordingInfo) -> Group:
     head.add_row("turns", str(info.turns))
     head.add_row("ended", info.end_reason or "-")
     head.add_row("events", ", ".join(f"{k} {v}" for k, v in sorted(info.counts.items())))
+    if info.side:
+        head.add_row("side streams", side_summary(info.side))
     parts: list[Table | Text] = [head]
     if info.splits:
         t = Table(title="state splits", title_justify="left")

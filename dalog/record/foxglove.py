@@ -208,7 +208,9 @@ def layout(world: ev.World | None = None) -> Any:
     Tab "stepwise": the decision's motion probabilities, P(nod) of every motion state
     (before and after a split), P(nee) of the speech states, and the Yes/No walk. Tab
     "switching": P(recall) and P(nee) per particle and the recall probability. Tab
-    "messages": the last decision and session start as they arrived.
+    "camera & sound" (a study session's side streams): the camera on ``/camera``, the
+    sound on ``/audio`` with the notes and utterance spans as they came. Tab "messages":
+    the last decision and session start as they arrived.
     """
     fl = _layouts()
     w = world or default_world()
@@ -241,6 +243,13 @@ def layout(world: ev.World | None = None) -> Any:
 
     stepwise = split("column", split("row", motion, walk), split("row", nod, nee))
     switching = split("column", split("row", recall, walk), split("row", sw_nee, recall_p))
+    media = split("column", split("row", fl.ImagePanel(
+        title="camera", config=fl.ImageConfig(image_mode=fl.ImageModeConfig(
+            image_topic="/camera"))), fl.AudioPanel(
+                title="sound", config=fl.AudioConfig(topic="/audio"))),
+        split("row", fl.RawMessagesPanel(config=fl.RawMessagesConfig(
+            topic_path="/note")), fl.RawMessagesPanel(config=fl.RawMessagesConfig(
+                topic_path="/utterance/span"))))
     messages = split("row", fl.RawMessagesPanel(config=fl.RawMessagesConfig(
         topic_path="/decision")), fl.RawMessagesPanel(config=fl.RawMessagesConfig(
             topic_path="/session/start")))
@@ -248,6 +257,7 @@ def layout(world: ev.World | None = None) -> Any:
         content=fl.TabContainer(tabs=[
             fl.TabItem(title="stepwise", content=stepwise),
             fl.TabItem(title="switching", content=switching),
+            fl.TabItem(title="camera & sound", content=media),
             fl.TabItem(title="messages", content=messages)]),
         user_scripts={"yes_no_walk": fl.UserScript(name="Yes/No walk",
                                                    source_code=_walk_script(ps))})

@@ -34,7 +34,7 @@ import shutil
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Final, NamedTuple
+from typing import Any, Final, NamedTuple
 
 import msgspec
 import polars as pl
@@ -325,6 +325,11 @@ def read_frames(paths: Sequence[Path], tables: Sequence[str] = STORED, *,
             for name, dfs in parts.items()}
 
 
+#: The tables ``dalog export -o`` writes: the event tables, ``sessions``, ``q_values`` and
+#: ``media`` (the side streams' times and sizes, :mod:`dalog.tables.media`).
+EXPORTED: Final[tuple[str, ...]] = (*ex.TABLE_NAMES, "media")
+
+
 def export_folder(paths: Sequence[Path], out_dir: Path, fmt: str, *, overwrite: bool = False,
                   executor: Executor | None = None,
                   advance: Callable[[int], None] | None = None) -> list[Path]:
@@ -333,9 +338,12 @@ def export_folder(paths: Sequence[Path], out_dir: Path, fmt: str, *, overwrite: 
     import tempfile
 
     from dalog.tables import files as tf
+    from dalog.tables.media import media_frame
 
-    tf.targets(ex.TABLE_NAMES, out_dir, fmt, overwrite=overwrite)  # refuse before reading
+    tf.targets(EXPORTED, out_dir, fmt, overwrite=overwrite)  # refuse before reading
     with tempfile.TemporaryDirectory(prefix="dalog-export-") as tmp:
         data = read(paths, Path(tmp), executor=executor, advance=advance)
-        tabs = {name: data.stream(name) for name in ex.TABLE_NAMES}
+        tabs: dict[str, Any] = {name: data.stream(name) for name in ex.TABLE_NAMES}
+        # the side streams' times and sizes (a second pass over the files that have any)
+        tabs["media"] = media_frame(paths)
         return tf.write_tables(tabs, out_dir, tf.check_format(fmt), overwrite=overwrite)

@@ -10,6 +10,8 @@ Tabs:
 * **P(action)**: every block's P(action) per particle, with legends.
 * **memory & Q**: the memory block and every block's Q values.
 * **compare** (with ``--compare``): both sessions' turn logs and documents side by side.
+* **camera & sound** (a session with media): the camera at the selected turn above the
+  sound's level and the utterances' spans; the dashboard shows the camera too.
 
 Rows are few enough that every plot keeps its y ticks at 1600 x 1000.
 """
@@ -23,6 +25,7 @@ import rerun.blueprint as rrb
 
 from dalog.view.layout import Layout, merged
 from dalog.view.panels._common import COMPARE
+from dalog.view.panels.media import camera_view, media_tab
 from dalog.view.panels.memory import memory_q_view, memory_view
 from dalog.view.panels.probabilities import action_view, probability_view, q_view
 from dalog.view.panels.text import log_view, session_view
@@ -48,6 +51,9 @@ def dashboard(lay: Layout) -> rrb.Vertical:
         shares.append(2.2)
     bottom.append(session_view())
     shares.append(1.3)
+    if lay.media:
+        bottom.append(camera_view())
+        shares.append(1.6)
     return rrb.Vertical(
         rrb.Horizontal(*(particle_column(p, lay) for p in lay.particles)),
         rrb.Horizontal(*bottom, column_shares=shares),
@@ -96,6 +102,8 @@ def blueprint(layouts: Sequence[Layout], *, active_tab: int = 0) -> rrb.Blueprin
                        all_blocks(lay), memory_and_q(lay)]
     if lay.compare:
         tabs.append(compare(lay))
+    if lay.media:
+        tabs.append(media_tab())
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=active_tab),
         rrb.BlueprintPanel(state="collapsed"),

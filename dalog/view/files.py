@@ -34,6 +34,7 @@ from dalog.run import fsio
 from dalog.run.parallel import Executor, make_executor
 from dalog.run.progress import describe_files
 from dalog.view._blueprint import blueprint
+from dalog.view._media import has_media, log_media
 from dalog.view._recording import Message, log_session, new_recording, recording_name
 from dalog.view.layout import Layout, of_messages
 from dalog.view.style import TextMode
@@ -125,6 +126,8 @@ def compare_role(session: SessionInput) -> str:
 def layout_of(session: SessionInput, compare: SessionInput | None = None) -> Layout:
     """The layout of a session (with its compared session, if any)."""
     lay = of_messages(session.messages)
+    msgs = session.messages
+    lay.media = isinstance(msgs, FileMessages) and has_media(msgs.path)
     if compare is not None:
         lay.merge(of_messages(compare.messages))
         lay.compare = compare_role(compare)
@@ -136,6 +139,8 @@ def log_into(rec_factory: Callable[[str], rr.RecordingStream], session: SessionI
     """Log ``session`` (and ``compare`` under /compare) into a new recording."""
     rec = rec_factory(recording_name(session.start, session.file, mode))
     log_session(rec, session.messages, file=session.file, mode=mode)
+    if isinstance(session.messages, FileMessages) and has_media(session.messages.path):
+        log_media(rec, session.messages.path)
     if compare is not None:
         log_session(rec, compare.messages, file=compare.file, mode=mode,
                     role=compare_role(compare))

@@ -35,6 +35,7 @@ class Layout:
     fixed: tuple[str, str] | None = None  # Fig. 3's (block, action)
     learners: list[str] = field(default_factory=list)
     compare: str | None = None  # the compared session's role ("replay"), if any
+    media: bool = False  # the session has camera frames or sound (dalog.view.media)
 
     def merge(self, other: Layout) -> None:
         """Add what ``other`` knows (order: first seen)."""
@@ -49,6 +50,7 @@ class Layout:
         self.splits = self.splits or other.splits
         self.fixed = self.fixed or other.fixed
         self.compare = self.compare or other.compare
+        self.media = self.media or other.media
 
     def key(self) -> tuple[object, ...]:
         """Changes whenever the blueprint would."""

@@ -20,6 +20,7 @@ import socket
 import struct
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -248,3 +249,28 @@ def test_the_shipped_layout_is_the_generated_one_and_every_path_exists() -> None
         assert _schema_fields(schema, rest.split(".")), path
     assert "/decision.blocks.motion.probabilities.nod" in paths
     assert '/learner/q{block=="motion"}.states.ka_yes.nod.p' in paths
+
+
+def _panels(node: object) -> Iterator[dict[str, Any]]:
+    if isinstance(node, dict):
+        if node.get("type") == "panel":
+            yield node
+        for v in node.values():
+            yield from _panels(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _panels(v)
+
+
+def test_the_layout_shows_a_study_session_s_camera_and_sound() -> None:
+    """An Image panel on /camera and an Audio panel on /audio, the side streams' own
+    topics (with Foxglove's schemas), and the notes beside them."""
+    from dalog.events import side
+
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text(encoding="utf-8"))
+    panels = {p["panelType"]: p for p in _panels(layout)}
+    assert panels["Image"]["config"]["imageMode"]["imageTopic"] == "/camera"
+    assert panels["Audio"]["config"]["topic"] == "/audio"
+    assert {"/camera", "/audio"} <= side.MEDIA_TOPICS
+    raw = [p["config"]["topicPath"] for p in _panels(layout) if p["panelType"] == "RawMessages"]
+    assert "/note" in raw and "/utterance/span" in raw

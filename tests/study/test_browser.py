@@ -309,3 +309,60 @@ def test_abort_with_a_reason_and_sigterm_close_the_session(tmp_path: Path) -> No
     assert code == 143
     end = [e for e in open_recording(other).events() if isinstance(e, ev.SessionEnd)]
     assert end[0].reason == "interrupted"
+
+
+def test_a_recorded_session_plays_back_in_both_pages(tmp_path: Path) -> None:
+    """dalog study --replay: the robot answers each recorded decision, the console's plots
+    reach the last turn, the camera's frames reach the console; nothing is written and
+    every page is read-only."""
+    import io
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    from dalog.record.session import Session
+
+    src = tmp_path / "R1.mcap"
+    now = [1_700_000_000 * 10**9]
+    buf = io.BytesIO()
+    Image.new("RGB", (64, 48), (200, 30, 30)).save(buf, "JPEG")
+    with Session(src, participant="R1", seed=4, clock=lambda: now[0]) as s:
+        for obj, text, value in SENTENCES:
+            now[0] += 300_000_000
+            s.perceive(obj)
+            s.frame(buf.getvalue())
+            s.hear(text)
+            now[0] += 300_000_000
+            s.reward(value)
+        s.note("end of the recording")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    proc = subprocess.Popen([sys.executable, "-m", "dalog", "study", "--replay", str(src),
+                             "--port", "0", "--speed", "4"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        urls = []
+        while len(urls) < 2:
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read() if proc.stderr else ""
+            urls += [w for w in line.split() if w.startswith("http")]
+        with browsers(tmp_path, 2) as (p, c):
+            p.get(urls[0])
+            until(lambda: js(p, "window.dalogPage && window.dalogPage.ready"), what="page")
+            c.get(urls[1])
+            until(lambda: js(c, "window.dalogConsole && window.dalogConsole.ready"))
+            until(lambda: console_state(c)["replay_done"], timeout=30, what="the end")
+            state = console_state(c)
+            assert state["answered"] == len(SENTENCES) and len(state["rows"]) == 5
+            assert [n["text"] for n in state["notes"]] == ["end of the recording"]
+            assert js(c, "window.dalogConsole.player.frames") >= 1
+            assert js(c, "window.dalogConsole.readonly") is True
+            assert js(p, "window.dalogPage.robot.played.motions") >= 3
+            assert not c.find_element(*by("#plus")).is_enabled()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    assert "replay stopped" in out and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("profile")) \
+        == [n for n in before if not n.startswith("profile")]

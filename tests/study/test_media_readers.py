@@ -126,3 +126,24 @@ def test_the_spans_find_each_turn_s_sound(session_file: Path) -> None:
     start, end = spans[37]
     inside = sum(n for t, n in blocks if start <= t < end)
     assert inside == RATE
+
+
+def test_export_lists_media_as_times_and_sizes(session_file: Path, tmp_path: Path) -> None:
+    """dalog export writes a media table: a row per side message with its times and
+    sizes, never the bytes; a recording without side streams adds no row."""
+    import polars as pl
+
+    from dalog.tables.dataset import export_folder
+
+    plain = Path(__file__).parents[2] / "recordings" / "tightening-stepwise.mcap"
+    export_folder([session_file, plain], tmp_path / "out", "parquet")
+    media = pl.read_parquet(tmp_path / "out" / "media.parquet")
+    assert set(media["file"]) == {"S30.mcap"}
+    frames = media.filter(pl.col("topic") == "/camera")
+    assert frames.height == TURNS * 2 * FPS and frames["bytes"].min() > 100
+    sound = media.filter(pl.col("topic") == "/audio")
+    assert sound["samples"].sum() == TURNS * 2 * RATE
+    assert (sound["capture_time"] < sound["log_time"]).all()
+    assert media.filter(pl.col("topic") == "/utterance/span")["turn"].to_list() == list(
+        range(1, TURNS + 1))
+    assert "data" not in media.columns and media["bytes"].sum() < 10**7

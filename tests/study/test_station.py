@@ -8,12 +8,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dalog import events as ev
 from dalog.events import side
 from dalog.mcap import open_recording
 from dalog.record.drivers.study import STUDY_STREAMS
-from dalog.record.drivers.study.station import PageError, Station, split_binary
+from dalog.record.drivers.study._station import PageError, Station, split_binary
 from dalog.record.session import Session
 from dalog.replay.files import verify_file
 
@@ -311,3 +313,44 @@ def test_the_view_follows_the_turns_and_an_undo(pages: Pages) -> None:
     assert errors(pages.send("c", "undo")) == []
     snap = pages.station.snapshot()["state"]
     assert snap["answered"] == 0 and snap["phase"] == "decided"
+
+
+JSON = st.recursive(st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats()
+                    | st.text(max_size=20), lambda inner: st.lists(inner, max_size=4)
+                    | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
+KINDS = st.sampled_from(["perception", "utterance", "reward", "undo", "correction", "note",
+                         "abort", "end", "media", "span", "clock", "bogus"])
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from(["p", "c"]), KINDS | JSON,
+                          st.dictionaries(st.sampled_from(
+                              ["object", "text", "value", "target", "reason", "medium",
+                               "state", "start", "end", "pings", "device"]),
+                              JSON | st.sampled_from(["apple", "ringo da yo", 1, -1,
+                                                      "camera", "granted"]), max_size=4)),
+                max_size=12))
+def test_any_page_message_is_answered_or_refused_in_one_line(
+        tmp_path_factory: pytest.TempPathFactory,
+        messages: list[tuple[str, Any, dict[str, Any]]]) -> None:
+    """Whatever a page sends (any type, any fields, any values), the station answers with
+    replies ending in an ack, or refuses with a one-line DalogError: no other exception,
+    and the file stays a valid recording."""
+    from dalog.errors import DalogError
+
+    pages = Pages(tmp_path_factory.mktemp("fuzz") / "F.mcap")
+    for client, kind, fields in messages:
+        try:
+            replies = pages.send(client, kind, **fields)  # type: ignore[arg-type]
+        except DalogError as exc:
+            assert "\n" not in str(exc)
+            continue
+        assert replies[-1]["type"] in ("ack", "resend")
+        for r in replies:
+            if r["type"] == "error":
+                assert "\n" not in r["message"]
+        if pages.station.end_reason is not None:
+            break
+    pages.session.close(pages.station.end_reason or "interrupted")
+    assert verify_file(pages.session.path).ok

@@ -16,7 +16,7 @@ from dalog import events as ev
 from dalog.errors import OutputExistsError
 from dalog.mcap import read_events, read_messages
 from dalog.tables import export as ex
-from dalog.tables.dataset import export_folder
+from dalog.tables.dataset import EXPORTED, export_folder
 
 from sessions import record_session
 
@@ -125,12 +125,17 @@ def test_export_writes_every_table_in_each_format(known: tuple[Path, Path], tmp_
     proc = subprocess.run([*DALOG, "export", *map(str, known), "--format", fmt, "-o", str(out)],
                           capture_output=True, text=True, env=ENV)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == f"{out}: {len(ex.TABLE_NAMES)} tables ({fmt}) of " \
+    assert proc.stdout.strip() == f"{out}: {len(EXPORTED)} tables ({fmt}) of " \
         f"{known[0]}, {known[1]}"
     read = {"parquet": pl.read_parquet, "csv": pl.read_csv, "ndjson": pl.read_ndjson}[fmt]
     df = read(out / f"reward.{fmt}")
     assert df.height == 65 and {"file", "participant", "value", "turn"} <= set(df.columns)
-    assert sorted(p.name for p in out.iterdir()) == sorted(f"{n}.{fmt}" for n in ex.TABLE_NAMES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(f"{n}.{fmt}" for n in EXPORTED)
+    # (no side streams in these files; an empty ndjson file is empty, which polars can't read)
+    if fmt == "ndjson":
+        assert (out / "media.ndjson").stat().st_size == 0
+    else:
+        assert read(out / f"media.{fmt}").height == 0
     dec = read(out / f"decision.{fmt}")
     assert dec.columns == ex.SCHEMAS["decision"].names()
     if fmt == "csv":  # lists of structs as JSON, lists of names joined by |

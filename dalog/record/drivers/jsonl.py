@@ -144,10 +144,10 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
         else:
             raise LineError("a correction's target is 'perception' or 'utterance'")
         return [] if d is None else [decision_message(d)]
-    if kind in _SIDE:
+    if isinstance(kind, str) and kind in _SIDE:
         _SIDE[kind](session, msg)
         return []
-    raise LineError(f"unknown line type {_shown(kind)} (known: perception, utterance, reward, "
+    raise LineError(f"unknown line type {shown(kind)} (known: perception, utterance, reward, "
                     "correction, undo, end, note, frame, audio, media, span)")
 
 
@@ -189,10 +189,10 @@ def _audio(session: Session, msg: dict[str, Any]) -> None:
 def _media(session: Session, msg: dict[str, Any]) -> None:
     medium, state = msg.get("medium"), msg.get("state")
     if medium not in ("camera", "microphone"):
-        raise LineError(f"a medium is camera or microphone (got {_shown(medium)})")
+        raise LineError(f"a medium is camera or microphone (got {shown(medium)})")
     if state not in ("granted", "refused", "unavailable", "stopped"):
         raise LineError(f"a medium's state is granted, refused, unavailable or stopped (got "
-                        f"{_shown(state)})")
+                        f"{shown(state)})")
     session.media_status(medium, state, device=_optional_text(msg, "device"),
                          encoding=_optional_text(msg, "encoding"),
                          detail=_optional_text(msg, "detail"))
@@ -215,7 +215,7 @@ def _optional_text(msg: dict[str, Any], name: str) -> str:
     return value
 
 
-def _shown(value: object, limit: int = 40) -> str:
+def shown(value: object, limit: int = 40) -> str:
     """A short repr of a value from a line (never the whole of a huge one)."""
     text = repr(value)
     return text if len(text) <= limit else text[:limit] + "..."
@@ -325,7 +325,7 @@ def run(session: Session, lines: IO[bytes] | Iterable[bytes | str | None], out: 
         except Exception as exc:  # a bug in dalog: said, and the session goes on
             send({"type": "error", "line": number,
                   "message": f"internal error (a bug in dalog): {type(exc).__name__}: "
-                             f"{_shown(str(exc), 200)}"})
+                             f"{shown(str(exc), 200)}"})
     return "interrupted" if session.core.awaiting_reward else "completed"
 
 

@@ -1,11 +1,12 @@
 """The browser study station (``dalog study``): a participant page with the robot on the
 screen, an experimenter console, camera and microphone in the same recording.
 
-* :mod:`.station`: page messages onto one :class:`~dalog.record.session.Session` (the
+* :mod:`._station`: page messages onto one :class:`~dalog.record.session.Session` (the
   turn inputs are the line protocol's, carried out by the same session core as
   ``dalog record``), sequencing, clock offsets, who may send what;
-* :mod:`.view`: what the pages show, folded from the events;
-* :mod:`.server`: Starlette on uvicorn, the two pages and their WebSocket;
+* :mod:`._view`: what the pages show, folded from the events;
+* :mod:`._server`: Starlette on uvicorn, the two pages and their WebSocket;
+* :mod:`._replay`: ``--replay``, a recording played back in the two pages;
 * ``pages/``: the pages themselves (HTML, JavaScript, CSS; no external assets).
 
 :func:`run_study` is what the CLI calls.
@@ -49,7 +50,7 @@ def run_study(out: Path, *, participant: str, learner: str = "stepwise",
     (a KeyboardInterrupt is re-raised once the session is closed as ``interrupted``)."""
     from dalog.errors import DalogError
     from dalog.record.drivers import _behaviours
-    from dalog.record.drivers.study import server
+    from dalog.record.drivers.study import _server as server
     from dalog.record.session import EndReason, Session
 
     behaviours = _behaviours.load_behaviours(robot)
@@ -75,3 +76,15 @@ def run_study(out: Path, *, participant: str, learner: str = "stepwise",
     return StudyResult(session.path, max(session.core.answered, 0),
                        "interrupted" if session.failure else reason,
                        None if problem is None else str(problem))
+
+
+def replay_study(path: Path, *, robot: Path | None = None, host: str = "127.0.0.1",
+                 port: int = 8765, language: str = "ja", speed: float = 1.0,
+                 announce: Callable[[str, str], None] | None = None) -> None:
+    """Play the recording at ``path`` back in the two pages (read-only) until Ctrl-C or
+    SIGTERM (a KeyboardInterrupt propagates)."""
+    from dalog.record.drivers import _behaviours
+    from dalog.record.drivers.study import _server as server
+
+    server.serve_replay(path, _behaviours.load_behaviours(robot), host=host, port=port,
+                        language=language, speed=speed, announce=announce)

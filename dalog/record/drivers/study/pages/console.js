@@ -12,6 +12,7 @@ const link = new Station.Link("console", {
     el.className = `status ${state}`;
     el.textContent = state + (pending ? ` (${pending} unsent)` : "");
   },
+  media: (header, bytes) => replayMedia(header, bytes),
   message: (msg) => {
     if (msg.type === "welcome") setReadonly(msg.readonly);
     if (msg.type === "error") logLine(msg.message);
@@ -22,7 +23,8 @@ const link = new Station.Link("console", {
 function setReadonly(readonly) {
   view.readonly = readonly;
   $("banner").classList.toggle("hidden", !readonly);
-  for (const b of document.querySelectorAll(".panel button, .panel input")) b.disabled = readonly;
+  for (const b of document.querySelectorAll(".panel button, .panel input"))
+    if (!b.dataset.always) b.disabled = readonly;
 }
 
 function logLine(text) {
@@ -97,6 +99,49 @@ function draw(s) {
 
 function send(type, fields) { if (!view.readonly) link.send(type, fields); }
 
+// ---- a replay: the recording's camera and sound as they come
+const player = {audio: null, at: 0, decoder: null, frames: 0};
+function replayMedia(header, bytes) {
+  if (header.kind === "frame") {
+    player.frames += 1;
+    if (header.fmt === "jpeg") {
+      const img = $("frame");
+      const old = img.src;
+      img.src = URL.createObjectURL(new Blob([bytes], {type: "image/jpeg"}));
+      if (old) URL.revokeObjectURL(old);
+    } else if (header.fmt === "h264" && "VideoDecoder" in window) {
+      const canvas = $("video");
+      canvas.classList.remove("hidden");
+      $("frame").classList.add("hidden");
+      const data = new Uint8Array(bytes);
+      const key = data.length > 4 && (data[4] & 0x1f) === 7;  // starts with an SPS
+      if (!player.decoder) {
+        if (!key) return;
+        player.decoder = new VideoDecoder({
+          output: (frame) => { canvas.getContext("2d").drawImage(frame, 0, 0, canvas.width, canvas.height); frame.close(); },
+          error: () => { player.decoder = null; },
+        });
+        player.decoder.configure({codec: "avc1.42E01F"});
+      }
+      player.decoder.decode(new EncodedVideoChunk({type: key ? "key" : "delta", timestamp: header.t / 1000, data}));
+    }
+  } else if (header.kind === "audio" && player.audio) {
+    const pcm = new Int16Array(bytes);
+    const ctx = player.audio;
+    const buffer = ctx.createBuffer(header.channels, pcm.length / header.channels, header.rate);
+    for (let c = 0; c < header.channels; c++) {
+      const out = buffer.getChannelData(c);
+      for (let i = 0; i < out.length; i++) out[i] = pcm[i * header.channels + c] / 32768;
+    }
+    const src = ctx.createBufferSource();
+    src.buffer = buffer;
+    src.connect(ctx.destination);
+    player.at = Math.max(player.at, ctx.currentTime + 0.05);
+    src.start(player.at);
+    player.at += buffer.duration;
+  }
+}
+
 function say() {
   const text = $("say").value.trim();
   if (!text) return;
@@ -128,6 +173,13 @@ async function main() {
     $("objects").appendChild(b);
   });
   view.objects = info.objects;
+  if (info.replay) {
+    $("replay-media").classList.remove("hidden");
+    $("banner").firstChild.textContent = `A replay of ${info.file}: read-only. `;
+    $("take").classList.add("hidden");
+    $("sound").onclick = () => { player.audio = player.audio || new AudioContext(); };
+  }
+  view.player = player;
   $("say").onkeydown = (e) => { if (e.key === "Enter") say(); };
   $("note").onkeydown = (e) => { if (e.key === "Enter") note(); if (e.key === "Escape") $("note").blur(); };
   $("plus").onclick = () => send("reward", {value: 1});

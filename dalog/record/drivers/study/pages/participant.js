@@ -321,7 +321,15 @@ async function main() {
     if (e.key === "-") link.send("reward", {value: -1});
   });
   translate();
-  await listDevices();
+  if (info.replay) {  // a recorded session played back: nothing to ask, nothing to send
+    page.started = true;
+    $("preflight").classList.add("hidden");
+    $("stage").classList.remove("hidden");
+    for (const b of document.querySelectorAll("#controls button, #controls input")) b.disabled = true;
+    $("recording").textContent = `▶ ${info.file}`;
+  } else {
+    await listDevices();
+  }
   page.ready = true;
 }
 

@@ -56,7 +56,14 @@ const Station = (() => {
       ws.onopen = () => {
         ws.send(JSON.stringify({type: "hello", sid: this.sid, client: this.client, role: this.role}));
       };
-      ws.onmessage = (ev) => this.receive(JSON.parse(ev.data));
+      ws.onmessage = (ev) => {
+        if (typeof ev.data === "string") { this.receive(JSON.parse(ev.data)); return; }
+        // media from the server (a replay): header length, JSON header, the bytes
+        const view = new DataView(ev.data);
+        const n = view.getUint32(0);
+        const header = JSON.parse(new TextDecoder().decode(new Uint8Array(ev.data, 4, n)));
+        if (this.handlers.media) this.handlers.media(header, ev.data.slice(4 + n));
+      };
       ws.onclose = () => {
         if (this.ws !== ws) return;
         this.setState(this.ended ? "ended" : "disconnected");
@@ -71,7 +78,7 @@ const Station = (() => {
         this.drop(msg.ack);
         for (const m of this.outbox) this.ws.send(JSON.stringify(m));
         this.setState("connected");
-        if (this.role === "participant") this.ping();
+        if (this.role === "participant" && !this.info.replay) this.ping();
       } else if (msg.type === "ack") {
         this.drop(msg.seq);
         this.setState(this.state);

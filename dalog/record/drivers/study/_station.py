@@ -5,7 +5,7 @@ pages add around it, with no socket and no clock of its own (the server passes e
 message and the session's clock): which pages are connected, which console controls, the
 sequencing of every page (:mod:`~dalog.record.drivers._sequence`), each page's clock
 offset (:mod:`~dalog.record.drivers._clock`), and what the pages show
-(:mod:`~dalog.record.drivers.study.view`).
+(:mod:`~dalog.record.drivers.study._view`).
 
 A page message is JSON: ``{"sid", "client", "seq", "type", ...}``. The turn inputs
 (``perception``, ``utterance``, ``reward``, ``undo``, ``correction``) are the line
@@ -43,7 +43,7 @@ from dalog.errors import DalogError, ProtocolError, StorageError
 from dalog.record.drivers import jsonl
 from dalog.record.drivers._clock import Offset, Ping, estimate
 from dalog.record.drivers._sequence import Sequencer, Verdict
-from dalog.record.drivers.study.view import StudyView
+from dalog.record.drivers.study._view import StudyView
 from dalog.record.session import EndReason, Session
 
 Role = Literal["participant", "console"]
@@ -147,6 +147,17 @@ class Station:
         if page is not None:
             page.connected = False
 
+    @property
+    def closed(self) -> bool:
+        """Whether the session has ended (nothing more is recorded)."""
+        return self.session.closed
+
+    def info(self) -> dict[str, Any]:
+        """What ``/session.json`` tells a page before it connects."""
+        start = self.session.core.start
+        return {"sid": self.sid, "participant": start.participant,
+                "objects": list(start.world.objects), "file": str(self.session.path)}
+
     def snapshot(self) -> dict[str, Any]:
         """The state every page is sent after each change."""
         session = self.session
@@ -202,8 +213,8 @@ class Station:
             raise PageError("say hello first")
         if page.role == "console" and self.readonly(client):
             raise PageError("this console is read-only (another console is in control)")
-        if kind not in _MAY[page.role]:
-            raise PageError(f"the {page.role} page cannot send {jsonl._shown(kind)}")
+        if not isinstance(kind, str) or kind not in _MAY[page.role]:
+            raise PageError(f"the {page.role} page cannot send {jsonl.shown(kind)}")
         if self.session.closed:
             raise PageError("the session has ended")
         s = self.session
@@ -239,10 +250,10 @@ class Station:
     def _media_status(self, client: str, msg: dict[str, Any]) -> None:
         medium, state = msg.get("medium"), msg.get("state")
         if medium not in ("camera", "microphone"):
-            raise PageError(f"a medium is camera or microphone (got {jsonl._shown(medium)})")
+            raise PageError(f"a medium is camera or microphone (got {jsonl.shown(medium)})")
         if state not in ("granted", "refused", "unavailable", "stopped"):
             raise PageError(f"a medium's state is granted, refused, unavailable or stopped "
-                            f"(got {jsonl._shown(state)})")
+                            f"(got {jsonl.shown(state)})")
         self.session.media_status(medium, state, device=_text(msg, "device", 200),
                                   encoding=_text(msg, "encoding", 64),
                                   detail=_text(msg, "detail"), client=client)
@@ -275,7 +286,7 @@ class Station:
         if page is None or page.role != "participant":
             raise PageError("only the participant page sends media")
         if header.get("sid") != self.sid:
-            raise PageError(f"media of session {jsonl._shown(header.get('sid'))}, not of "
+            raise PageError(f"media of session {jsonl.shown(header.get('sid'))}, not of "
                             f"{self.sid!r}: dropped")
         seq = _int(header, "seq")
         if seq <= self.media_last.get(client, 0):
@@ -291,7 +302,7 @@ class Station:
                                fmt=str(header.get("fmt", "pcm-s16")))
         else:
             raise PageError(f"a media message is a frame or audio (got "
-                            f"{jsonl._shown(kind)})")
+                            f"{jsonl.shown(kind)})")
         self.media_last[client] = seq
         self.media_counts[kind] = self.media_counts.get(kind, 0) + 1
         return True

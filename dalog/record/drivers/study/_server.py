@@ -10,7 +10,7 @@ uvicorn's own signal handlers are left out for that reason.
   robot's behaviours config and its sound clips (from ``dalog/data``).
 * ``GET /session.json``: the session id, the participant, the interface language.
 * ``WS /ws``: one connection per page. Text messages are the pages' JSON messages
-  (:mod:`~dalog.record.drivers.study.station`); ``hello``, ``ping`` and ``take_control``
+  (:mod:`~dalog.record.drivers.study._station`); ``hello``, ``ping`` and ``take_control``
   are answered at once and never recorded. Binary messages are media.
 
 After every message that changed something, every connected page is sent the state
@@ -34,7 +34,7 @@ from typing import Any, Final
 
 from dalog.errors import DalogError, StorageError
 from dalog.record.drivers._behaviours import Behaviours
-from dalog.record.drivers.study.station import PageError, Station, split_binary
+from dalog.record.drivers.study._station import PageError, Station, split_binary
 from dalog.record.session import EndReason, Session
 
 PAGES: Final = resources.files("dalog.record.drivers.study").joinpath("pages")
@@ -65,9 +65,17 @@ class Hub:
         snap = {"type": "state", **self.station.snapshot()}
         await asyncio.gather(*(self.send(ws, snap) for ws in list(self.sockets.values())))
 
+    async def broadcast_bytes(self, data: bytes) -> None:
+        async def one(ws: Any) -> None:
+            with contextlib.suppress(Exception):
+                await ws.send_bytes(data)
 
-def build_app(station: Station, behaviours: Behaviours, language: str, camera_fps: float,
+        await asyncio.gather(*(one(ws) for ws in list(self.sockets.values())))
+
+
+def build_app(station: Any, behaviours: Behaviours, language: str, camera_fps: float,
               video: str, on_end: Callable[[EndReason], None]) -> tuple[Any, Hub]:
+    """``station``: a :class:`Station`, or a replay's read-only one (:mod:`._replay`)."""
     """The Starlette application of one station (and its hub of sockets)."""
     from starlette.applications import Starlette
     from starlette.responses import JSONResponse, Response
@@ -96,11 +104,8 @@ def build_app(station: Station, behaviours: Behaviours, language: str, camera_fp
         return response
 
     async def session_info(request: Any) -> Response:
-        start = station.session.core.start
-        return JSONResponse({"sid": station.sid, "participant": start.participant,
-                             "language": language, "objects": list(start.world.objects),
-                             "camera_fps": camera_fps, "video": video,
-                             "file": str(station.session.path)})
+        return JSONResponse({**station.info(), "language": language,
+                             "camera_fps": camera_fps, "video": video})
 
     async def robot_json(request: Any) -> Response:
         return Response(robot, media_type="application/json")
@@ -127,7 +132,7 @@ def build_app(station: Station, behaviours: Behaviours, language: str, camera_fp
                     client, changed = await text(ws, client, raw.get("text") or "")
                 if changed:
                     await hub.broadcast()
-                if station.end_reason is not None and not station.session.closed:
+                if station.end_reason is not None and not station.closed:
                     on_end(station.end_reason)
                     await hub.broadcast()
                     hub.done.set()
@@ -265,6 +270,41 @@ def serve(session: Session, behaviours: Behaviours, *, host: str = "127.0.0.1",
         raise DalogError(f"cannot serve on {host}:{port} (in use?)") from None
     return ended[0] if ended else ("interrupted" if session.core.awaiting_reward
                                    else "completed")
+
+
+def serve_replay(path: Path, behaviours: Behaviours, *, host: str = "127.0.0.1",
+                 port: int = 8765, language: str = "ja", speed: float = 1.0,
+                 announce: Callable[[str, str], None] | None = None) -> None:
+    """Play ``path`` back in the two pages (:mod:`._replay`) until Ctrl-C or SIGTERM
+    (KeyboardInterrupt propagates); playing begins when a console connects (open the
+    participant page first to see the robot from the first turn)."""
+    from dalog.mcap import session_start
+    from dalog.record.drivers.study._replay import ReplayStation, play
+
+    station = ReplayStation(path, session_start(path), new_sid())
+    app, hub = build_app(station, behaviours, language, 0.0, "auto", lambda reason: None)
+    server = _server(app, host, port)
+
+    async def main() -> None:
+        task = asyncio.create_task(server.serve())
+        while not server.started:
+            if task.done():
+                task.result()
+                raise DalogError(f"the study server did not start on {host}:{port}")
+            await asyncio.sleep(0.02)
+        bound = server.servers[0].sockets[0].getsockname()[1]
+        (announce or _print)(*addresses(host, bound))
+        while not any(p.role == "console" and p.connected for p in station.pages.values()):
+            await asyncio.sleep(0.05)
+        await play(station, hub.broadcast, hub.broadcast_bytes, speed=speed)
+        await task
+
+    try:
+        asyncio.run(main())
+    except OSError as exc:
+        raise DalogError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+    except SystemExit:
+        raise DalogError(f"cannot serve on {host}:{port} (in use?)") from None
 
 
 def _print(participant: str, console: str) -> None:
