@@ -32,15 +32,15 @@ from dalog.mcap._reader import read_events as read_events
 from dalog.mcap._reader import read_messages as read_messages
 from dalog.mcap._reader import session_start as session_start
 from dalog.mcap._records import MAGIC as MAGIC
+from dalog.mcap._side_writer import EventValidationError as EventValidationError
+from dalog.mcap._side_writer import WriterClosedError as WriterClosedError
 from dalog.mcap._stream import iter_records as iter_records
 from dalog.mcap._writer import BULK_CHUNK_SIZE as BULK_CHUNK_SIZE
 from dalog.mcap._writer import LIBRARY as LIBRARY
 from dalog.mcap._writer import SESSION_METADATA as SESSION_METADATA
-from dalog.mcap._writer import EventValidationError as EventValidationError
 from dalog.mcap._writer import Mode as Mode
 from dalog.mcap._writer import RecordingWriter as RecordingWriter
 from dalog.mcap._writer import SeqOrderError as SeqOrderError
-from dalog.mcap._writer import WriterClosedError as WriterClosedError
 from dalog.mcap._writer import write_recording as write_recording
 from dalog.mcap.limits import MAX_CHUNK_BYTES as MAX_CHUNK_BYTES
 from dalog.mcap.limits import MAX_JSON_DEPTH as MAX_JSON_DEPTH

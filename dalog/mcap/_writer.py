@@ -46,15 +46,15 @@ import msgspec
 from dalog import __version__
 from dalog import events as ev
 from dalog.errors import (
-    DalogError,
     ParameterError,
     ProtocolError,
 )
-from dalog.events import codec, side
+from dalog.events import codec
 from dalog.mcap import _records as r
 from dalog.mcap import limits
 from dalog.mcap._chunks import ChunkWriter
 from dalog.mcap._reader import MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING
+from dalog.mcap._side_writer import EventValidationError, SideWriting, WriterClosedError
 from dalog.mcap._source import name_of
 from dalog.mcap.validate import fast_validator
 from dalog.run import fsio
@@ -72,14 +72,6 @@ _NEVER: Final = 2**62  # live chunks end with their group, not by size
 
 class SeqOrderError(ProtocolError, ValueError):
     """An event's ``seq`` does not strictly increase in write order."""
-
-
-class EventValidationError(DalogError, ValueError):
-    """An event (or its log time) cannot be written: the reader would reject it."""
-
-
-class WriterClosedError(DalogError):
-    """A write to a recording writer that is closed."""
 
 
 def session_metadata(event: ev.SessionStart) -> dict[str, str]:
@@ -106,7 +98,7 @@ _SESSION_START: Final = ev.SessionStart
 _Prepared = tuple[ev.Event, type[ev.Event], bytes, int, int]
 
 
-class RecordingWriter:
+class RecordingWriter(SideWriting):
     """Writes events to a new MCAP recording (see the module doc for the modes).
 
     Parameters
@@ -142,7 +134,7 @@ class RecordingWriter:
         if mode not in ("durable", "bulk"):
             raise ParameterError(f"unknown recording mode {mode!r} (durable or bulk)")
         self.name = name_of(target)
-        self.mode: Final[Mode] = mode
+        self.mode: Mode = mode
         self._fsync = fsync
         self._validate = validate
         self._closed = False
@@ -267,61 +259,6 @@ class RecordingWriter:
         channel = sink.register_channel(ev.TOPICS[cls], MESSAGE_ENCODING, schema_id)
         self._kinds[cls] = (channel, fast_validator(cls))
         return channel
-
-    def _side_channel(self, name: str) -> int:
-        channel = self._side.get(name)
-        if channel is None:
-            stream = side.STREAMS[name]
-            schema_id = self._sink.register_schema(name, SCHEMA_ENCODING,
-                                                   side.schema_bytes(name))
-            channel = self._side[name] = self._sink.register_channel(
-                stream.topic, MESSAGE_ENCODING, schema_id)
-        return channel
-
-    def write_side(self, message: side.Side, log_time_ns: int,
-                   publish_time_ns: int | None = None) -> None:
-        """Append one side-stream message (:mod:`dalog.events.side`): no ``seq``, never
-        checked against the turn protocol; in durable mode a group of its own (one
-        chunk, flushed, synced with ``fsync``). ``publish_time_ns``: a medium's capture
-        time (default: the log time)."""
-        stream = side.STREAM_OF.get(type(message))
-        if stream is None:
-            raise EventValidationError(f"{self.name}: {type(message).__name__} is not a "
-                                       "side stream")
-        self.write_side_raw(stream.schema, side.encode(message), log_time_ns,
-                            publish_time_ns)
-
-    def write_side_raw(self, schema: str, data: bytes, log_time_ns: int,
-                       publish_time_ns: int | None = None) -> None:
-        """:meth:`write_side` of a message already encoded (a copy: ``replay``)."""
-        if self._closed:
-            raise WriterClosedError(f"{self.name}: write after the recording was closed")
-        stream = side.STREAMS.get(schema)
-        if stream is None:
-            raise EventValidationError(f"{self.name}: {schema} is not a side stream")
-        publish = log_time_ns if publish_time_ns is None else publish_time_ns
-        for t in (log_time_ns, publish):
-            if type(t) is not int or not 0 <= t < 2**64:
-                raise EventValidationError(f"{self.name}: {stream.topic}: time {t!r} is not "
-                                           "an int in [0, 2**64)")
-        if len(data) > limits.MAX_MESSAGE_BYTES:
-            raise EventValidationError(f"{self.name}: {stream.topic}: message of {len(data)} "
-                                       f"bytes (limit {limits.MAX_MESSAGE_BYTES})")
-        sink = self._sink
-        with deferred():
-            saved, known = sink.state(), dict(self._side)
-            try:
-                sink.add_message(self._side_channel(schema), log_time_ns, data, 0, publish)
-                if self.mode == "durable":
-                    sink.flush(None)
-                    self._sync()
-            except OSError as exc:
-                if self.mode == "durable":
-                    sink.restore(saved)
-                    self._side = known
-                    self._cut_back(saved.pos)
-                raise self._write_error(exc) from None
-        self.messages_written += 1
 
     # ---- writing
 

@@ -126,7 +126,7 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
     if kind == "reward":
         value = msg.get("value")
         mapping = {1: 1, -1: -1, "+": 1, "-": -1, "+1": 1, "-1": -1}
-        if isinstance(value, bool) or value not in mapping:
+        if isinstance(value, bool) or not isinstance(value, int | str) or value not in mapping:
             raise LineError("a reward's value is 1, -1, '+' or '-'")
         session.reward(mapping[value])
         return []

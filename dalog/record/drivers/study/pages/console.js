@@ -94,7 +94,8 @@ function draw(s) {
   }
   Plots.lines($("walk"), walk, {xMax, yLabel: "Yes − No",
     marks: rows.map((r) => [r.turn, r.reward > 0 ? "#2a9d8f" : "#e76f51"])});
-  view.drawn.push({answered: s.answered, at: performance.now()});
+  view.drawn.push({answered: s.answered, t: Station.nowNs()});  // (the benchmark's)
+  if (view.drawn.length > 2000) view.drawn.shift();
 }
 
 function send(type, fields) { if (!view.readonly) link.send(type, fields); }

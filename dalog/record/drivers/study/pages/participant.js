@@ -25,7 +25,7 @@ const TEXT = {
 const $ = (id) => document.getElementById(id);
 const page = {lang: "ja", robot: null, lastDecision: null, streams: {}, fps: 5,
               speakingSince: null, stats: {frames: 0, audio: 0}, state: null};
-window.dalogPage = page;  // for the browser tests
+window.dalogPage = page;  // for the browser tests and the benchmark
 
 function t(key) { return TEXT[page.lang][key] || key; }
 
@@ -37,7 +37,7 @@ function translate() {
   link.setState(link.state);
 }
 
-const link = new Station.Link("participant", {
+const link = window.dalogLink = new Station.Link("participant", {
   status: (state, pending) => {
     const el = $("link");
     el.className = `status ${state}`;

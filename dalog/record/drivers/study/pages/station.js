@@ -16,6 +16,7 @@ const Station = (() => {
       this.mediaSeq = 0;
       this.pings = [];
       this.clockReady = false;
+      this.sent = [];  // {seq, type, t}: when each input left the page (the benchmark's)
     }
 
     key(name) { return `dalog.${this.role}.${name}`; }
@@ -111,6 +112,8 @@ const Station = (() => {
       this.seq += 1;
       const msg = {sid: this.sid, client: this.client, seq: this.seq, type, ...fields};
       this.outbox.push(msg);
+      this.sent.push({seq: msg.seq, type, t: nowNs()});
+      if (this.sent.length > 2000) this.sent.shift();
       this.save();
       if (this.ws && this.ws.readyState === WebSocket.OPEN && this.state === "connected")
         this.ws.send(JSON.stringify(msg));
