@@ -366,3 +366,58 @@ def test_a_recorded_session_plays_back_in_both_pages(tmp_path: Path) -> None:
     assert "replay stopped" in out and "Traceback" not in err
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("profile")) \
         == [n for n in before if not n.startswith("profile")]
+
+
+def test_bad_input_gets_one_line_on_the_console_and_the_session_goes_on(
+        tmp_path: Path) -> None:
+    """From the participant page: a frame over the bound, a frame that is not JPEG, an
+    unknown sample rate, a message of another session and a replayed sequence number.
+    Each is one line on the console; nothing is recorded for them, nothing twice, and the
+    next turn is recorded."""
+    out = tmp_path / "S28.mcap"
+    study = Study(out)
+    try:
+        with browsers(tmp_path, 2) as (p, c):
+            open_pages(study, p, c, media=False)
+            until(lambda: js(p, "window.dalogLink.clockReady"), what="the page's clock")
+            turn(p, c, 1, "apple", "ringo da yo", 1)
+            p.execute_script("""
+                const link = window.dalogLink, t = Station.nowNs();
+                const big = new Uint8Array((1 << 20) + 10); big.set([0xff, 0xd8, 0xff]);
+                link.media("frame", {t, fmt: "jpeg"}, big.buffer);
+                const png = new Uint8Array([0x89, 0x50, 0x4e, 0x47]);
+                link.media("frame", {t, fmt: "jpeg"}, png.buffer);
+                const odd = {t, fmt: "pcm-s16", rate: 12345, channels: 1};
+                link.media("audio", odd, new Uint8Array(64).buffer);
+                const old = {sid: "an-old-session", client: link.client, seq: link.seq + 1,
+                             type: "perception", object: "apple"};
+                link.ws.send(JSON.stringify(old));
+                const replayed = {sid: link.sid, client: link.client, seq: 1, type: "media",
+                                  medium: "camera", state: "granted"};
+                link.ws.send(JSON.stringify(replayed));
+            """)
+            until(lambda: len(c.find_element(*by("#log")).text.splitlines()) >= 5,
+                  what="the errors on the console")
+            log = c.find_element(*by("#log")).text
+            for why in ("limit", "not JPEG", "unknown sample rate 12345", "an-old-session",
+                        "#1: a repeat"):
+                assert why in log, (why, log)
+            assert all(len(line) < 300 for line in log.splitlines())
+            turn(p, c, 2, "banana", "banana desu ka", -1)
+            c.execute_script("window.confirm = () => true;")
+            c.find_element(*by("#end")).click()
+            assert study.wait()[0] == 0
+    finally:
+        study.close()
+    rec = open_recording(out)
+    kinds = Counter(type(e).__name__ for e in rec.events())
+    assert kinds["Perception"] == 2 and kinds["Reward"] == 2
+    side_msgs = list(open_recording(out).side_messages())
+    assert not [m for m in side_msgs if m.topic in ("/camera", "/audio")]
+    # the replayed message (seq 1, the page's first: its clock) was dropped, not applied
+    assert [m.topic for m in side_msgs].count("/media/clock") == 1
+    assert not [m for m in side_msgs if m.topic == "/media/status"]
+    start = next(iter(open_recording(out).events()))
+    assert isinstance(start, ev.SessionStart)
+    assert start.metadata["station"] == "browser"
+    assert len(start.metadata["robot_behaviours"]) >= 16

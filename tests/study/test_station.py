@@ -94,6 +94,7 @@ def test_a_repeated_message_is_acknowledged_and_never_applied_twice(pages: Pages
     pages.seq["p"] -= 1
     replies = pages.send("p", "perception", object="apple")
     assert replies == [{"type": "ack", "seq": 1, "repeat": 1}]
+    assert "repeat" in pages.station.errors[-1]  # said on the consoles
     pages.session.close("interrupted")
     assert sum(isinstance(e, ev.Perception) for e in inputs(pages.session.path)) == 1
 

@@ -180,7 +180,9 @@ class Station:
                             f"of {client!r}")
         outcome = self.sequencer.offer(msg.get("sid"), client, msg.get("seq"))
         seq = msg["seq"]
-        if outcome.verdict is Verdict.REPEAT:
+        if outcome.verdict is Verdict.REPEAT:  # (said on the consoles: it should be rare)
+            self.errors.append(f"{client} #{seq}: a repeat of a message already applied: "
+                               "dropped")
             return [{"type": "ack", "seq": outcome.ack, "repeat": seq}]
         if outcome.verdict is Verdict.GAP:
             return [{"type": "resend", "from": outcome.ack + 1, "message": outcome.message}]

@@ -309,6 +309,8 @@ async function main() {
   }
   $("lang").onclick = () => { page.lang = page.lang === "ja" ? "en" : "ja"; translate(); };
   $("ask").onclick = ask;
+  for (const medium of ["camera", "microphone"])  // another device: opened at once
+    $(medium).onchange = () => { if (page.asked) openMedium(medium, $(medium).value); };
   $("start").onclick = start;
   $("send").onclick = say;
   $("sentence").onkeydown = (e) => { if (e.key === "Enter") say(); };
