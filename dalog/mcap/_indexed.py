@@ -10,13 +10,14 @@ import os
 from mcap.reader import make_reader
 
 from dalog.errors import FileFormatError
+from dalog.mcap._source import open_path
 
 
 def indexed_message_count(path: str | os.PathLike[str]) -> int:
     """The number of messages mcap's indexed reader yields (FileFormatError if it cannot
     read the file: no footer or summary, e.g. a crashed live file before recover)."""
     try:
-        with open(path, "rb") as f:
+        with open_path(path) as f:
             reader = make_reader(f, validate_crcs=True)
             if reader.get_summary() is None:
                 raise FileFormatError(f"{os.fspath(path)}: no summary: indexed readers see "
@@ -33,7 +34,7 @@ def summary_topics(path: str | os.PathLike[str]) -> set[str] | None:
     """The topics of a finished file's channels, from its summary alone (None: no
     summary to read, e.g. an unfinished live file, or one mcap cannot read)."""
     try:
-        with open(path, "rb") as f:
+        with open_path(path) as f:
             summary = make_reader(f).get_summary()
     except Exception:  # mcap's own errors: the caller reads the file linearly instead
         return None

@@ -8,6 +8,7 @@ from contextlib import contextmanager
 from typing import IO
 
 from dalog.errors import FileFormatError
+from dalog.run.inputs import open_regular
 
 Source = str | os.PathLike[str] | IO[bytes]
 
@@ -21,16 +22,10 @@ def name_of(source: object) -> str:
 
 
 def open_path(path: str | os.PathLike[str]) -> IO[bytes]:
-    """A path opened for reading; a one-line FileFormatError if it cannot be."""
-    try:
-        return open(path, "rb")
-    except IsADirectoryError:
-        raise FileFormatError(f"{os.fspath(path)}: is a directory, not a recording") from None
-    except FileNotFoundError:
-        raise FileFormatError(f"{os.fspath(path)}: no such file") from None
-    except OSError as exc:
-        raise FileFormatError(
-            f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
+    """A recording's path opened for reading, bounded by its size at open; a one-line
+    FileFormatError if it cannot be, or if it is not a regular file (``/dev/zero``, a
+    pipe, a directory: :func:`dalog.run.inputs.open_regular`)."""
+    return open_regular(path, FileFormatError)
 
 
 @contextmanager

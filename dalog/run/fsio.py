@@ -272,9 +272,17 @@ def _temporary(out: Path) -> tuple[Path, int]:
 
 
 def sha256_of(path: str | Path) -> str:
-    """The SHA-256 of a file's bytes (hex), read a block at a time."""
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
+    """The SHA-256 of a regular file's bytes (hex), read a block at a time up to its size
+    at open; FileFormatError in one line for anything else (``/dev/zero`` would never
+    end)."""
+    from dalog.errors import FileFormatError
+    from dalog.run.inputs import open_regular
+
+    digest = hashlib.sha256()
+    with open_regular(path, FileFormatError) as f:
+        while block := f.read(1 << 20):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _sync_folder(folder: Path) -> None:

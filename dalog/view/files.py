@@ -91,9 +91,9 @@ def read_session(path: str | Path) -> SessionInput:
     """A recording to show, its messages streamed from the file whenever they are
     iterated (``dalog.mcap``); DalogError on a missing or empty file."""
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise DalogError(f"{p}: no such file")
-    return SessionInput(p.name, FileMessages(p))
+    return SessionInput(p.name, FileMessages(p))  # (a file that is not a regular one: refused)
 
 
 #: Sessions of more turns are saved without the .rrd footer (see the module doc).
