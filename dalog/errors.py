@@ -80,3 +80,9 @@ def one_line_warning(message: Any, category: type[Warning], filename: str, linen
     from dalog.terminal import terminal_text
 
     sys.stderr.write(f"dalog: warning: {terminal_text(' '.join(str(message).split()))}\n")
+
+
+class DamagedError(FileFormatError, ProtocolError):
+    """Damaged bytes between a recording's records (their CRC failed, the reader skipped
+    them): a fault of the file (FileFormatError) that breaks the rule ``whole``
+    (ProtocolError), so that ``--lenient`` reads past it like any other violation."""

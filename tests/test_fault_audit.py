@@ -1,7 +1,8 @@
 """Failures of issue 12 that had no CLI test of their own, through real subprocesses:
 metadata nested 5,000 deep refused by every read command (not only ``info``); a missing
-output folder is one line in every command that writes one file (``export``, ``view
---save`` and ``figure`` make their folder; replicate and fit: tests/replication/test_replicate.py);
+output folder is one line in every command that writes one file (the one rule for every
+command, folders too: tests/test_outputs.py; replicate and fit:
+tests/replication/test_replicate.py);
 ``--force`` never writes onto an input reached through a hard link (``table``,
 ``replay``, not only ``sweep``)."""
 
@@ -72,22 +73,6 @@ def test_a_missing_output_folder_is_one_line_in_every_writing_command(
         for _name, stderr, code in pool.map(one, WRITERS):
             _one_line(stderr, code, "does not exist")
     assert os.listdir(tmp_path) == []
-
-
-#: commands whose output is a folder's worth of files make the folder (no traceback)
-MAKE_FOLDERS = {
-    "export": lambda src, out: ["export", src, "-o", out, "-f", "csv", "-j", "1"],
-    "view": lambda src, out: ["view", src, "--save", out + ".rrd", "-q", "-j", "1"],
-    "figure": lambda src, out: ["figure", "curves", src, "-o", out + ".png"],
-}
-
-
-@pytest.mark.parametrize("name", sorted(MAKE_FOLDERS))
-def test_commands_writing_several_files_make_the_missing_folder(
-        recording: Path, tmp_path: Path, name: str) -> None:
-    proc = _run(MAKE_FOLDERS[name](str(recording), str(tmp_path / "no" / "such" / "out")))
-    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
-    assert any((tmp_path / "no" / "such").iterdir())
 
 
 @pytest.mark.parametrize("argv", [

@@ -51,7 +51,13 @@ def simulate(
     Many seeds as a table (the vectorised closed loop, one row per session): [bold]dalog
     simulate --teacher P2 --learner switching --runs 10000 -o P2.parquet[/bold]
     """
+    from dalog.errors import ParameterError
     from dalog.replication.simulation_files import simulate_files
+
+    if turns is not None and any(t.split("=", 1)[0].strip() == "turns"
+                                 for t in teacher_set or []):
+        raise ParameterError("--turns and --teacher-set turns=... both set the number of "
+                             "turns: give one")
 
     written = simulate_files(
         out, persona=teacher, learner=learner, turns=turns, seed=seed, runs=runs,

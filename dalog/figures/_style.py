@@ -175,6 +175,9 @@ def outputs(out: Path, formats: Sequence[str] | None) -> list[Path]:
     ``out`` with a known suffix and no ``formats`` means that one format only.
     """
     suffix = out.suffix.lstrip(".").lower()
+    if suffix and suffix not in FORMATS and not suffix.isdigit():  # (f.bmp; but S1.5 is a stem)
+        raise DalogError(f"{out}: a figure is written as {', '.join(FORMATS)}: give -o "
+                         "without a suffix (all three) or with one of them")
     if formats is None or not formats:
         formats = (suffix,) if suffix in FORMATS else FORMATS
     bad = [f for f in formats if f not in FORMATS]
@@ -185,7 +188,13 @@ def outputs(out: Path, formats: Sequence[str] | None) -> list[Path]:
 
 
 def check_outputs(paths: Sequence[Path], *, overwrite: bool) -> None:
-    """OutputExistsError (one line) when a target exists and ``overwrite`` is off."""
+    """OutputExistsError (one line) when a target exists and ``overwrite`` is off;
+    OutputError when its folder does not exist (dalog never makes a missing parent)."""
+    from dalog.errors import OutputError
+
+    for p in paths:
+        if not p.absolute().parent.is_dir():
+            raise OutputError(f"{p}: the folder {p.absolute().parent} does not exist")
     existing = [p for p in paths if p.exists()]
     if existing and not overwrite:
         names = ", ".join(str(p) for p in existing[:3])
@@ -214,7 +223,6 @@ def save(fig: Figure, paths: Sequence[Path]) -> list[Path]:
     with style():
         for path in paths:
             fmt = path.suffix.lstrip(".")
-            path.parent.mkdir(parents=True, exist_ok=True)
             with fsio.atomic_path(path, overwrite=True) as tmp:  # (refused before: check)
                 fig.savefig(tmp, format=fmt, metadata=_metadata(fmt, meta_text))
             written.append(path)

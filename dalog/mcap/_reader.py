@@ -105,6 +105,7 @@ class Recording:
             self.profile, self.library = (self._header(stream) if self._seekable
                                           else (None, ""))
         self._done: tuple[int, list[tuple[int, int]]] | None = None  # trailing, skipped
+        self._check: StreamCheck | None = None  # the last pass's protocol check
         if self.profile not in (None, "", PROFILE):
             raise FileFormatError(f"{self.name}: not a dalog recording: profile "
                                   f"{self.profile!r}")
@@ -246,6 +247,8 @@ class Recording:
         if self.profile not in (None, PROFILE) and reading.count == 0:
             raise self._error("not a dalog recording: an MCAP file without messages "
                               f"(profile {self.profile!r})")
+        if checked and self._check is not None:
+            self._check.finish()  # (no session start: no recording, however it ended)
         if warn and (not self.finished or scanner.skipped):
             self._warn()
 
@@ -254,15 +257,15 @@ class Recording:
                  ) -> Iterator[Message | ev.Event | RawMessage]:
         """``items`` with the meaning of each checked (:mod:`dalog.reduce.check`); the
         check is told where the scanner skipped damaged bytes (the warning names them)."""
-        check = StreamCheck(self.name)
+        check = self._check = StreamCheck(self.name)
         event, derived_topic = check.event, check.derived_topic
         skipped = scanner.skipped
         gaps = 0
         for item in items:
-            if len(skipped) != gaps:
-                gaps = len(skipped)
-                check.gap()
             try:
+                if len(skipped) != gaps:
+                    gaps = len(skipped)
+                    check.gap(*skipped[-1])
                 if type(item) is RawMessage:
                     if item.topic in SIDE_TOPICS:
                         pass  # a side stream: beside the protocol, never in it
@@ -277,6 +280,7 @@ class Recording:
             except ProtocolError as exc:
                 if not self.lenient:
                     raise
+                check.lenient_past = True
                 warnings.warn(ProtocolViolationWarning(
                     f"{exc}; read anyway (--lenient), the rest of the file unchecked"),
                     stacklevel=3)
@@ -284,6 +288,14 @@ class Recording:
                 yield from items
                 return
             yield item
+        try:
+            if len(skipped) != gaps:  # damage after the last message
+                check.gap(*skipped[-1])
+        except ProtocolError as exc:
+            if not self.lenient:
+                raise
+            warnings.warn(ProtocolViolationWarning(
+                f"{exc}; read anyway (--lenient)"), stacklevel=3)
 
     def _decoded(self, raw: RawMessage) -> ev.Event:
         try:

@@ -9,6 +9,7 @@ messages the data holds. :class:`dalog.mcap._reader.Recording` runs a pass per i
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Container, Iterator
 from typing import Any, Final, NamedTuple, Protocol
 
@@ -71,6 +72,23 @@ class RawMessage(NamedTuple):
             raise FileFormatError(f"topic {self.topic}: message fails schema {self.schema}: "
                                   f"{exc}") from None
         return Message(event, self.topic, self.log_time_ns)
+
+
+class _SeqOnly(msgspec.Struct):
+    seq: int
+
+
+_SEQ_ONLY: Final = msgspec.json.Decoder(_SeqOnly).decode
+#: How dalog writes every event: ``..., "seq":N,"turn":M}`` last (the Structs' order).
+_SEQ_TAIL: Final = re.compile(rb',"seq":(0|[1-9][0-9]{0,15}),"turn":(?:0|[1-9][0-9]{0,15})\}\Z')
+
+
+def raw_seq(data: bytes) -> int:
+    """The ``seq`` of an event's JSON without decoding it: read off the tail dalog
+    writes, else by a decoder that skips every other field (any field order); raises
+    ``msgspec.DecodeError`` if the JSON has none."""
+    m = _SEQ_TAIL.search(data, max(0, len(data) - 48))
+    return int(m.group(1)) if m is not None else _SEQ_ONLY(data).seq
 
 
 class _TooDeep(Exception):
@@ -257,8 +275,18 @@ class Reading:
                     return None
                 return RawMessage(topic, log_time, data[body + 22:end], schema,
                                   r.U64(data, body + 14)[0])
-            if topic in skip:
-                return RawMessage(topic, log_time, data[body + 22:end], schema)
+            if topic in skip:  # not decoded, but its seq is checked like any event's
+                raw = data[body + 22:end]
+                if seq_checked:
+                    try:
+                        seq = raw_seq(raw)
+                    except msgspec.DecodeError as exc:
+                        raise error(f"message fails schema {schema}: {exc}", at, topic,
+                                    chunk) from None
+                    if seq <= last_seq:
+                        raise error(f"seq {seq} after seq {last_seq}", at, topic, chunk)
+                    last_seq = seq
+                return RawMessage(topic, log_time, raw, schema)
             try:
                 event = decode(data[body + 22:end])
             except decode_errors as exc:

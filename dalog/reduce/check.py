@@ -25,9 +25,12 @@ read on without checking the rest (the re-reducing commands, ``verify``, ``repla
 ``sweep``, stay strict: a learner cannot fold a stream that breaks its protocol).
 
 An unfinished file whose reader skipped damaged bytes (it resynchronised on the next
-whole record and says so in its warning) lost what they held: the check is told of the
-gap (:meth:`StreamCheck.gap`) and picks the turn protocol up again at the next perception
-(or session start or end); seq still strictly increases across it.
+whole record) lost what they held: the check is told of the gap (:meth:`StreamCheck.gap`)
+and refuses the file there, by the rule ``whole``, like any violation: every reader
+refuses it alike (``--lenient`` reads past it with a warning; ``dalog recover`` keeps the
+file up to the damage). A stream without a session start is no recording
+(:meth:`StreamCheck.finish`). A torn tail (the incomplete group a crash left) is no
+violation: it is dropped, and said so.
 
 Derived events are checked for where they stand, not for their values (``dalog verify``
 re-derives those): a Decision comes right after the utterance or correction it answers,
@@ -44,7 +47,14 @@ from contextlib import contextmanager
 from typing import Final
 
 from dalog import events as ev
-from dalog.errors import DalogError, ParameterError, ProtocolError, WorldError
+from dalog.errors import (
+    DalogError,
+    DamagedError,
+    FileFormatError,
+    ParameterError,
+    ProtocolError,
+    WorldError,
+)
 from dalog.world import protocol
 
 #: The rules a recording must follow (key: what an error and the docs call them).
@@ -60,6 +70,7 @@ RULES: Final[dict[str, str]] = {
     "correction": "a correction replaces the open turn's perception or utterance",
     "derived": "derived events follow the input that causes them, with its turn",
     "end": "nothing comes after the session end",
+    "whole": "a recording has no damaged bytes between its records",
 }
 
 #: The environment variable that makes readers lenient by default (``--lenient``).
@@ -122,8 +133,8 @@ class StreamCheck:
         self.allowed: frozenset[type[ev.Event]] = _NOTHING
         #: the last input decides (a Decision must come before the next input)
         self.undecided = False
-        #: damaged bytes were skipped: the turn protocol resumes at the next perception
-        self.resync = False
+        #: a lenient reader read on past a violation (nothing more is checked)
+        self.lenient_past = False
 
     # ---- errors
 
@@ -153,8 +164,6 @@ class StreamCheck:
             raise self.error(e, "seq", f"seq {seq} after seq {self.last_seq}")
         self.last_seq = seq
         cls = type(e)
-        if self.resync and not self._resynced(e):
-            return
         if cls in _AFTER_REWARD or cls is ev.Decision:
             self._derived(e, cls)
             return
@@ -178,31 +187,25 @@ class StreamCheck:
         else:
             self.allowed = _NOTHING
 
-    def gap(self) -> None:
-        """The reader skipped damaged bytes before the next event (and warns of them):
-        what they held is unknown, so the turn protocol is picked up again at the next
-        perception, session start or session end. Before the session start there is
-        nothing to pick up: the stream still has to start with one."""
-        if self.world is not None:
-            self.resync = True
+    def gap(self, start: int, end: int) -> None:
+        """The reader skipped damaged bytes ``start``-``end``: what they held is lost, so
+        the stream cannot be checked past them (a ProtocolError: ``--lenient`` reads on
+        unchecked, ``dalog recover`` keeps the file up to the damage)."""
+        raise DamagedError(
+            f"{self.name}: damaged bytes {start}-{end} ({end - start} bytes): breaks the "
+            f"rule '{RULES['whole']}': what they held is lost; 'dalog recover' keeps the "
+            "file up to them, --lenient reads past them")
 
-    def _resynced(self, e: ev.Event) -> bool:
-        """After a gap: whether ``e`` is checked (a perception of a later turn opens a
-        turn afresh, one of an earlier turn is refused, a session start or end is checked
-        as always); else it passes unchecked (its turn was cut by the gap)."""
-        if isinstance(e, ev.Perception):
-            if e.turn > self.cursor.turn:
-                self.cursor = protocol.TurnCursor(turn=e.turn - 1, ended=self.cursor.ended)
-        elif not isinstance(e, ev.SessionStart | ev.SessionEnd):
-            return False
-        self.resync, self.undecided, self.allowed = False, False, _NOTHING
-        return True
+    def finish(self) -> None:
+        """The end of the stream: it must have had its session start (a lenient read that
+        went on past a violation in it does not ask)."""
+        if self.world is None and not self.lenient_past:
+            raise FileFormatError(f"{self.name}: no session start (not a dalog recording, "
+                                  "or cut before its first message)")
 
     def derived_topic(self, topic: str) -> None:
         """Check a derived event of ``topic`` that its reader did not decode (its place
         only). Inputs must be decoded and given to :meth:`event`."""
-        if self.resync:
-            return
         cls = DERIVED_TOPICS[topic]
         if cls not in self.allowed:
             assert self.input is not None or self.world is None

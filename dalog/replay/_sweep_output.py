@@ -287,13 +287,19 @@ class RowWriter:
             raise
 
     def write(self, table: pa.Table) -> None:
-        """Append ``table`` (one row group)."""
-        self._writer.write_table(table.cast(self.schema))
+        """Append ``table`` (one row group); a failed write is one line (OutputError)."""
+        try:
+            self._writer.write_table(table.cast(self.schema))
+        except OSError as exc:
+            raise fsio.output_error(self.out, exc) from None
         self.rows += table.num_rows
 
     def commit(self) -> None:
         """Finish the file and rename it into place."""
-        self._writer.close()
+        try:
+            self._writer.close()
+        except OSError as exc:
+            raise fsio.output_error(self.out, exc) from None
         self._atomic.commit()
 
     def _abort(self) -> None:

@@ -32,6 +32,7 @@ from dalog.events import MAX_SAFE_INT
 from dalog.learners import params_from_mapping, parse_set
 from dalog.replication.simulate import simulate
 from dalog.run import fsio
+from dalog.run.folders import output_folder
 from dalog.run.parallel import make_executor
 from dalog.run.progress import progress
 from dalog.teachers import MAX_TURNS, Persona, load_persona
@@ -126,7 +127,7 @@ def simulate_files(
         if taken is not None:
             raise OutputExistsError(f"{taken}: already exists (use --force to overwrite)")
     if runs is not None:
-        out_p.mkdir(parents=True, exist_ok=True)
+        output_folder(out_p)
     tasks = [_FileTask(per, learner, dict(learner_params.to_dict()), s, p, overwrite)
              for s, p in targets]
     executor = make_executor(jobs, cluster) if len(tasks) > 1 else make_executor(1)

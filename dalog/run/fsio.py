@@ -48,8 +48,11 @@ PathLike = str | os.PathLike[str]
 def output_error(path: PathLike, exc: OSError) -> OutputError:
     """The one-line error of an OSError while writing ``path``."""
     reason = exc.strerror or str(exc)
-    if exc.errno == errno.ENOSPC:
+    # (a library's own OSError may carry the errno only in its text: polars, pyarrow)
+    if exc.errno == errno.ENOSPC or f"os error {errno.ENOSPC})" in reason:
         reason = "no space left on the device"
+    elif exc.errno == errno.EROFS or f"os error {errno.EROFS})" in reason:
+        reason = "Read-only file system"
     elif exc.errno == errno.EFBIG:
         reason = "file too large (a file size limit of this process or file system)"
     return OutputError(f"{os.fspath(path)}: cannot write: {reason}")

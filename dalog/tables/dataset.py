@@ -42,6 +42,7 @@ import pyarrow.parquet as pq
 
 from dalog.errors import DatasetError, ParameterError
 from dalog.run import fsio
+from dalog.run.folders import output_folder
 from dalog.run.parallel import Executor
 from dalog.tables import export as ex
 from dalog.tables.dataset_chunks import (
@@ -192,7 +193,7 @@ def _check_folder(root: Path) -> bool:
 
 
 def _create(root: Path) -> None:
-    root.mkdir(parents=True, exist_ok=True)
+    output_folder(root)
     with fsio.atomic_output(root / MARKER) as marker:
         marker.write(msgspec.json.encode({"format": FORMAT, "version": VERSION}))
 

@@ -95,10 +95,11 @@ def targets(names: Iterable[str], out_dir: str | Path, fmt: str, *, overwrite: b
             ) -> dict[str, Path]:
     """``out_dir/<name>.<fmt>`` of each table, checked: refuses (one line) an existing
     one unless ``overwrite``, and an ``out_dir`` that is not a folder."""
+    from dalog.run.folders import check_output_folder
+
     check_format(fmt)
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputExistsError(f"{out}: exists and is not a directory")
+    check_output_folder(out)
     paths = {name: out / f"{name}.{fmt}" for name in names}
     if not overwrite:
         existing = [str(p) for p in paths.values() if p.exists()]
@@ -113,16 +114,17 @@ def write_tables(tabs: Mapping[str, pl.DataFrame | pl.LazyFrame | Iterable[pl.Da
                  fmt: Format, *, overwrite: bool = False) -> list[Path]:
     """Write each table to ``out_dir/<name>.<fmt>``; refuses to overwrite unless asked.
 
-    Every target is checked before anything is written, so a refusal writes nothing; each
-    file appears only when complete (:mod:`dalog.run.fsio`).
+    Every target is checked before anything is written, so a refusal writes nothing; the
+    tables appear together, only once every one is complete (:func:`dalog.run.folders.
+    atomic_files`): a failure (no space, read-only) leaves no table and no temporary. The
+    folder is made if missing; its parent must exist.
     """
-    from dalog.run import fsio
+    from dalog.run.folders import atomic_files
 
     paths = targets(tabs, out_dir, fmt, overwrite=overwrite)
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    for name, df in tabs.items():
-        with fsio.atomic_path(paths[name], overwrite=overwrite) as tmp:
-            write_frame(df, tmp, fmt)
+    with atomic_files(out_dir) as tmp:
+        for name, df in tabs.items():
+            write_frame(df, tmp / paths[name].name, fmt)
     return list(paths.values())
 
 

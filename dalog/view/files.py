@@ -31,6 +31,7 @@ import rerun as rr
 from dalog import events as ev
 from dalog.errors import DalogError, OutputExistsError
 from dalog.run import fsio
+from dalog.run.folders import output_folder
 from dalog.run.parallel import Executor, make_executor
 from dalog.run.progress import describe_files
 from dalog.view._blueprint import blueprint
@@ -153,7 +154,6 @@ def write_rrd(out: Path, session: SessionInput, *, compare: SessionInput | None 
     """One recording (blueprint inside) in ``out``, written atomically."""
     bp = blueprint([layout_of(session, compare)])  # (a pass over the files: turns known)
     footer = with_footer(session, compare)
-    out.parent.mkdir(parents=True, exist_ok=True)
     with fsio.atomic_path(out, overwrite=True) as tmp:  # (--force checked by the caller)
         def to_file(name: str) -> rr.RecordingStream:
             rec = new_recording(name)
@@ -189,6 +189,7 @@ def save(sessions: Sequence[SessionInput], out: str | Path, *, overwrite: bool =
                          f"of a file; save them into a folder instead (--save DIR/)")
     if out.suffix != ".rrd":
         raise DalogError(f"{out}: the output must be an .rrd file (or a folder ending '/')")
+    fsio.check_output(out, overwrite=True)  # (its folder must exist; --force: below)
     _check_target(out, inputs, overwrite)
     return write_rrd(out, sessions[0], compare=compare, mode=mode)
 
@@ -245,7 +246,7 @@ def save_each(paths: Sequence[Path], folder: str | Path, *, overwrite: bool = Fa
     for src in paths:
         if not Path(src).is_file():
             raise DalogError(f"{src}: no such file")
-    folder.mkdir(parents=True, exist_ok=True)
+    output_folder(folder)
     tasks = [(str(s), str(d), str(compare) if compare is not None else None, mode.value)
              for s, d in zip(paths, targets, strict=True)]
     executor = _executor(jobs, len(tasks))

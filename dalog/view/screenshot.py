@@ -54,7 +54,6 @@ def screenshot(recording: Path, out: Path, *, size: str = "1600x1000",
             png = _settled_shot(client, time.monotonic() + timeout)
         finally:
             viewer.stop()
-    out.parent.mkdir(parents=True, exist_ok=True)
     with fsio.atomic_output(out, overwrite=overwrite) as stream:
         stream.write(png)
     return out

@@ -162,7 +162,7 @@ def test_session_start_must_be_the_first_event(tmp_path: Path) -> None:
             pytest.raises(FileFormatError, match="first event is perception"):
         session_start(path, lenient=True)
     empty = _raw(tmp_path / "empty.mcap", [])
-    with pytest.raises(FileFormatError, match="no events"):
+    with pytest.raises(FileFormatError, match="no session start"):
         session_start(empty)
 
 

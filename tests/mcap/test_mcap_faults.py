@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from dalog import events as ev
-from dalog.errors import LockedError, OutputError
+from dalog.errors import FileFormatError, LockedError, OutputError
 from dalog.mcap import (
     RecordingWriter,
     UnfinishedRecordingWarning,
@@ -76,8 +76,18 @@ def test_sigkill_at_a_random_point_loses_no_answered_turn(tmp_path: Path, point:
 
     rec = open_recording(path)
     assert not rec.finished
-    with pytest.warns(UnfinishedRecordingWarning) as caught:
-        events = list(read_events(path))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            events = list(read_events(path))
+        except FileFormatError as exc:
+            # killed before its first group: no recording, refused in one line, kept nowhere
+            assert "no session start" in str(exc) and not answered, str(exc)
+            with pytest.raises(FileFormatError, match="no session start"):
+                recover(path, tmp_path / "fixed.mcap")
+            assert not (tmp_path / "fixed.mcap").exists()
+            return
+    caught = [w for w in caught if w.category is UnfinishedRecordingWarning]
     assert len(caught) == 1 and "unfinished" in str(caught[0].message)
     rewarded = {e.turn for e in events if isinstance(e, ev.Reward)}
     assert answered <= rewarded, f"answered turns lost: {sorted(answered - rewarded)}"

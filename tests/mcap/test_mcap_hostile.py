@@ -34,6 +34,7 @@ from dalog.mcap import (
     write_recording,
 )
 from dalog.mcap import _records as r
+from dalog.reduce.check import lenient_reads
 
 from mcap_live_writer import groups
 
@@ -219,14 +220,15 @@ def test_a_foreign_profile_is_not_a_dalog_recording(tmp_path: Path) -> None:
 
 def test_an_empty_mcap_is_not_a_dalog_recording(tmp_path: Path) -> None:
     """An MCAP with no profile and no messages says so; a dalog-profile file without a
-    message (a writer opened and closed) reads as empty, and has no session start."""
+    message (a writer opened and closed) is no recording either: it has no session start
+    (issue 23, J: info read it as 'turns 0')."""
     foreign = tmp_path / "empty.mcap"
     foreign.write_bytes(_head("") + _tail())
     _one_line_error(foreign, "not a dalog recording", "without messages")
     ours = tmp_path / "ours.mcap"
     write_recording(ours, [])
-    assert list(read_events(ours)) == []
-    with pytest.raises(FileFormatError, match="no events"):
+    _one_line_error(ours, "no session start")
+    with pytest.raises(FileFormatError, match="no session start"):
         session_start(ours)
 
 
@@ -256,10 +258,11 @@ def _live_bytes(n_groups: int, *, close: bool) -> tuple[bytes, list[int]]:
     return buf.getvalue(), starts
 
 
-def _read(data: bytes) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
+def _read(data: bytes, lenient: bool = False
+          ) -> tuple[list[ev.Event], list[warnings.WarningMessage]]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        return list(read_events(io.BytesIO(data))), list(caught)
+        return list(read_events(io.BytesIO(data), lenient=lenient)), list(caught)
 
 
 def test_every_flipped_byte_of_a_closed_live_file_is_an_error() -> None:
@@ -289,8 +292,9 @@ def test_every_flipped_byte_of_a_closed_live_file_is_an_error() -> None:
 
 
 def test_a_flipped_byte_in_an_unfinished_live_file_is_never_a_changed_value() -> None:
-    """Without a footer the reader cannot refuse the whole file: a damaged group is
-    skipped (its CRC fails) and reported, the others are read unchanged."""
+    """Without a footer a damaged group is found by its CRC: a strict reader refuses the
+    file there (the rule 'whole'), or reads an unchanged prefix when only the torn tail
+    was hit; a lenient one skips the group, reports it and reads the others unchanged."""
     data, _ = _live_bytes(6, close=False)
     original = [e for g in groups(7, 10)[:6] for e, _ in g]
     by_seq = {e.seq: e for e in original}
@@ -298,7 +302,13 @@ def test_a_flipped_byte_in_an_unfinished_live_file_is_never_a_changed_value() ->
         flipped = bytearray(data)
         flipped[pos] ^= 0x10
         try:
-            got, caught = _read(bytes(flipped))
+            strict, _ = _read(bytes(flipped))
+        except (FileFormatError, ProtocolError) as exc:
+            assert "\n" not in str(exc)
+        else:
+            assert strict == original[:len(strict)], f"strict: not a prefix, flip at {pos}"
+        try:
+            got, caught = _read(bytes(flipped), lenient=True)
         except FileFormatError:
             continue
         assert all(by_seq.get(e.seq) == e for e in got), f"changed value, flip at {pos}"
@@ -311,9 +321,10 @@ def test_a_flipped_byte_in_an_unfinished_live_file_is_never_a_changed_value() ->
 def test_a_damaged_record_length_is_skipped_and_reading_resynchronises(tmp_path: Path) -> None:
     """An unfinished live file whose third chunk has a damaged length: the reader skips to
     the next whole chunk, reads every other group and names the bytes it skipped; recover
-    reports the same lost range instead of silently truncating. The reader tells the
-    protocol check of the gap (it resumes at the next perception); the recovered copy has
-    no gap to tell of, so its hole breaks the protocol: refused, read leniently."""
+    reports the same lost range instead of silently truncating. A strict reader refuses the
+    file at the gap (the rule 'whole'); strict recover keeps it up to there, and its copy
+    reads (issue 23, C); a lenient recover copies past it, and its hole then breaks the
+    protocol: refused, read leniently."""
     data, starts = _live_bytes(8, close=False)
     damaged = bytearray(data)
     damaged[starts[2] + 1:starts[2] + 9] = struct.pack("<Q", 2**40)
@@ -321,13 +332,18 @@ def test_a_damaged_record_length_is_skipped_and_reading_resynchronises(tmp_path:
     path.write_bytes(bytes(damaged))
     session = groups(7, 10)[:8]
     expected = [e for i, g in enumerate(session) if i != 2 for e, _ in g]
-    got, caught = _read(bytes(damaged))
+    with pytest.raises(ProtocolError, match=f"damaged bytes {starts[2]}-{starts[3]}"):
+        _read(bytes(damaged))
+    got, caught = _read(bytes(damaged), lenient=True)
     assert got == expected
-    [warning] = caught
-    assert f"skipped damaged bytes {starts[2]}-{starts[3]}" in str(warning.message)
+    assert f"skipped damaged bytes {starts[2]}-{starts[3]}" in str(caught[-1].message)
     rec = open_recording(path)
     assert rec.skipped == [(starts[2], starts[3])] and rec.trailing_bytes == 0
-    report = recover(path, tmp_path / "fixed.mcap")
+    cut = recover(path, tmp_path / "cut.mcap")
+    assert cut.stopped is not None and f"damaged bytes {starts[2]}-{starts[3]}" in cut.stopped
+    assert list(read_events(tmp_path / "cut.mcap")) == [e for g in session[:2] for e, _ in g]
+    with lenient_reads():
+        report = recover(path, tmp_path / "fixed.mcap")
     assert report.lost == ((starts[2], starts[3]),)
     assert f"lost damaged bytes {starts[2]}-{starts[3]}" in report.line()
     with pytest.raises(ProtocolError, match="no decision in this turn to reward"):
@@ -336,9 +352,13 @@ def test_a_damaged_record_length_is_skipped_and_reading_resynchronises(tmp_path:
         warnings.simplefilter("ignore", ProtocolViolationWarning)
         assert list(read_events(tmp_path / "fixed.mcap", lenient=True)) == expected
     cli = subprocess.run([sys.executable, "-m", "dalog", "recover", str(path), "-o",
-                          str(tmp_path / "cli.mcap")], capture_output=True, text=True,
-                         timeout=60)
+                          str(tmp_path / "cli.mcap"), "--lenient"], capture_output=True,
+                         text=True, timeout=60)
     assert cli.returncode == 0 and f"lost damaged bytes {starts[2]}-{starts[3]}" in cli.stdout
+    cli = subprocess.run([sys.executable, "-m", "dalog", "recover", str(path), "-o",
+                          str(tmp_path / "cli2.mcap")], capture_output=True, text=True,
+                         timeout=60)
+    assert cli.returncode == 0 and "stopped there, the rest dropped" in cli.stdout
 
 
 def test_an_old_unchunked_live_file_resynchronises_on_the_next_message(tmp_path: Path) -> None:
@@ -364,6 +384,6 @@ def test_an_old_unchunked_live_file_resynchronises_on_the_next_message(tmp_path:
     damaged = bytearray(buf.getvalue())  # unfinished: no summary, no footer
     victim = 9
     damaged[offsets[victim] + 1:offsets[victim] + 9] = struct.pack("<Q", 2**50)
-    got, caught = _read(bytes(damaged))
+    got, caught = _read(bytes(damaged), lenient=True)
     assert got == [e for i, (e, _) in enumerate(stream) if i != victim]
     assert "skipped damaged bytes" in str(caught[-1].message)

@@ -75,7 +75,11 @@ def _check_cut(data: bytes, cut: int, events: list[ev.Event]) -> list[ev.Event]:
         with pytest.raises(FileFormatError):
             _read(data[:cut])
         return []
-    got, caught = _read(data[:cut])
+    try:
+        got, caught = _read(data[:cut])
+    except FileFormatError as exc:  # cut before its first whole message: no recording
+        assert "no session start" in str(exc) or "bad" in str(exc), (cut, str(exc))
+        return []
     assert got == events[: len(got)], f"cut at {cut}: not a prefix"
     if cut == len(data):
         assert caught == [] and got == events

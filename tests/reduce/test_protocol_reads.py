@@ -20,6 +20,8 @@ from dalog.errors import ProtocolError
 from dalog.mcap import ProtocolViolationWarning, open_recording, read_events
 from dalog.reduce.check import RULES
 
+import read_commands
+
 #: the rule each violation breaks (its text is in the one line)
 BROKEN = {
     "reward-before-decision": "derived", "unknown-particle": "names",
@@ -30,8 +32,7 @@ BROKEN = {
 }
 #: commands that re-reduce: with --lenient they warn, then stop where the learner cannot
 REDUCING = {"verify", "replay", "sweep"}
-COMMANDS = ("info", "verify", "replay", "sweep", "table", "export", "view", "figure",
-            "diff", "recover")
+COMMANDS = tuple(read_commands.READ_COMMANDS)
 #: DALOG_PROTOCOL_MATRIX=full: every violation x every command (90 + 30 runs, ~3 min);
 #: else every command meets 3 violations (and each violation 3+ commands), lenient 1
 FULL = os.environ.get("DALOG_PROTOCOL_MATRIX") == "full"
@@ -81,25 +82,11 @@ def test_a_lenient_reader_warns_once_and_reads_every_event(
 
 
 def _argv(command: str, path: Path, out: Path) -> list[str]:
-    return {
-        "info": ["info", str(path)], "verify": ["verify", str(path)],
-        "replay": ["replay", str(path), "-o", str(out / "r.mcap")],
-        "sweep": ["sweep", str(path), "-o", str(out / "s.csv"), "--grid", "alpha=0.1,0.2",
-                  "-q", "-j", "1"],
-        "table": ["table", "outcomes", str(path)],
-        "export": ["export", str(path), "-o", str(out / "e"), "--format", "csv"],
-        "view": ["view", str(path), "--save", str(out / "v.rrd"), "-q", "-j", "1"],
-        "figure": ["figure", "curves", str(path), "-o", str(out / "f.png")],
-        "diff": ["diff", str(path), str(path)],
-        "recover": ["recover", str(path), "-o", str(out / "rec.mcap")],
-    }[command]
+    return read_commands.argv(command, path, out)
 
 
 def _run(argv: list[str]) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "CI": "1"}
-    env.pop("DALOG_LENIENT", None)
-    return subprocess.run([sys.executable, "-m", "dalog", *argv], capture_output=True,
-                          text=True, timeout=300, env=env)
+    return read_commands.run(argv)
 
 
 def _runs(command: str, names: list[str], corpus: dict[str, Path], tmp: Path,
@@ -116,8 +103,15 @@ def _runs(command: str, names: list[str], corpus: dict[str, Path], tmp: Path,
 @pytest.mark.parametrize("command", COMMANDS)
 def test_every_read_command_refuses_every_violation_in_one_line(
         corpus: dict[str, Path], tmp_path: Path, command: str) -> None:
+    """recover instead keeps the file up to the violation and says where it stopped
+    (issue 23, C: its copy must read); a violation in the session start it refuses."""
     for name, proc in _runs(command, _cases(command, 3), corpus, tmp_path).items():
         lines = proc.stderr.strip().splitlines()
+        if command == "recover" and proc.returncode == 0:
+            assert "stopped there, the rest dropped" in proc.stdout, (name, proc.stdout)
+            assert RULES[BROKEN[name]] in proc.stdout and proc.stderr == "", name
+            assert read_events(tmp_path / name / "rec.mcap")  # its copy reads
+            continue
         assert proc.returncode != 0, (name, proc.stdout)
         assert "Traceback" not in proc.stderr and len(lines) == 1, (name, proc.stderr)
         assert lines[0].startswith("dalog: error: ") and str(corpus[name]) in lines[0]
@@ -172,30 +166,31 @@ print("sessions:", data.sessions.collect().height)
     assert lines[2] == "sessions: 2", proc.stdout
 
 
-def test_after_a_gap_the_check_resumes_at_the_next_perception() -> None:
-    """Damaged bytes a reader skipped (StreamCheck.gap): the turn they cut is not judged,
-    the next perception opens a turn afresh and the rules hold again after it."""
+def test_a_gap_is_a_violation_of_the_rule_whole() -> None:
+    """Damaged bytes a reader skipped (StreamCheck.gap) are refused like any broken rule
+    (issue 23, B: some readers took what was left after the damage): one line naming the
+    bytes and the rule; before the gap the stream checked as usual."""
     import msgspec
 
     from dalog import events as ev
     from dalog.reduce.check import StreamCheck
 
     events = [msgspec.structs.replace(e, seq=k) for k, e in enumerate(violations.base())]
-    i = next(k for k, e in enumerate(events) if isinstance(e, ev.Utterance) and e.turn == 3)
-    holed = events[:i] + events[i + 2:]  # turn 3's utterance and decision lost
+    check = StreamCheck("x.mcap")
+    for e in events[:10]:
+        check.event(e)
+    with pytest.raises(ProtocolError, match=re.escape(RULES["whole"])) as info:
+        check.gap(100, 250)
+    assert "damaged bytes 100-250 (150 bytes)" in str(info.value)
+    assert "\n" not in str(info.value)
+    assert isinstance(events[0], ev.SessionStart)
 
-    def run(stream: list[ev.Event], gap_at: int | None) -> None:
-        check = StreamCheck("x.mcap")
-        for k, e in enumerate(stream):
-            if k == gap_at:
-                check.gap()
-            check.event(e)
 
-    with pytest.raises(ProtocolError, match=re.escape(RULES["reward"])):
-        run(holed, None)
-    run(holed, i)
-    u5 = next(k for k, e in enumerate(holed) if isinstance(e, ev.Utterance) and e.turn == 5)
-    with pytest.raises(ProtocolError, match=re.escape(RULES["reward"])):
-        run(holed[:u5] + holed[u5 + 2:], i)  # turn 5 lost them too, with no gap told
-    with pytest.raises(ProtocolError, match=re.escape(RULES["start"])):
-        run(events[1:], 0)  # a gap before the session start: still no start
+def test_a_stream_without_a_session_start_is_no_recording() -> None:
+    """issue 23, J: a file with no dalog message at all is refused by every reader."""
+    from dalog.errors import FileFormatError
+    from dalog.reduce.check import StreamCheck
+
+    with pytest.raises(FileFormatError, match="no session start"):
+        StreamCheck("x.mcap").finish()
+

@@ -59,6 +59,8 @@ from __future__ import annotations
 
 import base64
 import binascii
+import contextlib
+import json
 from collections.abc import Callable, Iterable, Iterator
 from typing import IO, Any, Final
 
@@ -272,10 +274,23 @@ def read_lines(stream: IO[bytes], max_line: int = MAX_LINE) -> Iterator[bytes | 
         yield bytes(buf)
 
 
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    keys = [k for k, _ in pairs]
+    if len(set(keys)) != len(keys):
+        dup = next(k for k in keys if keys.count(k) > 1)
+        raise LineError(f"the key {shown(dup)} appears twice in one object (which one "
+                        "counts would be a guess)")
+    return dict(pairs)
+
+
+_DUPLICATES: Final = json.JSONDecoder(object_pairs_hook=_no_duplicates)
+
+
 def _decode(line: bytes) -> Any:
-    """The JSON value of a line; LineError saying why it is not one."""
+    """The JSON value of a line; LineError saying why it is not one (also for an object
+    that repeats a key: JSON leaves it undefined, msgspec would keep the last)."""
     try:
-        return _decode_json(line)
+        value = _decode_json(line)
     except msgspec.DecodeError as exc:
         why = "invalid UTF-8" if "UTF-8" in str(exc) else "not valid JSON"
         raise LineError(why) from None
@@ -283,6 +298,12 @@ def _decode(line: bytes) -> Any:
         raise LineError(f"not a JSON value dalog can hold: {exc}") from None
     except RecursionError:
         raise LineError("not valid JSON here: nested too deeply") from None
+    if isinstance(value, dict) and (len(line) <= 4096 or line.count(b'":') > len(value)):
+        # (a second parse, of a short line or one with more keys than it kept; msgspec
+        # took the JSON, so only a repeated key is refused here)
+        with contextlib.suppress(ValueError, RecursionError):
+            _DUPLICATES.decode(line.decode("utf-8"))
+    return value
 
 
 def run(session: Session, lines: IO[bytes] | Iterable[bytes | str | None], out: IO[str]
