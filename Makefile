@@ -7,7 +7,7 @@ STAMP   = $(VENV)/.installed
 DEMO    = demo-out
 
 
-.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis assets bench soak clean venv view-png browser study-png
+.PHONY: demo test test-latest lock lint mutate typecheck schemas recordings analysis assets bench soak clean venv view-png browser study-png fuzz
 
 # Every Python dependency, of the package and of its dev extra, and the build backend,
 # at an exact version with its hashes (docs/DEPENDENCIES.md). pip refuses a file whose hash
@@ -103,9 +103,19 @@ bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
 # 1,002 live sessions killed at seeded random points (not in CI): trials per fault, turns
-# lost, finished files failing verify, tracebacks, hangs
+# lost, finished files failing verify, tracebacks, hangs; then 60 hostile files x every
+# read command: tracebacks, hangs, disagreements between commands, peak RSS
 soak: $(STAMP)
 	$(PY) tests/faults.py --trials $${TRIALS:-1002}
+	$(PY) tests/soak_reads.py --files $${FILES:-60}
+
+# Coverage-guided fuzzing (atheris) of the MCAP reader and of the protocol line parser,
+# FUZZ_SECONDS each (.ci/run: 45); a crash stops it, written to tests/fuzz/crashes/
+# (tests/fuzz/run.py says what to do with it).
+FUZZ_SECONDS ?= 900
+fuzz: $(STAMP)
+	$(PY) tests/fuzz/run.py mcap $(FUZZ_SECONDS)
+	$(PY) tests/fuzz/run.py lines $(FUZZ_SECONDS)
 
 # Mutation testing of the pure core (not in CI; docs/TESTING.md): mutmut mutates the learners,
 # the session core, the lexicon and the turn protocol ([tool.mutmut] in pyproject) and runs

@@ -87,6 +87,10 @@ def _record(out: Path, participant: str, learner: str, seed: int | None,
     from dalog.world.lexicon import load_lexicon
 
     params = parse_set(set_ or [])
+    if serve:  # a port in use is refused before the file is made
+        from dalog.view import check_port
+
+        check_port(bind, serve_port or 9876)
     w = load_world(world)
     lex = load_lexicon(lexicon, world=w)
     session = Session(out, participant=participant, learner=learner, params=params,

@@ -49,6 +49,7 @@ from dalog.view._recording import log_session as log_session
 from dalog.view._recording import new_recording as new_recording
 from dalog.view._recording import recording_name as recording_name
 from dalog.view._serve import DEFAULT_BIND as DEFAULT_BIND
+from dalog.view._serve import check_port as check_port
 from dalog.view._serve import has_display as has_display
 from dalog.view._serve import start_server as start_server
 from dalog.view._serve import start_viewer as start_viewer
@@ -98,6 +99,7 @@ __all__ = [
     "DEFAULT_BIND",
     "has_display",
     "start_server",
+    "check_port",
     "start_viewer",
     # where a Fold writes (sinks)
     "TIMELINE_TIME",

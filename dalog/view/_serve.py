@@ -124,9 +124,19 @@ def _plain(line: str) -> str:
     return re.sub(r"^\S+Z\s+\w+\s+", "", line).strip()
 
 
+def check_port(bind: str, port: int) -> None:
+    """One line (DalogError) if something already listens on ``bind:port``."""
+    if listening(_host(bind), port):  # (rerun's child would fail, and we would stream
+        raise DalogError(                 # into whatever holds the port)
+            f"port {port} on {bind} is in use by another program (another dalog view or "
+            "rerun?): stop it, or give another port")
+
+
 def start_server(*, bind: str = DEFAULT_BIND, grpc_port: int = 9876, web: bool = False,
                  web_port: int = 9090, memory_limit: str = "25%") -> RerunProcess:
     """A rerun gRPC server (``web``: also the web viewer) bound to ``bind``, ready."""
+    for p in (grpc_port, *([web_port] if web else [])):
+        check_port(bind, p)
     args = (["--serve-web", "--web-viewer-port", str(web_port)] if web
             else ["--serve-grpc"])
     server = RerunProcess([*args, "--server-memory-limit", memory_limit], bind=bind,

@@ -156,7 +156,7 @@ def handle(session: Session, msg: Any) -> list[dict[str, Any]]:
 def _bytes(msg: dict[str, Any], name: str) -> bytes:
     try:
         return base64.b64decode(_field(msg, name, str), validate=True)
-    except binascii.Error:
+    except (binascii.Error, ValueError):  # (ValueError: a character beyond ASCII)
         raise LineError(f"field '{name}' is not base64") from None
 
 

@@ -54,6 +54,7 @@ def run_study(out: Path, *, participant: str, learner: str = "stepwise",
     from dalog.record.session import EndReason, Session
 
     behaviours = _behaviours.load_behaviours(robot)
+    server.check_free(host, port)  # (a port in use is refused before the file is made)
     metadata = {**_behaviours.metadata(behaviours), "station": "browser",
                 "language": language, "camera_fps": camera_fps,
                 "video": video}

@@ -210,16 +210,33 @@ def build_app(station: Any, behaviours: Behaviours, language: str, camera_fps: f
     return app, hub
 
 
+def check_free(host: str, port: int) -> None:
+    """One line, before uvicorn tries (and logs its own lines), for a port in use."""
+    import socket
+
+    if port == 0:
+        return
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            raise DalogError(f"cannot serve the study on {host}:{port}: "
+                             f"{exc.strerror or exc} (--port 0 picks a free one)") from None
+
+
 def _server(app: Any, host: str, port: int) -> Any:
     import uvicorn
 
+    check_free(host, port)
     class Server(uvicorn.Server):
         @contextlib.contextmanager
         def capture_signals(self) -> Iterator[None]:  # dalog's signal handling stays
             yield
 
     config = uvicorn.Config(app, host=host, port=port, ws="websockets-sansio", lifespan="off",
-                            log_level="warning", ws_max_size=MAX_WS_MESSAGE,
+                            log_level="critical", ws_max_size=MAX_WS_MESSAGE,
                             ws_ping_interval=5.0, ws_ping_timeout=10.0)
     return Server(config)
 
