@@ -75,3 +75,30 @@ def test_a_figure_with_an_unknown_suffix_is_refused(tmp_path: Path) -> None:
     proc = run(["figure", "fig3", str(REC), "-o", str(tmp_path / "f.bmp")])
     assert proc.returncode == 2 and "png, svg, pdf" in proc.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_worker_killed_mid_sweep_ends_the_command_in_one_line(tmp_path: Path) -> None:
+    """K: nothing in a sweep waits without bound (its waits end when its tasks do, or when
+    the pool breaks); a worker killed mid-task was BrokenProcessPool's traceback."""
+    import time
+
+    import psutil
+
+    out = tmp_path / "k.parquet"
+    proc = subprocess.Popen([*DALOG, "sweep", str(REC), "--grid", "alpha=0.01:0.5:2000",
+                             "--grid", "tau=0.05:0.5:100", "-o", str(out), "-q", "-j", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    me = psutil.Process(proc.pid)
+    deadline = time.monotonic() + 60
+    workers: list[psutil.Process] = []
+    while time.monotonic() < deadline and not workers:
+        workers = [c for c in me.children(recursive=True) if c.parent() and
+                   c.parent().pid != proc.pid and c.cpu_times().user > 0.2]
+        time.sleep(0.1)
+    assert workers, "no worker started"
+    workers[0].kill()
+    _, err = proc.communicate(timeout=120)
+    lines = err.strip().splitlines()
+    assert proc.returncode != 0 and "Traceback" not in err, err
+    assert len(lines) == 1 and "a worker process ended abruptly" in lines[0], err
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == []

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Protocol, TypeVar
 
-from dalog.errors import ParameterError, one_line_warning
+from dalog.errors import DalogError, ParameterError, one_line_warning
 from dalog.run.signals import deferred, result_of
 
 T = TypeVar("T")
@@ -74,6 +74,18 @@ def _worker_init() -> None:
     warnings.showwarning = one_line_warning
 
 
+def _result(future: Future[R]) -> R:
+    """A worker's result; a worker that died (killed, out of memory) is one line, not
+    BrokenProcessPool's traceback (the wait itself ends: the pool fails every future)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:
+        return result_of(future)
+    except BrokenProcessPool:
+        raise DalogError("a worker process ended abruptly (killed, or out of memory?): "
+                         "the command stops, and writes nothing") from None
+
+
 class Processes:
     """A pool of worker processes; at most ``2 * workers`` tasks in flight.
 
@@ -106,9 +118,9 @@ class Processes:
                 with deferred():
                     window.append(pool.submit(fn, task))
                 if len(window) >= limit:
-                    yield result_of(window.popleft())
+                    yield _result(window.popleft())
             while window:
-                yield result_of(window.popleft())
+                yield _result(window.popleft())
         finally:
             for f in window:
                 f.cancel()
