@@ -188,7 +188,9 @@ def _audio(session: Session, msg: dict[str, Any]) -> None:
                   channels=channels, capture_ns=_time(msg, "time_ns"))
 
 
-def _media(session: Session, msg: dict[str, Any]) -> None:
+def media_status(session: Session, msg: dict[str, Any], client: str = "") -> None:
+    """Record a ``media`` line (a camera or microphone granted, refused, unavailable or
+    stopped); the study station's pages send the same object (``client``: which page)."""
     medium, state = msg.get("medium"), msg.get("state")
     if medium not in ("camera", "microphone"):
         raise LineError(f"a medium is camera or microphone (got {shown(medium)})")
@@ -197,7 +199,7 @@ def _media(session: Session, msg: dict[str, Any]) -> None:
                         f"{shown(state)})")
     session.media_status(medium, state, device=_optional_text(msg, "device"),
                          encoding=_optional_text(msg, "encoding"),
-                         detail=_optional_text(msg, "detail"))
+                         detail=_optional_text(msg, "detail"), client=client)
 
 
 def _span(session: Session, msg: dict[str, Any]) -> None:
@@ -207,7 +209,7 @@ def _span(session: Session, msg: dict[str, Any]) -> None:
 
 
 _SIDE: Final[dict[str, Callable[[Session, dict[str, Any]], None]]] = {
-    "note": _note, "frame": _frame, "audio": _audio, "media": _media, "span": _span}
+    "note": _note, "frame": _frame, "audio": _audio, "media": media_status, "span": _span}
 
 
 def _optional_text(msg: dict[str, Any], name: str) -> str:

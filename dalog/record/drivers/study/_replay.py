@@ -23,7 +23,7 @@ from typing import Any, Final
 from dalog import events as ev
 from dalog.events import side
 from dalog.mcap import Message, RawMessage, open_recording
-from dalog.record.drivers.study._station import Page, PageError
+from dalog.record.drivers.study._station import Page, PageError, snapshot_of
 from dalog.record.drivers.study._view import StudyView
 
 #: The longest pause a replay waits (seconds, after ``speed``).
@@ -83,13 +83,10 @@ class ReplayStation:
         self.errors.append(f"{client}: {message}")
 
     def snapshot(self) -> dict[str, Any]:
-        return {"state": {
-            **self.view.state(), "file": str(self.path), "can_undo": False,
-            "pages": [{"client": p.client, "role": p.role, "connected": p.connected,
-                       "control": False} for p in self.pages.values()],
-            "rows": self.view.rows, "notes": self.notes[-20:],
-            "media": dict(self.media_counts), "errors": self.errors[-5:],
-            "closed": self.done, "replay": True, "replay_done": self.done}}
+        return snapshot_of(self.view, file=self.path, can_undo=False,
+                           pages=self.pages.values(), controller=None, notes=self.notes,
+                           media=self.media_counts, errors=self.errors, closed=self.done,
+                           replay=True, replay_done=self.done)
 
 
 def binary(kind: str, payload: bytes, **header: Any) -> bytes:

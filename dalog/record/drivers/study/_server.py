@@ -27,7 +27,7 @@ import json
 import secrets
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Coroutine, Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any, Final
@@ -265,26 +265,14 @@ def serve(session: Session, behaviours: Behaviours, *, host: str = "127.0.0.1",
     server = _server(app, host, port)
 
     async def main() -> None:
-        task = asyncio.create_task(server.serve())
-        while not server.started:
-            if task.done():
-                task.result()
-                raise DalogError(f"the study server did not start on {host}:{port}")
-            await asyncio.sleep(0.02)
-        bound = server.servers[0].sockets[0].getsockname()[1]
-        (announce or _print)(*addresses(host, bound))
+        task = await _started(server, host, port, announce)
         done = asyncio.create_task(hub.done.wait())
         await asyncio.wait({task, done}, return_when=asyncio.FIRST_COMPLETED)
         await asyncio.sleep(0.3)  # the last state reaches the pages
         server.should_exit = True
         await task
 
-    try:
-        asyncio.run(main())
-    except OSError as exc:
-        raise DalogError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
-    except SystemExit:  # uvicorn exits when it cannot bind
-        raise DalogError(f"cannot serve on {host}:{port} (in use?)") from None
+    _run(main(), host, port)
     return ended[0] if ended else ("interrupted" if session.core.awaiting_reward
                                    else "completed")
 
@@ -303,24 +291,36 @@ def serve_replay(path: Path, behaviours: Behaviours, *, host: str = "127.0.0.1",
     server = _server(app, host, port)
 
     async def main() -> None:
-        task = asyncio.create_task(server.serve())
-        while not server.started:
-            if task.done():
-                task.result()
-                raise DalogError(f"the study server did not start on {host}:{port}")
-            await asyncio.sleep(0.02)
-        bound = server.servers[0].sockets[0].getsockname()[1]
-        (announce or _print)(*addresses(host, bound))
+        task = await _started(server, host, port, announce)
         while not any(p.role == "console" and p.connected for p in station.pages.values()):
             await asyncio.sleep(0.05)
         await play(station, hub.broadcast, hub.broadcast_bytes, speed=speed)
         await task
 
+    _run(main(), host, port)
+
+
+async def _started(server: Any, host: str, port: int,
+                   announce: Callable[[str, str], None] | None) -> asyncio.Task[None]:
+    """The server's task, once it listens and its addresses are announced."""
+    task = asyncio.create_task(server.serve())
+    while not server.started:
+        if task.done():
+            task.result()
+            raise DalogError(f"the study server did not start on {host}:{port}")
+        await asyncio.sleep(0.02)
+    bound = server.servers[0].sockets[0].getsockname()[1]
+    (announce or _print)(*addresses(host, bound))
+    return task
+
+
+def _run(main: Coroutine[Any, Any, None], host: str, port: int) -> None:
+    """Run the server's coroutine; a port it cannot take is one line."""
     try:
-        asyncio.run(main())
+        asyncio.run(main)
     except OSError as exc:
         raise DalogError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
-    except SystemExit:
+    except SystemExit:  # uvicorn exits when it cannot bind
         raise DalogError(f"cannot serve on {host}:{port} (in use?)") from None
 
 

@@ -36,10 +36,12 @@ from __future__ import annotations
 
 import json
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Final, Literal
 
 from dalog.errors import DalogError, ProtocolError, StorageError
+from dalog.events.types import LIMITS
 from dalog.record.drivers import jsonl
 from dalog.record.drivers._clock import Offset, Ping, estimate
 from dalog.record.drivers._sequence import Sequencer, Verdict
@@ -161,13 +163,10 @@ class Station:
     def snapshot(self) -> dict[str, Any]:
         """The state every page is sent after each change."""
         session = self.session
-        return {"state": {
-            **self.view.state(), "file": str(session.path), "can_undo": session.can_undo,
-            "pages": [{"client": p.client, "role": p.role, "connected": p.connected,
-                       "control": p.client == self.controller} for p in self.pages.values()],
-            "rows": self.view.rows, "notes": self.notes[-20:],
-            "media": dict(self.media_counts), "errors": self.errors[-5:],
-            "closed": session.closed}}
+        return snapshot_of(self.view, file=session.path, can_undo=session.can_undo,
+                           pages=self.pages.values(), controller=self.controller,
+                           notes=self.notes, media=self.media_counts, errors=self.errors,
+                           closed=session.closed)
 
     # -- messages ---------------------------------------------------------------
     def message(self, client: str, msg: Any) -> list[dict[str, Any]]:
@@ -240,7 +239,7 @@ class Station:
         elif kind == "end":
             self.end_reason = "completed" if not s.core.awaiting_reward else "operator_quit"
         elif kind == "media":
-            self._media_status(client, msg)
+            jsonl.media_status(s, msg, client=client)
         elif kind == "span":
             offset = self._offset(client)
             start, end = (offset.to_server(_int(msg, k)) for k in ("start", "end"))
@@ -248,17 +247,6 @@ class Station:
         elif kind == "clock":
             self._clock(client, msg)
         return []
-
-    def _media_status(self, client: str, msg: dict[str, Any]) -> None:
-        medium, state = msg.get("medium"), msg.get("state")
-        if medium not in ("camera", "microphone"):
-            raise PageError(f"a medium is camera or microphone (got {jsonl.shown(medium)})")
-        if state not in ("granted", "refused", "unavailable", "stopped"):
-            raise PageError(f"a medium's state is granted, refused, unavailable or stopped "
-                            f"(got {jsonl.shown(state)})")
-        self.session.media_status(medium, state, device=_text(msg, "device", 200),
-                                  encoding=_text(msg, "encoding", 64),
-                                  detail=_text(msg, "detail"), client=client)
 
     def _clock(self, client: str, msg: dict[str, Any]) -> None:
         raw = msg.get("pings")
@@ -310,7 +298,21 @@ class Station:
         return True
 
 
-def _text(msg: dict[str, Any], name: str, limit: int = 1000) -> str:
+def snapshot_of(view: StudyView, *, file: object, can_undo: bool, pages: Iterable[Page],
+                controller: str | None, notes: list[dict[str, Any]],
+                media: dict[str, int], errors: list[str], closed: bool,
+                **extra: Any) -> dict[str, Any]:
+    """The ``state`` message the pages are sent (of a live station or a replay)."""
+    return {"state": {
+        **view.state(), "file": str(file), "can_undo": can_undo,
+        "pages": [{"client": p.client, "role": p.role, "connected": p.connected,
+                   "control": p.client == controller} for p in pages],
+        "rows": view.rows, "notes": notes[-20:], "media": dict(media),
+        "errors": errors[-5:], "closed": closed, **extra}}
+
+
+def _text(msg: dict[str, Any], name: str) -> str:
+    limit = LIMITS["text"]
     value = msg.get(name, "")
     if not isinstance(value, str) or len(value) > limit:
         raise PageError(f"field '{name}' must be a text of at most {limit} characters")
