@@ -49,3 +49,13 @@ LenientOpt = Annotated[bool, typer.Option(
     "--lenient", callback=_lenient,
     help="Read a recording that breaks the protocol anyway: one warning, then read on "
          "(the re-reducing commands still stop where a learner cannot go on).")]
+
+#: The options of a live session (``record``, ``study``): who learns, with what.
+LearnerOpt = Annotated[str, typer.Option(help="Learner: switching or stepwise.")]
+SeedOpt = Annotated[int | None, typer.Option(
+    help="Seed of the learner's draws (default: a fresh one, recorded).")]
+SetOpt = Annotated[list[str] | None, typer.Option(
+    "--set", help="Learner parameter NAME=VALUE (repeatable), e.g. alpha=0.2.")]
+ExperimentOpt = Annotated[str, typer.Option(help="Experiment name.")]
+WorldOpt = Annotated[Path | None, typer.Option(help="A world file (default: the paper's).")]
+LexiconOpt = Annotated[Path | None, typer.Option(help="A lexicon file (default: dalog's).")]

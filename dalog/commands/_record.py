@@ -9,6 +9,15 @@ from typing import Annotated
 
 import typer
 
+from dalog.commands._common import (
+    ExperimentOpt,
+    LearnerOpt,
+    LexiconOpt,
+    SeedOpt,
+    SetOpt,
+    WorldOpt,
+)
+
 #: The port ``--foxglove`` serves on unless ``--foxglove-port`` says otherwise (Foxglove's
 #: default). A flag and a port option, like ``--serve``/``--serve-port``: typer has no
 #: options with an optional value.
@@ -23,17 +32,13 @@ def record(
     out: Annotated[Path, typer.Option("-o", "--out", help="The recording to write (.mcap).")],
     participant: Annotated[str, typer.Option("--participant", "-p",
                                              help="Participant id, e.g. S13.")],
-    learner: Annotated[str, typer.Option(help="Learner: switching or stepwise.")] = "stepwise",
-    seed: Annotated[int | None, typer.Option(
-        help="Seed of the learner's draws (default: a fresh one, recorded).")] = None,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="Learner parameter NAME=VALUE (repeatable), e.g. alpha=0.2.")] = None,
-    experiment: Annotated[str, typer.Option(help="Experiment name.")] = "",
+    learner: LearnerOpt = "stepwise",
+    seed: SeedOpt = None,
+    set_: SetOpt = None,
+    experiment: ExperimentOpt = "",
     operator: Annotated[str, typer.Option(help="Operator's name.")] = "",
-    world: Annotated[Path | None, typer.Option(help="A world file (default: the paper's).")]
-    = None,
-    lexicon: Annotated[Path | None, typer.Option(
-        help="A lexicon file (default: dalog's).")] = None,
+    world: WorldOpt = None,
+    lexicon: LexiconOpt = None,
     jsonl: Annotated[bool, typer.Option(
         "--jsonl", help="Drive the session by the line protocol on stdin/stdout.")] = False,
     fsync: Annotated[bool, typer.Option(

@@ -3,10 +3,20 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from dalog.commands._common import (
+    ExperimentOpt,
+    LearnerOpt,
+    LexiconOpt,
+    SeedOpt,
+    SetOpt,
+    WorldOpt,
+)
 
 STUDY_PORT = 8770
 
@@ -25,17 +35,13 @@ def study(
         "is written).", show_default=False)] = None,
     speed: Annotated[float, typer.Option(
         help="--replay: how many times faster than recorded.")] = 1.0,
-    learner: Annotated[str, typer.Option(help="Learner: switching or stepwise.")] = "stepwise",
-    seed: Annotated[int | None, typer.Option(
-        help="Seed of the learner's draws (default: a fresh one, recorded).")] = None,
-    set_: Annotated[list[str] | None, typer.Option(
-        "--set", help="Learner parameter NAME=VALUE (repeatable), e.g. alpha=0.2.")] = None,
-    experiment: Annotated[str, typer.Option(help="Experiment name.")] = "",
+    learner: LearnerOpt = "stepwise",
+    seed: SeedOpt = None,
+    set_: SetOpt = None,
+    experiment: ExperimentOpt = "",
     operator: Annotated[str, typer.Option(help="Experimenter's name.")] = "",
-    world: Annotated[Path | None, typer.Option(help="A world file (default: the paper's).")]
-    = None,
-    lexicon: Annotated[Path | None, typer.Option(
-        help="A lexicon file (default: dalog's).")] = None,
+    world: WorldOpt = None,
+    lexicon: LexiconOpt = None,
     robot: Annotated[Path | None, typer.Option(
         help="The robot's behaviours config (default: dalog's robot.json).")] = None,
     language: Annotated[str, typer.Option(
@@ -93,12 +99,7 @@ def study(
     w = load_world(world)
     lex = load_lexicon(lexicon, world=w)
 
-    def announce(participant_url: str, console_url: str) -> None:
-        sys.stdout.write(f"dalog study · {participant} · {out}\n"
-                         f"  participant page  {participant_url}\n"
-                         f"  console           {console_url}\n")
-        sys.stdout.flush()
-
+    announce = _announcer(f"dalog study · {participant} · {out}")
     with signals.terminate_like_interrupt():
         try:
             result = run_study(out, participant=participant, learner=learner,
@@ -123,20 +124,22 @@ def _replay(path: Path, robot: Path | None, bind: str, port: int, language: str,
     from dalog.record.drivers.study import replay_study
     from dalog.run import signals
 
-    if not path.is_file():
-        raise ParameterError(f"{path}: no such recording")
     if not 0.1 <= speed <= 100:
         raise ParameterError(f"--speed {speed}: from 0.1 to 100")
-
-    def announce(participant_url: str, console_url: str) -> None:
-        sys.stdout.write(f"dalog study --replay {path}\n"
-                         f"  participant page  {participant_url}\n"
-                         f"  console           {console_url}\n")
-        sys.stdout.flush()
-
+    announce = _announcer(f"dalog study --replay {path}")  # (a bad path: the reader's line)
     with signals.terminate_like_interrupt():
         try:
             replay_study(path, robot=robot, host=bind, port=port, language=language,
                          speed=speed, announce=announce)
         except KeyboardInterrupt:
             sys.stdout.write(f"{path}: replay stopped\n")
+
+
+def _announcer(header: str) -> Callable[[str, str], None]:
+    """What prints the two pages' addresses under ``header`` once the server listens."""
+    def announce(participant_url: str, console_url: str) -> None:
+        sys.stdout.write(f"{header}\n  participant page  {participant_url}\n"
+                         f"  console           {console_url}\n")
+        sys.stdout.flush()
+
+    return announce
