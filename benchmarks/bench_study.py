@@ -29,7 +29,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "study"))
 
-from browser import Study, browsers, until  # noqa: E402
+from browser import Study, browsers, end_session, open_pages, turn  # noqa: E402
 
 TURNS = [("apple", "ringo da yo", 1), ("banana", "banana desu ka", -1),
          ("apple", "ringo da ne", 1), ("banana", "banana da yo", 1),
@@ -56,25 +56,10 @@ def main() -> None:
         study = Study(out, "--video", "jpeg")
         try:
             with browsers(Path(tmp), 2) as (p, c):
-                p.get(study.participant_url)
-                c.get(study.console_url)
-                until(lambda: p.execute_script("return window.dalogPage.ready"))
-                until(lambda: c.execute_script("return window.dalogConsole.ready"))
-                p.find_element("css selector", "#ask").click()
-                until(lambda: p.execute_script("return window.dalogPage.asked"))
-                p.find_element("css selector", "#start").click()
+                open_pages(study, p, c)
                 t0 = time.perf_counter()
                 for n in range(1, turns + 1):
-                    obj, text, value = TURNS[(n - 1) % len(TURNS)]
-                    p.find_element("css selector", f".object[data-object={obj}]").click()
-                    until(lambda n=n: c.execute_script(
-                        "return window.dalogConsole.state.turn") == n)
-                    c.find_element("css selector", "#say").send_keys(text + "\n")
-                    until(lambda: c.execute_script(
-                        "return window.dalogConsole.state.phase") == "decided")
-                    p.find_element("css selector", "#plus" if value > 0 else "#minus").click()
-                    until(lambda n=n: c.execute_script(
-                        "return window.dalogConsole.state.answered") == n)
+                    turn(p, c, n, *TURNS[(n - 1) % len(TURNS)])
                 took = time.perf_counter() - t0
                 sent = p.execute_script("return window.dalogLink.sent")
                 drawn = c.execute_script("return window.dalogConsole.drawn")
@@ -98,8 +83,7 @@ def main() -> None:
                       };
                       t0 = Station.nowNs(); ws.send(JSON.stringify({type: "ping", t0}));
                     });""")
-                c.execute_script("window.confirm = () => true;")
-                c.find_element("css selector", "#end").click()
+                end_session(c)
                 study.wait()
         finally:
             study.close()

@@ -16,34 +16,33 @@ from read_commands import run
 REC = Path(__file__).resolve().parent.parent / "recordings" / "tightening-stepwise.mcap"
 
 
-@pytest.fixture
-def small_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 256 KiB tmpfs, filled but for about 16 KiB."""
-    mnt = tmp_path / "small"
+@contextlib.contextmanager
+def tmpfs(mnt: Path, options: str) -> Iterator[Path]:
+    """A tmpfs mounted at ``mnt`` (the tests run as root), unmounted after."""
     mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(mnt)],
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mnt)],
                           capture_output=True, text=True)
     assert proc.returncode == 0, f"mount (the tests run as root): {proc.stderr}"
     try:
-        with (mnt / "filler").open("wb") as f, contextlib.suppress(OSError):
-            f.write(b"\0" * (240 << 10))
         yield mnt
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    """A 256 KiB tmpfs, filled but for about 16 KiB."""
+    with tmpfs(tmp_path / "small", "size=256k") as mnt:
+        with (mnt / "filler").open("wb") as f, contextlib.suppress(OSError):
+            f.write(b"\0" * (240 << 10))
+        yield mnt
 
 
 @pytest.fixture
 def read_only(tmp_path: Path) -> Iterator[Path]:
     """A read-only tmpfs (root ignores permission bits; a read-only mount it does not)."""
-    mnt = tmp_path / "ro"
-    mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(mnt)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, f"mount (the tests run as root): {proc.stderr}"
-    try:
+    with tmpfs(tmp_path / "ro", "ro,size=64k") as mnt:
         yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=False)
 
 
 def one_line(proc: subprocess.CompletedProcess[str], *fragments: str) -> None:

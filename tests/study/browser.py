@@ -120,6 +120,60 @@ def until(check: Callable[[], Any], timeout: float = 15, what: str = "") -> Any:
     raise AssertionError(f"timed out waiting for {what or check} (last: {last!r})")
 
 
+def by(css: str) -> tuple[str, str]:
+    return ("css selector", css)
+
+
+def js(driver: Any, expr: str) -> Any:
+    return driver.execute_script(f"return {expr};")
+
+
+def open_pages(study: Study, p: Any, c: Any, *, media: bool = True) -> None:
+    """The participant page through its preflight (camera and microphone asked for),
+    and the console, both ready."""
+    p.get(study.participant_url)
+    c.get(study.console_url)
+    until(lambda: js(p, "window.dalogPage && window.dalogPage.ready"), what="the page")
+    until(lambda: js(c, "window.dalogConsole && window.dalogConsole.ready"), what="console")
+    if media:
+        p.find_element(*by("#ask")).click()
+        until(lambda: js(p, "window.dalogPage.asked"), what="the media asked for")
+    p.find_element(*by("#start")).click()
+    until(lambda: js(p, "window.dalogPage.started"), what="start")
+
+
+def console_state(c: Any) -> dict[str, Any]:
+    state: dict[str, Any] = js(c, "window.dalogConsole.state")
+    return state
+
+
+def turn(p: Any, c: Any, n: int, obj: str, text: str, value: int,
+         before_reward: Callable[[dict[str, Any]], object] | None = None) -> dict[str, Any]:
+    """One turn: the participant shows the object, the experimenter types what was said,
+    the participant presses + or - (``before_reward`` is called with the decision the
+    console showed, first). Returns that decision."""
+    p.find_element(*by(f".object[data-object={obj}]")).click()
+    until(lambda: console_state(c)["phase"] == "perceived" and console_state(c)["turn"] == n,
+          what=f"turn {n}'s perception")
+    box = c.find_element(*by("#say"))
+    box.send_keys(text + "\n")
+    until(lambda: console_state(c)["phase"] == "decided", what=f"turn {n}'s decision")
+    shown = dict(console_state(c)["decision"])
+    until(lambda: js(p, "window.dalogPage.lastDecision") == shown["seq"],
+          what="the robot's response on the participant page")
+    if before_reward is not None:
+        before_reward(shown)
+    p.find_element(*by("#plus" if value > 0 else "#minus")).click()
+    until(lambda: console_state(c)["answered"] == n, what=f"turn {n}'s reward")
+    return shown
+
+
+def end_session(c: Any) -> None:
+    """The console's End, confirmed."""
+    c.execute_script("window.confirm = () => true;")
+    c.find_element(*by("#end")).click()
+
+
 @contextlib.contextmanager
 def browsers(tmp: Path, n: int = 2, **kw: Any) -> Iterator[list[Any]]:
     drivers = [chromium(tmp, **kw) for _ in range(n)]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from browser import Study, browsers, until
+from browser import Study, browsers, open_pages, turn
 
 TURNS = [("apple", "ringo da yo", 1), ("banana", "banana desu ka", 1),
          ("apple", "ringo da ne", 1), ("banana", "ringo da yo", -1),
@@ -26,31 +26,20 @@ def main(out: Path) -> None:
             with browsers(Path(tmp), 2) as (p, c):
                 p.set_window_size(1280, 760)
                 c.set_window_size(1440, 1180)
-                p.get(study.participant_url)
-                c.get(study.console_url)
-                until(lambda: p.execute_script("return window.dalogPage.ready"))
-                until(lambda: c.execute_script("return window.dalogConsole.ready"))
-                p.find_element("css selector", "#ask").click()
-                until(lambda: p.execute_script("return window.dalogPage.asked"))
-                p.find_element("css selector", "#start").click()
+                open_pages(study, p, c)
                 shot = False
-                for n, (obj, text, value) in enumerate(TURNS, 1):
-                    p.find_element("css selector", f".object[data-object={obj}]").click()
-                    until(lambda n=n: c.execute_script(
-                        "return window.dalogConsole.state.turn") == n)
-                    c.find_element("css selector", "#say").send_keys(text + "\n")
-                    until(lambda: c.execute_script(
-                        "return window.dalogConsole.state.phase") == "decided")
-                    speech = c.execute_script("return window.dalogConsole.state.decision"
-                                              ".speech")
-                    if n >= len(TURNS) // 2 and speech == "nee" and not shot:
+
+                def participant_shot(decision: dict[str, object], n: int) -> None:
+                    nonlocal shot
+                    if n >= len(TURNS) // 2 and decision["speech"] == "nee" and not shot:
                         time.sleep(0.25)  # the nod or shake under way, the bubble shown
                         p.save_screenshot(str(out / "study-participant.png"))
                         shot = True
                     time.sleep(0.7)
-                    p.find_element("css selector", "#plus" if value > 0 else "#minus").click()
-                    until(lambda n=n: c.execute_script(
-                        "return window.dalogConsole.state.answered") == n)
+
+                for n, (obj, text, value) in enumerate(TURNS, 1):
+                    turn(p, c, n, obj, text, value,
+                         before_reward=lambda d, n=n: participant_shot(d, n))
                 if not shot:
                     p.save_screenshot(str(out / "study-participant.png"))
                 c.find_element("css selector", "#note").send_keys(

@@ -7,7 +7,6 @@ import signal
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -16,57 +15,25 @@ from dalog.events import side
 from dalog.mcap import open_recording
 from dalog.replay.files import verify_file
 
-from browser import Study, browsers, chromium, needs_browser, until
+from browser import (
+    Study,
+    browsers,
+    by,
+    chromium,
+    console_state,
+    end_session,
+    js,
+    needs_browser,
+    open_pages,
+    turn,
+    until,
+)
 
 pytestmark = [needs_browser, pytest.mark.timeout(240)]
 
 SENTENCES = [("apple", "ringo da yo", 1), ("banana", "banana desu ka", -1),
              ("apple", "ringo da ne", 1), ("banana", "banana da yo", 1),
              ("apple", "ringo desu ka", -1)]
-
-
-def by(css: str) -> tuple[str, str]:
-    return ("css selector", css)
-
-
-def js(driver: Any, expr: str) -> Any:
-    return driver.execute_script(f"return {expr};")
-
-
-def open_pages(study: Study, p: Any, c: Any, *, media: bool = True) -> None:
-    """The participant page through its preflight (camera and microphone asked for),
-    and the console, both ready."""
-    p.get(study.participant_url)
-    c.get(study.console_url)
-    until(lambda: js(p, "window.dalogPage && window.dalogPage.ready"), what="the page")
-    until(lambda: js(c, "window.dalogConsole && window.dalogConsole.ready"), what="console")
-    if media:
-        p.find_element(*by("#ask")).click()
-        until(lambda: js(p, "window.dalogPage.asked"), what="the media asked for")
-    p.find_element(*by("#start")).click()
-    until(lambda: js(p, "window.dalogPage.started"), what="start")
-
-
-def console_state(c: Any) -> dict[str, Any]:
-    state: dict[str, Any] = js(c, "window.dalogConsole.state")
-    return state
-
-
-def turn(p: Any, c: Any, n: int, obj: str, text: str, value: int) -> dict[str, Any]:
-    """One turn: the participant shows the object, the experimenter types what was said,
-    the participant presses + or -. Returns the decision the console showed."""
-    p.find_element(*by(f".object[data-object={obj}]")).click()
-    until(lambda: console_state(c)["phase"] == "perceived" and console_state(c)["turn"] == n,
-          what=f"turn {n}'s perception")
-    box = c.find_element(*by("#say"))
-    box.send_keys(text + "\n")
-    until(lambda: console_state(c)["phase"] == "decided", what=f"turn {n}'s decision")
-    shown = dict(console_state(c)["decision"])
-    until(lambda: js(p, "window.dalogPage.lastDecision") == shown["seq"],
-          what="the robot's response on the participant page")
-    p.find_element(*by("#plus" if value > 0 else "#minus")).click()
-    until(lambda: console_state(c)["answered"] == n, what=f"turn {n}'s reward")
-    return shown
 
 
 def decisions(path: Path) -> list[ev.Decision]:
@@ -92,8 +59,7 @@ def test_a_ten_turn_session_records_what_the_pages_showed_with_camera_and_sound(
             played = js(p, "window.dalogPage.robot.played")
             c.find_element(*by("#note")).send_keys("went well\n")
             until(lambda: console_state(c)["notes"], what="the note")
-            c.execute_script("window.confirm = () => true;")
-            c.find_element(*by("#end")).click()
+            end_session(c)
             code, printed, _ = study.wait()
     finally:
         study.close()
@@ -160,8 +126,7 @@ def test_a_refused_camera_is_recorded_and_the_session_goes_on(tmp_path: Path) ->
             for n in (1, 2):
                 turn(p, c, n, *SENTENCES[n - 1])
             until(lambda: js(p, "window.dalogPage.stats.audio") > 3200, what="sound")
-            c.execute_script("window.confirm = () => true;")
-            c.find_element(*by("#end")).click()
+            end_session(c)
             assert study.wait()[0] == 0
     finally:
         study.close()
@@ -207,8 +172,7 @@ def test_a_closed_tab_ends_nothing_and_a_reload_resumes(tmp_path: Path) -> None:
                 turn(p, c, 3, "apple", "ringo desu ka", -1)
             finally:
                 p.quit()
-            c.execute_script("window.confirm = () => true;")
-            c.find_element(*by("#end")).click()
+            end_session(c)
             assert study.wait()[0] == 0
     finally:
         study.close()
@@ -272,8 +236,7 @@ def test_a_second_console_is_read_only(tmp_path: Path) -> None:
             c2.find_element(*by("body")).send_keys("1")
             time.sleep(0.5)
             assert console_state(c)["turn"] == 1 and console_state(c)["answered"] == 1
-            c.execute_script("window.confirm = () => true;")
-            c.find_element(*by("#end")).click()
+            end_session(c)
             assert study.wait()[0] == 0
     finally:
         study.close()
@@ -404,8 +367,7 @@ def test_bad_input_gets_one_line_on_the_console_and_the_session_goes_on(
                 assert why in log, (why, log)
             assert all(len(line) < 300 for line in log.splitlines())
             turn(p, c, 2, "banana", "banana desu ka", -1)
-            c.execute_script("window.confirm = () => true;")
-            c.find_element(*by("#end")).click()
+            end_session(c)
             assert study.wait()[0] == 0
     finally:
         study.close()
